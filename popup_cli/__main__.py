@@ -1,0 +1,3 @@
+from popup_cli.cli import main
+
+main()

@@ -1,0 +1,237 @@
+"""Analytic rooms with exactly known planes, for tests, examples and benchmarks.
+
+A room is a rectangle with some corners cut at random angles (5–8 walls, not all
+at right angles), a floor, a ceiling and boxes standing on the floor, seen by a
+camera anywhere inside. Every surface is a planar polygon, so rays are cast
+exactly in NumPy: depth, normals and plane labels are exact, and the boundary
+map is the true plane edges, blurred. :func:`add_noise` degrades a scene the way
+a network's outputs are degraded (depth noise, normal noise, a noisy boundary
+map with gaps).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from popup_cli.bundle import Bundle, new_meta
+from popup_cli.sphere import equirect_rays, pad_wrap, wrap_neighbours_differ
+
+__all__ = ["analytic_room", "add_noise", "room_surfaces"]
+
+
+def _chamfered_rectangle(rng, n_walls):
+    """Floor-plan polygon (counter-clockwise, x-z) of a rectangle with
+    ``n_walls − 4`` corners cut at random angles."""
+    a, b = rng.uniform(2.0, 3.5), rng.uniform(1.8, 3.0)
+    corners = [(-a, -b), (a, -b), (a, b), (-a, b)]
+    cut = set(rng.choice(4, size=n_walls - 4, replace=False).tolist())
+    poly = []
+    for k, (x, z) in enumerate(corners):
+        if k not in cut:
+            poly.append((x, z))
+            continue
+        px, pz = corners[k - 1]
+        nx, nz = corners[(k + 1) % 4]
+        s, t = rng.uniform(0.5, 1.4), rng.uniform(0.5, 1.4)  # unequal legs: not 45°
+        la = np.hypot(px - x, pz - z)
+        lb = np.hypot(nx - x, nz - z)
+        poly.append((x + (px - x) * s / la, z + (pz - z) * s / la))
+        poly.append((x + (nx - x) * t / lb, z + (nz - z) * t / lb))
+    return np.array(poly)
+
+
+def _inside_polygon(poly, x, z):
+    inside = True
+    for k in range(len(poly)):
+        (x0, z0), (x1, z1) = poly[k], poly[(k + 1) % len(poly)]
+        inside &= (x1 - x0) * (z - z0) - (z1 - z0) * (x - x0) >= 0
+    return inside
+
+
+def _surface(corners, outward):
+    """A planar convex polygon: corners (N, 3), its normal ``outward`` pointing to
+    the side it is seen from."""
+    n = np.asarray(outward, float)
+    n /= np.linalg.norm(n)
+    corners = np.asarray(corners, float)
+    if np.cross(corners[1] - corners[0], corners[2] - corners[0]) @ n < 0:
+        corners = corners[::-1]  # counter-clockwise seen from the front
+    return {"n": n, "d": -float(n @ corners[0]), "corners": corners}
+
+
+def room_surfaces(rng, *, n_walls=None, n_boxes=2):
+    """The surfaces of a random room around a camera at the origin.
+
+    Returns a list of dicts with ``n`` (unit normal towards the camera side),
+    ``d`` (n·X + d = 0) and ``corners`` (polygon, or None for the unbounded
+    floor and ceiling, which are closed off by the walls).
+    """
+    n_walls = int(rng.integers(5, 9)) if n_walls is None else n_walls
+    poly = _chamfered_rectangle(rng, n_walls)
+    cam = np.array([rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5)])
+    poly = poly - cam  # camera at the origin of the floor plan
+    cam_h = rng.uniform(1.0, 1.8)
+    ceil_h = rng.uniform(2.2, 3.5)
+    y0, y1 = -cam_h, ceil_h - cam_h
+    surfaces = []
+    for k in range(len(poly)):
+        (x0, z0), (x1, z1) = poly[k], poly[(k + 1) % len(poly)]
+        corners = [(x0, y0, z0), (x1, y0, z1), (x1, y1, z1), (x0, y1, z0)]
+        inward = (-(z1 - z0), 0.0, x1 - x0)  # CCW polygon: left of the edge is inside
+        surfaces.append(_surface(np.array(corners), inward))
+    surfaces.append({"n": np.array([0.0, 1.0, 0.0]), "d": cam_h, "corners": None})
+    surfaces.append({"n": np.array([0.0, -1.0, 0.0]), "d": y1, "corners": None})
+    placed = 0
+    for _ in range(200):
+        if placed == n_boxes:
+            break
+        sx, sz, sy = rng.uniform(0.5, 1.3), rng.uniform(0.4, 1.0), rng.uniform(0.4, 0.9)
+        yaw = rng.uniform(0, np.pi)
+        cx, cz = rng.uniform(poly[:, 0].min(), poly[:, 0].max()), \
+            rng.uniform(poly[:, 1].min(), poly[:, 1].max())
+        c, s = np.cos(yaw), np.sin(yaw)
+        foot = np.array([[-sx, -sz], [sx, -sz], [sx, sz], [-sx, sz]]) / 2 @ \
+            np.array([[c, s], [-s, c]]) + (cx, cz)
+        grown = np.array([[-sx - 0.6, -sz - 0.6], [sx + 0.6, -sz - 0.6], [sx + 0.6, sz + 0.6],
+                          [-sx - 0.6, sz + 0.6]]) / 2 @ np.array([[c, s], [-s, c]]) + (cx, cz)
+        if not all(_inside_polygon(poly, x, z) for x, z in grown):
+            continue
+        if _inside_polygon(grown, 0.0, 0.0) or \
+                np.hypot(cx, cz) < 0.6 + max(sx, sz) / 2:
+            continue
+        if any(np.hypot(cx - bx, cz - bz) < 0.8 + max(sx, sz) for bx, bz in
+               [b["centre"] for b in surfaces if "centre" in b]):
+            continue
+        top = y0 + sy
+        faces = [_surface(np.c_[foot[:, 0], np.full(4, top), foot[:, 1]], (0, 1, 0))]
+        for k in range(4):
+            (x0, z0), (x1, z1) = foot[k], foot[(k + 1) % 4]
+            corners = np.array([(x0, y0, z0), (x1, y0, z1), (x1, top, z1), (x0, top, z0)])
+            faces.append(_surface(corners, ((z1 - z0), 0.0, -(x1 - x0))))  # outward
+        faces[0]["centre"] = (cx, cz)
+        surfaces.extend(faces)
+        placed += 1
+    return surfaces
+
+
+def _cast(surfaces, rays):
+    """Nearest hit along each ray: (depth (H, W), index of surface (H, W))."""
+    best = np.full(rays.shape[:2], np.inf)
+    which = np.full(rays.shape[:2], -1, dtype=np.int64)
+    for idx, srf in enumerate(surfaces):
+        if srf["d"] <= 0:  # seen from behind: hidden by the rest of the solid
+            continue
+        nb = rays @ srf["n"]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(nb < -1e-9, -srf["d"] / nb, np.inf)
+        if srf["corners"] is not None:
+            pts = rays * np.where(np.isfinite(t), t, 0.0)[..., None]
+            c = srf["corners"]
+            for k in range(len(c)):
+                edge = c[(k + 1) % len(c)] - c[k]
+                side = np.cross(edge, pts - c[k]) @ srf["n"]
+                t = np.where(side >= -1e-9, t, np.inf)
+        closer = t < best
+        best = np.where(closer, t, best)
+        which = np.where(closer, idx, which)
+    return best, which
+
+
+def _texture(h, w, labels, normals, rng):
+    """Plausible colours whose edges are not all plane edges: a base colour per
+    plane, Lambertian shading, stripes and posters inside planes."""
+    rays = equirect_rays(h, w)
+    k = labels.max() + 1
+    base = rng.uniform(0.35, 0.85, size=(k, 3))
+    light = np.array([0.3, 0.8, -0.5])
+    light /= np.linalg.norm(light)
+    shade = 0.55 + 0.45 * np.clip(normals @ light, -1, 1) ** 2
+    col = base[labels] * shade[..., None]
+    yy, xx = np.mgrid[0:h, 0:w]
+    stripes = 0.08 * np.sin(xx / rng.uniform(6, 14) + rays[..., 1] * 5)
+    col += stripes[..., None]
+    for _ in range(3):  # posters: colour edges inside planes
+        i0, j0 = rng.integers(h // 4, h // 2), rng.integers(0, w)
+        hh, ww = rng.integers(h // 16, h // 8), rng.integers(w // 32, w // 16)
+        jj = np.arange(j0, j0 + ww) % w
+        col[i0:i0 + hh, jj] = rng.uniform(0, 1, 3)
+    return (np.clip(col, 0, 1) * 255 + 0.5).astype(np.uint8)
+
+
+def analytic_room(h=256, *, seed=0, n_walls=None, n_boxes=2, blur_px=1.5):
+    """A random analytic room as a bundle with exact ground truth.
+
+    h : int, working height (W = 2h).
+    seed : int, every random choice follows it.
+    n_walls : int 5..8 or None (random); n_boxes : boxes on the floor.
+    blur_px : Gaussian σ in pixels applied to the true plane edges.
+
+    Returns a :class:`~popup_cli.bundle.Bundle` with ``rgb``, ``depth``
+    (metres, range), ``normals`` (facing the camera), ``boundary`` (1/m-like,
+    peak ≈ 5), ``labels`` (1..K) and ``planes`` (K, 4).
+    """
+    rng = np.random.default_rng(seed)
+    w = 2 * h
+    surfaces = room_surfaces(rng, n_walls=n_walls, n_boxes=n_boxes)
+    rays = equirect_rays(h, w, np.float64)
+    depth, which = _cast(surfaces, rays)
+    if not np.isfinite(depth).all():
+        raise RuntimeError("analytic room is not closed")  # a generator bug, not input
+    visible = np.unique(which)
+    remap = np.zeros(len(surfaces), dtype=np.int32)
+    remap[visible] = np.arange(1, len(visible) + 1)
+    labels = remap[which]
+    planes = np.array([np.r_[surfaces[i]["n"], surfaces[i]["d"]] for i in visible])
+    normals = planes[labels - 1, :3]
+    edges = wrap_neighbours_differ(labels).astype(np.float64)
+    pad = int(4 * blur_px) + 1
+    boundary = ndimage.gaussian_filter(pad_wrap(edges, pad, pad), blur_px)[pad:-pad, pad:-pad]
+    boundary *= 5.0 / max(boundary.max(), 1e-12)
+    meta = new_meta(f"analytic_room(h={h}, seed={seed})")
+    meta["analytic"] = {"seed": seed, "n_surfaces": len(surfaces), "n_planes": len(planes)}
+    return Bundle({"rgb": _texture(h, w, labels, normals, rng),
+                   "depth": depth.astype(np.float32),
+                   "normals": normals.astype(np.float32),
+                   "boundary": boundary.astype(np.float32),
+                   "labels": labels.astype(np.int32),
+                   "planes": planes.astype(np.float32)}, meta)
+
+
+def add_noise(bundle, *, seed=0, depth_rel=0.02, normal_deg=5.0, boundary_rel=0.1,
+              gaps=0, gap_radius=4):
+    """A copy of ``bundle`` with network-like errors.
+
+    depth_rel : relative Gaussian depth noise (0.02 = 2 %).
+    normal_deg : RMS angular normal noise in degrees.
+    boundary_rel : Gaussian noise on the boundary map, relative to its maximum.
+    gaps : number of discs (radius ``gap_radius`` px) zeroed on true plane edges
+        of the boundary map, each a place where two segments can leak together.
+    """
+    rng = np.random.default_rng(seed)
+    depth = bundle["depth"] * (1 + depth_rel * rng.standard_normal(bundle["depth"].shape))
+    n = bundle["normals"].astype(np.float64)
+    n = n + np.tan(np.radians(normal_deg)) / np.sqrt(2) * rng.standard_normal(n.shape)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    h, w = depth.shape
+    rays = equirect_rays(h, w, np.float64)
+    n = np.where((np.einsum("ijk,ijk->ij", n, rays) > 0)[..., None], -n, n)
+    b = bundle["boundary"].astype(np.float64)
+    peak = b.max()
+    b = np.abs(b + boundary_rel * peak * rng.standard_normal(b.shape))
+    if gaps:
+        edge_px = np.flatnonzero(wrap_neighbours_differ(bundle["labels"]))
+        yy, xx = np.mgrid[-gap_radius:gap_radius + 1, -gap_radius:gap_radius + 1]
+        disc = yy ** 2 + xx ** 2 <= gap_radius ** 2
+        for p in rng.choice(edge_px, size=gaps, replace=False):
+            i, j = divmod(int(p), w)
+            ii = np.clip(i + yy[disc], 0, h - 1)
+            jj = (j + xx[disc]) % w
+            b[ii, jj] = boundary_rel * peak * np.abs(rng.standard_normal(len(ii)))
+    arrays = dict(bundle.arrays)
+    arrays.update(depth=depth.astype(np.float32), normals=n.astype(np.float32),
+                  boundary=b.astype(np.float32))
+    meta = dict(bundle.meta)
+    meta["noise"] = {"seed": seed, "depth_rel": depth_rel, "normal_deg": normal_deg,
+                     "boundary_rel": boundary_rel, "gaps": gaps}
+    return Bundle(arrays, meta)

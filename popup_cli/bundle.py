@@ -1,0 +1,247 @@
+"""The scene bundle (DESIGN.md §3): one panorama's state as an ``.npz`` archive.
+
+A :class:`Bundle` holds named arrays (``rgb``, ``depth``, ``normals``,
+``boundary``, ``labels``, ``planes``, ``plane_depth``) and a ``meta`` dict.
+:func:`read_bundle` and :func:`write_bundle` are the only reader and writer every
+stage uses: files or standard streams, validation with precise messages, atomic
+writes, and never any unpickling.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import zipfile
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from popup_cli import __version__
+from popup_cli.errors import InputError
+from popup_cli.fileio import read_input, write_output
+
+__all__ = ["Bundle", "read_bundle", "write_bundle", "bundle_to_bytes", "bundle_from_bytes",
+           "validate_arrays", "new_meta", "FORMAT", "FRAME"]
+
+FORMAT = "popup-bundle"
+VERSION = 1
+FRAME = "equirect-yup-v1"
+DEPTH_KIND = "range_m"
+
+# key -> (dtype kind accepted, stored dtype, trailing shape after (H, W))
+_MAPS = {
+    "rgb": ("u", np.uint8, (3,)),
+    "depth": ("f", np.float32, ()),
+    "normals": ("f", np.float32, (3,)),
+    "boundary": ("f", np.float32, ()),
+    "labels": ("iu", np.int32, ()),
+    "plane_depth": ("f", np.float32, ()),
+}
+KNOWN_KEYS = tuple(_MAPS) + ("planes", "meta")
+
+
+def new_meta(source=None):
+    """The minimal ``meta`` of a new bundle."""
+    return {"format": FORMAT, "version": VERSION, "frame": FRAME, "depth": DEPTH_KIND,
+            "source": source, "stages": []}
+
+
+@dataclass
+class Bundle:
+    """Arrays of one panorama at one working size, plus ``meta``.
+
+    arrays : dict name → ndarray, validated by :func:`validate_arrays`.
+    meta : dict, JSON-serialisable; see DESIGN.md §3.
+    """
+
+    arrays: dict
+    meta: dict = field(default_factory=new_meta)
+
+    def __contains__(self, key):
+        return key in self.arrays
+
+    def __getitem__(self, key):
+        return self.require(key)[0]
+
+    def __setitem__(self, key, value):
+        self.arrays[key] = value
+
+    @property
+    def shape(self):
+        """(H, W) of the bundle's maps."""
+        for key in _MAPS:
+            if key in self.arrays:
+                return self.arrays[key].shape[:2]
+        raise InputError("bundle holds no maps")
+
+    def get(self, key, default=None):
+        return self.arrays.get(key, default)
+
+    def require(self, *keys, stage=None):
+        """The arrays under ``keys``, or an InputError naming what is missing."""
+        missing = [k for k in keys if k not in self.arrays]
+        if missing:
+            have = ", ".join(sorted(self.arrays)) or "nothing"
+            hint = f" (needed by {stage})" if stage else ""
+            raise InputError(f"bundle has no {', '.join(repr(m) for m in missing)}{hint}; "
+                             f"it holds: {have}")
+        return [self.arrays[k] for k in keys]
+
+    def add_stage(self, name, params):
+        """Record a stage in ``meta["stages"]``."""
+        self.meta.setdefault("stages", []).append(
+            {"name": name, "version": __version__, "params": params})
+
+    def validated(self):
+        """This bundle after :func:`validate_arrays` (arrays cast to their dtypes)."""
+        self.arrays = validate_arrays(self.arrays)
+        _check_meta(self.meta)
+        return self
+
+
+def _check_meta(meta):
+    if not isinstance(meta, dict):
+        raise InputError("bundle 'meta' must hold a JSON object")
+    for key, want in (("format", FORMAT), ("version", VERSION), ("frame", FRAME),
+                      ("depth", DEPTH_KIND)):
+        if meta.get(key) != want:
+            raise InputError(f"bundle meta[{key!r}] must be {want!r}, got {meta.get(key)!r}")
+    if not isinstance(meta.get("stages", []), list):
+        raise InputError("bundle meta['stages'] must be a list")
+
+
+def validate_arrays(arrays):
+    """Check keys, dtypes, shapes and values; return arrays cast to stored dtypes.
+
+    Depth that is 0 or non-finite means unknown and is stored as 0; every other
+    map must be finite. All maps must share one H×W with W = 2H.
+    """
+    out = {}
+    hw = None
+    for key, arr in arrays.items():
+        if key not in KNOWN_KEYS:
+            raise InputError(f"bundle has an unknown key {key!r}; known keys: "
+                             f"{', '.join(KNOWN_KEYS)}")
+        if key == "meta":
+            continue
+        arr = np.asarray(arr)
+        if key == "planes":
+            out[key] = _check_planes(arr)
+            continue
+        kinds, dtype, trailing = _MAPS[key]
+        if arr.dtype.kind not in kinds:
+            raise InputError(f"bundle {key!r} must have dtype {np.dtype(dtype).name}, "
+                             f"got {arr.dtype.name}")
+        if arr.ndim != 2 + len(trailing) or tuple(arr.shape[2:]) != trailing:
+            want = "(H, W" + "".join(f", {t}" for t in trailing) + ")"
+            raise InputError(f"bundle {key!r} must have shape {want}, got {arr.shape}")
+        if hw is None:
+            hw = arr.shape[:2]
+            if hw[1] != 2 * hw[0] or hw[0] < 2:
+                raise InputError(f"bundle {key!r} must be equirectangular with W = 2H, "
+                                 f"got {hw[0]}x{hw[1]} (HxW)")
+        elif arr.shape[:2] != hw:
+            raise InputError(f"bundle {key!r} is {arr.shape[0]}x{arr.shape[1]} but other "
+                             f"maps are {hw[0]}x{hw[1]}")
+        out[key] = _check_values(key, arr, dtype)
+    if "labels" in out and "planes" in out and out["labels"].size:
+        if int(out["labels"].max()) > len(out["planes"]):
+            raise InputError(f"bundle 'labels' go up to {int(out['labels'].max())} but "
+                             f"'planes' has only {len(out['planes'])} rows")
+    return out
+
+
+def _check_values(key, arr, dtype):
+    if key == "depth":
+        arr = arr.astype(np.float32, copy=True)
+        bad = ~np.isfinite(arr) | (arr < 0)
+        if (arr < 0).any():
+            raise InputError("bundle 'depth' has negative values; unknown depth is 0")
+        arr[bad] = 0.0
+        return arr
+    if key == "rgb":
+        if arr.dtype != np.uint8:
+            raise InputError(f"bundle 'rgb' must have dtype uint8, got {arr.dtype.name}")
+        return arr
+    if arr.dtype.kind == "f" and not np.isfinite(arr).all():
+        raise InputError(f"bundle {key!r} has NaN or Inf values")
+    if key == "labels":
+        if arr.size and (arr.min() < 0 or arr.max() > np.iinfo(np.int32).max):
+            raise InputError("bundle 'labels' must be ≥ 0 (0 = no plane)")
+        return arr.astype(np.int32, copy=False)
+    arr = arr.astype(dtype, copy=False)
+    if key == "boundary" and (arr < 0).any():
+        raise InputError("bundle 'boundary' must be ≥ 0")
+    if key == "normals":
+        norm = np.linalg.norm(arr, axis=-1)
+        if (np.abs(norm[norm > 0] - 1) > 1e-3).any():
+            raise InputError("bundle 'normals' must be unit vectors (all zero where unknown)")
+    if key == "plane_depth" and (arr < 0).any():
+        raise InputError("bundle 'plane_depth' has negative values")
+    return arr
+
+
+def _check_planes(arr):
+    if arr.dtype.kind != "f":
+        raise InputError(f"bundle 'planes' must have dtype float32, got {arr.dtype.name}")
+    if arr.ndim != 2 or arr.shape[1] != 4:
+        raise InputError(f"bundle 'planes' must have shape (K, 4), got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise InputError("bundle 'planes' has NaN or Inf values")
+    arr = arr.astype(np.float32, copy=False)
+    if len(arr) and (np.abs(np.linalg.norm(arr[:, :3], axis=1) - 1) > 1e-3).any():
+        raise InputError("bundle 'planes' rows must be [nx, ny, nz, d] with unit n")
+    return arr
+
+
+def bundle_from_bytes(data, name="input"):
+    """Parse and validate a bundle from the bytes of an ``.npz`` archive."""
+    if not data.startswith(b"PK"):
+        raise InputError(f"{name} is not a bundle (.npz): it does not start like a zip archive")
+    try:
+        npz = np.load(io.BytesIO(data), allow_pickle=False)
+    except (zipfile.BadZipFile, ValueError, EOFError, OSError) as exc:
+        raise InputError(f"{name} is not a readable bundle (.npz): {exc}") from None
+    arrays = {}
+    with npz:
+        for key in npz.files:
+            try:
+                arrays[key] = npz[key]
+            except ValueError as exc:
+                if "pickle" in str(exc):
+                    raise InputError(f"{name}: {key!r} holds a pickled object; popup never "
+                                     f"unpickles") from None
+                raise InputError(f"{name}: cannot read {key!r}: {exc}") from None
+            except (zipfile.BadZipFile, EOFError, OSError) as exc:
+                raise InputError(f"{name} is truncated or corrupt (reading {key!r}: {exc})") \
+                    from None
+    if "meta" not in arrays:
+        raise InputError(f"{name} has no 'meta': not a popup bundle (make one with popup import)")
+    meta_arr = arrays.pop("meta")
+    if meta_arr.ndim != 0 or meta_arr.dtype.kind != "U":
+        raise InputError(f"{name}: 'meta' must be a 0-d unicode array holding JSON")
+    try:
+        meta = json.loads(str(meta_arr))
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{name}: 'meta' is not valid JSON ({exc})") from None
+    return Bundle(arrays, meta).validated()
+
+
+def bundle_to_bytes(bundle):
+    """Serialise a bundle to the bytes of an (uncompressed) ``.npz`` archive."""
+    arrays = validate_arrays(bundle.arrays)
+    _check_meta(bundle.meta)
+    buf = io.BytesIO()
+    np.savez(buf, meta=np.array(json.dumps(bundle.meta)), **arrays)
+    return buf.getvalue()
+
+
+def read_bundle(source=None):
+    """Read a bundle from a path, or from stdin when ``source`` is None or ``"-"``."""
+    name = "stdin" if source in (None, "-") else str(source)
+    return bundle_from_bytes(read_input(source, "bundle (.npz)"), name)
+
+
+def write_bundle(bundle, target=None):
+    """Write a bundle to a path (atomically) or to stdout (None or ``"-"``)."""
+    write_output(bundle_to_bytes(bundle), target, "bundle")

@@ -1,0 +1,24 @@
+"""Tolerances and defaults used across popup, in one place."""
+
+#: ``|n·b|`` below this is treated as a grazing ray (plane seen edge-on, ~85°).
+GRAZING_COS = 0.087
+
+#: A popped-up depth whose ratio to the measured depth exceeds this (or falls
+#: below its inverse) is implausible: the measured depth is kept there.
+MAX_DEPTH_RATIO = 1.5
+
+#: Default RANSAC inlier threshold on the plane distance, relative to the distance.
+RANSAC_THRESHOLD = 0.05
+
+#: Default minimum segment area as a fraction of the sphere (4π sr).
+MIN_AREA = 0.001
+
+#: A segment whose best plane explains less than this share of its pixels is split.
+MIN_INLIER_FRACTION = 0.8
+
+#: Mesh faces whose vertices lie on different planes with a depth ratio above
+#: this are occlusion edges and are dropped.
+OCCLUSION_RATIO = 1.25
+
+#: Largest angle (degrees) between a plane's normal and +y for it to count as floor.
+FLOOR_MAX_TILT_DEG = 15.0

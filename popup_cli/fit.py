@@ -1,0 +1,342 @@
+"""Planes from segments, and the popped-up depth (paper §6).
+
+For each segment: the median normal n, then a 1-parameter RANSAC on the plane
+distance d (each pixel proposes ``d = −n·X``; inliers are within a threshold
+that scales with the distance), then a least-squares refinement of d over the
+inliers. A segment whose plane explains too few of its pixels has leaked across
+a gap in the boundary map: it is split by fitting again to what is left, with
+the dominant normal of the rest. Every labelled pixel is then projected onto its
+plane, ``plane_depth = −d / (n·b)``, except at grazing rays and implausible
+jumps, where the measured depth is kept (and counted).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from popup_cli.constants import (FLOOR_MAX_TILT_DEG, GRAZING_COS, MAX_DEPTH_RATIO, MIN_AREA,
+                                 MIN_INLIER_FRACTION, RANSAC_THRESHOLD)
+from popup_cli.errors import InputError, ProcessingError
+from popup_cli.sphere import check_equirect_shape, equirect_rays, solid_angle
+
+__all__ = ["fit_planes", "project_to_planes", "camera_height_scale", "FitResult", "METHODS"]
+
+METHODS = ("ransac", "open3d")
+NORMAL_AGREEMENT_DEG = 30.0  # a pixel whose normal is further off is no inlier
+MIN_AGREEMENT_DEG = 5.0  # the tightest normal tolerance (noise-free normals)
+MAX_PLANES_PER_SEGMENT = 32
+MIN_PIXELS = 16
+MAX_SAMPLES = 4096  # pixels a segment's robust estimate looks at
+CLAIM_FACTOR = 3.0  # a split-off plane takes pixels within this many thresholds
+
+
+@dataclass
+class FitResult:
+    """What :func:`fit_planes` returns.
+
+    planes : (K, 4) float32, row k−1 = plane k ``[nx, ny, nz, d]``, n facing the camera.
+    labels : (H, W) int32, plane id per pixel (segments may be split or dropped).
+    plane_depth : (H, W) float32, metres; measured depth where no plane applies.
+    stats : list of K dicts (``label``, ``segment``, ``n_pixels``, ``n_inliers``,
+        ``rms_m``, ``area``).
+    info : dict of counts (grazing and jump pixels kept, splits, ...).
+    """
+
+    planes: np.ndarray
+    labels: np.ndarray
+    plane_depth: np.ndarray
+    stats: list = field(default_factory=list)
+    info: dict = field(default_factory=dict)
+
+
+def _median_normal(nrm):
+    n = np.median(nrm, axis=0)
+    norm = np.linalg.norm(n)
+    return n / norm if norm > 1e-9 else None
+
+
+def _dominant_normal(nrm, rng, samples=64, cos_tol=np.cos(np.radians(15))):
+    """The median of the largest cluster of normals (for a segment holding
+    several planes, where the plain median is a mixture)."""
+    pick = nrm[rng.choice(len(nrm), size=min(samples, len(nrm)), replace=False)]
+    support = (nrm @ pick.T > cos_tol).sum(axis=0)
+    best = pick[int(np.argmax(support))]
+    return _median_normal(nrm[nrm @ best > cos_tol])
+
+
+def _ransac_distance(dvals, threshold, iterations, rng):
+    """1-parameter RANSAC: the d (proposed by a sampled pixel) with the most
+    values within ``threshold·|d|``, then its least-squares refinement (the
+    inliers' mean). Returns (d, inlier mask)."""
+    srt = np.sort(dvals)
+    cand = dvals[rng.choice(len(dvals), size=min(iterations, len(dvals)), replace=False)]
+    cand = cand[cand > 0]
+    if cand.size == 0:
+        return None, np.zeros(len(dvals), bool)
+    tol = threshold * cand
+    count = np.searchsorted(srt, cand + tol, "right") - np.searchsorted(srt, cand - tol, "left")
+    d = float(cand[int(np.argmax(count))])
+    for _ in range(2):  # refine d on the inliers, then re-select them
+        inl = np.abs(dvals - d) <= threshold * d
+        d = float(dvals[inl].mean())
+    return d, np.abs(dvals - d) <= threshold * d
+
+
+def _estimate_ransac(pts, nrm, normal, *, threshold, iterations, rng):
+    """Plane (n, d) from a starting normal: 1-parameter RANSAC on d among the
+    pixels whose normals agree, then the median normal of its inliers, twice."""
+    cos_agree = np.cos(np.radians(NORMAL_AGREEMENT_DEG))
+    d = None
+    for _ in range(2):
+        if normal is None:
+            return None
+        agree = nrm @ normal > cos_agree
+        if agree.sum() < MIN_PIXELS:
+            return None
+        if np.median(pts[agree] @ normal) > 0:  # face the camera: n·X < 0 on the plane
+            normal = -normal
+            agree = nrm @ normal > cos_agree
+            if agree.sum() < MIN_PIXELS:
+                return None
+        d, inl = _ransac_distance(-(pts[agree] @ normal), threshold, iterations, rng)
+        if d is None:
+            return None
+        normal = _median_normal(nrm[agree][inl])
+    return (normal, d) if normal is not None else None
+
+
+def _fit_open3d(pts, *, threshold, iterations, seed):
+    """Open3D's 3-point RANSAC plane (``segment_plane``) as (n, d), or None."""
+    try:
+        import open3d as o3d
+    except ImportError as exc:  # pragma: no cover - open3d is a dependency
+        from popup_cli.errors import MissingDependencyError
+        raise MissingDependencyError(f"--method open3d needs Open3D: {exc}") from None
+    o3d.utility.random.seed(int(seed))
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts.astype(np.float64)))
+    dist = threshold * float(np.median(np.linalg.norm(pts, axis=1)))
+    model, idx = pcd.segment_plane(distance_threshold=dist, ransac_n=3,
+                                   num_iterations=int(iterations))
+    n, d = np.asarray(model[:3], float), float(model[3])
+    norm = np.linalg.norm(n)
+    if norm < 1e-9 or not idx:
+        return None
+    n, d = n / norm, d / norm
+    if d < 0:
+        n, d = -n, -d
+    return n, d
+
+
+def _score(pts, nrm, n, d, cos_tol):
+    """Relative residuals |n·X + d| / d and the mask of normals within the
+    tolerance (all True when ``cos_tol`` is None)."""
+    res = np.abs(pts @ n + d) / d
+    agree = np.ones(len(pts), bool) if cos_tol is None else nrm @ n > cos_tol
+    return res, agree
+
+
+def _normal_tolerance(pts, nrm, n, d, threshold):
+    """Cosine of the angle within which a pixel's normal agrees with plane (n, d):
+    three times the median angle of the plane's inlier normals (their noise),
+    clamped to [MIN_AGREEMENT_DEG, NORMAL_AGREEMENT_DEG]."""
+    cos = nrm @ n
+    inl = (np.abs(pts @ n + d) <= threshold * d) & (cos > np.cos(np.radians(NORMAL_AGREEMENT_DEG)))
+    spread = np.degrees(np.median(np.arccos(np.clip(cos[inl], -1, 1)))) if inl.any() else 0.0
+    return float(np.cos(np.radians(np.clip(3 * spread, MIN_AGREEMENT_DEG,
+                                           NORMAL_AGREEMENT_DEG))))
+
+
+def _fit_segment(pts, nrm, weights, *, method, threshold, iterations, min_fraction, split,
+                 min_area, rng, seed):
+    """Planes of one segment: list of (n, d, member mask, inlier mask).
+
+    Robust estimates run on at most MAX_SAMPLES random pixels; the final
+    least-squares refinement of d and the inlier and member sets use them all.
+    """
+    out = []
+    remaining = np.ones(len(pts), bool)
+    for attempt in range(MAX_PLANES_PER_SEGMENT):
+        idx = np.flatnonzero(remaining) if attempt else np.arange(len(pts))
+        if len(idx) < MIN_PIXELS:
+            break
+        sample = idx if len(idx) <= MAX_SAMPLES else idx[rng.integers(0, len(idx), MAX_SAMPLES)]
+        p, q = pts[sample], nrm[sample]
+        if method == "open3d":
+            est = _fit_open3d(p, threshold=threshold, iterations=iterations, seed=seed + attempt)
+        else:
+            kw = dict(threshold=threshold, iterations=iterations, rng=rng)
+            start = _median_normal(q) if attempt == 0 else _dominant_normal(q, rng)
+            est = _estimate_ransac(p, q, start, **kw)
+            if attempt == 0 and split:
+                frac = 0.0 if est is None else _inlier_fraction(p, q, *est, threshold)
+                if frac < min_fraction:
+                    alt = _estimate_ransac(p, q, _dominant_normal(q, rng), **kw)
+                    if alt is not None and (est is None or _inlier_fraction(
+                            p, q, *alt, threshold) > frac):
+                        est = alt
+        if est is None:
+            break
+        n, d = est
+        cos_tol = _normal_tolerance(pts[sample], nrm[sample], n, d, threshold) \
+            if method == "ransac" else None
+        p, q = (pts, nrm) if attempt == 0 else (pts[idx], nrm[idx])
+        res, agree = _score(p, q, n, d, cos_tol)
+        inl = (res <= threshold) & agree
+        if not inl.any():
+            break
+        d = float(-(p[inl] @ n).mean(dtype=np.float64))  # least squares on all inliers
+        res, agree = _score(p, q, n, d, cos_tol)
+        inl = (res <= threshold) & agree
+        if not split or (attempt == 0 and inl.mean() >= min_fraction):
+            inlier = np.zeros(len(pts), bool)
+            inlier[idx[inl]] = True
+            out.append((n, d, remaining.copy(), inlier))
+            remaining[:] = False
+            break
+        claim = (res <= CLAIM_FACTOR * threshold) & agree
+        if weights[idx[claim]].sum() < min_area:  # what is left is no plane (or curved)
+            break
+        member = np.zeros(len(pts), bool)
+        member[idx[claim]] = True
+        inlier = np.zeros(len(pts), bool)
+        inlier[idx[inl]] = True
+        out.append((n, d, member, inlier))
+        remaining &= ~member
+    if out and remaining.any():
+        # leftovers join the segment's plane that explains them best, if any does
+        idx = np.flatnonzero(remaining)
+        res = np.stack([np.abs(pts[idx] @ n + d) / d for n, d, _, _ in out], axis=1)
+        best = np.argmin(res, axis=1)
+        ok = res[np.arange(len(idx)), best] <= CLAIM_FACTOR * threshold
+        for k in range(len(out)):
+            out[k][2][idx[ok & (best == k)]] = True
+    return out
+
+
+def _inlier_fraction(pts, nrm, n, d, threshold):
+    res, agree = _score(pts, nrm, n, d, _normal_tolerance(pts, nrm, n, d, threshold))
+    return float(((res <= threshold) & agree).mean())
+
+
+def fit_planes(depth, normals, labels, *, method="ransac", threshold=RANSAC_THRESHOLD,
+               iterations=200, min_inlier_fraction=MIN_INLIER_FRACTION, split=True,
+               min_area=MIN_AREA, max_ratio=MAX_DEPTH_RATIO, rng=None, seed=0):
+    """Fit one plane per segment (splitting leaked segments) and pop pixels onto them.
+
+    depth : (H, W) float32, metres, range along the ray; 0 = unknown.
+    normals : (H, W, 3) float32, unit, facing the camera.
+    labels : (H, W) int32, segments from :func:`popup_cli.segment.segment_planes`.
+    method : ``"ransac"`` (median normal + 1-parameter RANSAC on d, the paper's)
+        or ``"open3d"`` (Open3D's 3-point RANSAC on each segment's points).
+    threshold : inlier tolerance on the plane distance, relative to the distance
+        (0.03 = 3 %): residual ``|n·X + d| ≤ threshold·d``.
+    iterations : RANSAC hypotheses per plane.
+    min_inlier_fraction : below this share of inliers a segment is split.
+    split : False fits exactly one plane per segment, as the paper does.
+    min_area : fraction of the sphere a split-off plane must cover.
+    max_ratio : popped-up / measured depth beyond this (or its inverse) is a jump.
+    rng : numpy Generator or seed for the RANSAC sampling (``seed`` if None).
+
+    Returns a :class:`FitResult`.
+    """
+    h, w = check_equirect_shape(depth.shape, "depth")
+    if normals.shape != (h, w, 3) or labels.shape != (h, w):
+        raise InputError(f"depth, normals and labels must be (H, W), (H, W, 3), (H, W); got "
+                         f"{depth.shape}, {normals.shape}, {labels.shape}")
+    if method not in METHODS:
+        raise InputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    if not 0 < threshold < 1:
+        raise InputError(f"threshold must be in (0, 1), got {threshold}")
+    rng = np.random.default_rng(seed if rng is None else rng)
+    valid = np.isfinite(depth) & (depth > 0)
+    if not valid.any():
+        raise InputError("all depth is unknown (0 or non-finite): nothing to fit")
+    rays = equirect_rays(h, w)
+    flat = labels.ravel()
+    sel = np.flatnonzero(valid.ravel() & (flat > 0))
+    order = sel[np.argsort(flat[sel], kind="stable")]
+    seg_ids, starts = np.unique(flat[order], return_index=True)
+    bounds = np.r_[starts, len(order)]
+    pts_all = depth.ravel()[order, None].astype(np.float32) * rays.reshape(-1, 3)[order]
+    nrm_all = normals.reshape(-1, 3)[order].astype(np.float32)
+    wts_all = solid_angle(h, w).ravel()[order] / (4 * np.pi)
+    planes, stats = [], []
+    new_labels = np.zeros(h * w, dtype=np.int32)
+    n_split = 0
+    for s, seg in enumerate(seg_ids):
+        a, b = bounds[s], bounds[s + 1]
+        found = _fit_segment(pts_all[a:b], nrm_all[a:b], wts_all[a:b], method=method,
+                             threshold=threshold, iterations=iterations,
+                             min_fraction=min_inlier_fraction, split=split,
+                             min_area=min_area, rng=rng, seed=seed + int(seg))
+        n_split += max(0, len(found) - 1)
+        for n, d, member, inlier in found:
+            k = len(planes) + 1
+            new_labels[order[a:b][member]] = k
+            res = pts_all[a:b][inlier] @ n + d
+            planes.append(np.r_[n, d])
+            stats.append({"label": k, "segment": int(seg), "n_pixels": int(member.sum()),
+                          "n_inliers": int(inlier.sum()),
+                          "rms_m": float(np.sqrt(np.mean(res ** 2))) if len(res) else 0.0,
+                          "area": float(wts_all[a:b][member].sum())})
+    planes = np.array(planes, dtype=np.float32).reshape(-1, 4)
+    new_labels = new_labels.reshape(h, w)
+    plane_depth, proj = project_to_planes(depth, new_labels, planes, max_ratio=max_ratio)
+    info = {"method": method, "n_segments": int(len(seg_ids)), "n_planes": int(len(planes)),
+            "n_split": int(n_split), **proj}
+    return FitResult(planes, new_labels, plane_depth, stats, info)
+
+
+def project_to_planes(depth, labels, planes, *, max_ratio=MAX_DEPTH_RATIO):
+    """Pop pixels onto their planes: ``−d / (n·b)`` for labelled pixels.
+
+    The measured depth is kept where the ray grazes the plane (``|n·b|`` below
+    :data:`~popup_cli.constants.GRAZING_COS`) or where the popped-up depth is
+    more than ``max_ratio`` times off the measured one.
+
+    Returns (plane_depth (H, W) float32, counts dict ``n_projected``,
+    ``n_grazing``, ``n_jump``).
+    """
+    h, w = depth.shape
+    out = depth.astype(np.float32, copy=True)
+    counts = {"n_projected": 0, "n_grazing": 0, "n_jump": 0}
+    if len(planes) == 0:
+        return out, counts
+    table = np.vstack([np.zeros((1, 4), np.float32), planes.astype(np.float32)])
+    lab = np.where(depth > 0, labels, 0)
+    rays = equirect_rays(h, w)
+    nb = (rays[..., 0] * table[:, 0][lab] + rays[..., 1] * table[:, 1][lab]
+          + rays[..., 2] * table[:, 2][lab])
+    labelled = lab > 0
+    grazing = labelled & (nb > -GRAZING_COS)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pd = -table[:, 3][lab] / nb
+        ratio = pd / depth
+    jump = labelled & ~grazing & ((ratio > max_ratio) | (ratio < 1 / max_ratio))
+    ok = labelled & ~grazing & ~jump
+    out[ok] = pd[ok]
+    counts.update(n_projected=int(ok.sum()), n_grazing=int(grazing.sum()),
+                  n_jump=int(jump.sum()))
+    return out, counts
+
+
+def camera_height_scale(planes, stats, height):
+    """Scale factor that puts the floor ``height`` metres below the camera.
+
+    The floor is the largest plane (by area) below the camera facing up: normal
+    within :data:`~popup_cli.constants.FLOOR_MAX_TILT_DEG` of +y. Its distance d
+    is the camera height in the scene's units.
+
+    Returns (scale, floor label).
+    """
+    if not height > 0:
+        raise InputError(f"camera height must be > 0 metres, got {height}")
+    up = np.cos(np.radians(FLOOR_MAX_TILT_DEG))
+    floors = [(s["area"], k) for k, s in enumerate(stats) if planes[k, 1] >= up]
+    if not floors:
+        raise ProcessingError("no floor plane found (no plane below the camera facing up): "
+                              "cannot rescale to the camera height")
+    _, k = max(floors)
+    return float(height / planes[k, 3]), k + 1

@@ -1,0 +1,129 @@
+"""Plane segmentation from a plane-boundary map (paper §6).
+
+Otsu's threshold separates boundary pixels from plane interiors; the connected
+components of the interiors (4-connected, merged across the ±180° seam) are the
+plane segments. Segments smaller than a fraction of the sphere are dropped, and
+by default the boundary pixels and dropped segments are given back to their
+neighbouring segments by a wrap-aware watershed on the boundary map, so the
+model has no unlabelled "fat edges" (``fill=False`` keeps the paper's output).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from scipy import ndimage
+
+from popup_cli.constants import MIN_AREA
+from popup_cli.errors import InputError
+from popup_cli.sphere import check_equirect_shape, solid_angle
+
+__all__ = ["segment_planes", "otsu_threshold", "label_wrapped", "SegmentWarning"]
+
+
+class SegmentWarning(UserWarning):
+    """The boundary map gave no usable threshold."""
+
+
+def otsu_threshold(boundary, valid=None):
+    """Otsu's threshold (scikit-image) of the boundary values at ``valid`` pixels,
+    or None (with a :class:`SegmentWarning`) when the values are constant."""
+    from skimage.filters import threshold_otsu
+
+    values = boundary[valid] if valid is not None else boundary.ravel()
+    if values.size == 0 or values.min() == values.max():
+        warnings.warn("the boundary map is constant: Otsu's threshold is undefined, so "
+                      "every pixel is treated as plane interior", SegmentWarning, stacklevel=2)
+        return None
+    return float(threshold_otsu(values))
+
+
+def label_wrapped(mask):
+    """4-connected components of an (H, W) bool mask with columns wrapping.
+
+    Returns (labels (H, W) int32 numbered 1..n, n).
+    """
+    lab, n = ndimage.label(mask)
+    if n == 0:
+        return lab.astype(np.int32), 0
+    a, b = lab[:, 0], lab[:, -1]
+    pairs = np.stack([a, b], 1)[(a > 0) & (b > 0) & (a != b)]
+    if len(pairs):
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
+                           shape=(n + 1, n + 1))
+        _, comp = connected_components(graph, directed=False)
+        table = (comp + 1).astype(np.int32)
+        table[0] = 0
+        lab, n = _renumber(table[lab])
+    return lab.astype(np.int32), int(n)
+
+
+def _renumber(labels):
+    """Relabel the positive ids present to 1..m, keeping their order."""
+    ids = labels.ravel()
+    present = np.unique(ids[ids > 0])
+    table = np.zeros(int(labels.max()) + 1 if labels.size else 1, dtype=np.int32)
+    table[present] = np.arange(1, len(present) + 1, dtype=np.int32)
+    return table[labels], len(present)
+
+
+def _watershed_wrapped(boundary, markers, fill_mask):
+    """Flood ``fill_mask`` pixels from ``markers`` on ``boundary`` with columns
+    wrapping: the map is padded with a quarter of its width on each side."""
+    from skimage.segmentation import watershed
+
+    h, w = markers.shape
+    pad = max(1, w // 4)
+
+    def wrap(a):
+        return np.concatenate([a[:, -pad:], a, a[:, :pad]], axis=1)
+
+    work = wrap(fill_mask)
+    mask = ndimage.binary_dilation(work, iterations=1) & wrap((markers > 0) | fill_mask)
+    flooded = watershed(wrap(boundary), wrap(markers), mask=mask, connectivity=1)
+    return np.where(fill_mask, flooded[:, pad:pad + w], markers).astype(np.int32)
+
+
+def segment_planes(boundary, *, valid=None, min_area=MIN_AREA, fill=True, threshold=None):
+    """Segment a plane-boundary map into plane segments.
+
+    boundary : (H, W) float, ≥ 0, 1/m; larger = more likely a plane boundary.
+    valid : (H, W) bool or None; pixels with known depth. Invalid pixels get 0.
+    min_area : float, segments covering less than this fraction of the sphere's
+        solid angle (4π sr) are dropped.
+    fill : bool, give boundary pixels and dropped segments to neighbouring
+        segments by a wrap-aware watershed on ``boundary`` (False: leave them 0).
+    threshold : float or None, a fixed boundary threshold instead of Otsu's.
+
+    Returns (labels (H, W) int32, 0 = no plane, 1..K; info dict with
+    ``threshold``, ``n_components``, ``n_dropped``, ``n_segments``).
+    """
+    h, w = check_equirect_shape(boundary.shape, "boundary")
+    if not 0 <= min_area < 1:
+        raise InputError(f"min_area must be a fraction of the sphere in [0, 1), got {min_area}")
+    boundary = np.asarray(boundary, dtype=np.float32)
+    valid = np.ones((h, w), bool) if valid is None else np.asarray(valid, bool)
+    if threshold is None:
+        threshold = otsu_threshold(boundary, valid)
+    interior = valid.copy() if threshold is None else valid & (boundary <= threshold)
+    labels, n = label_wrapped(interior)
+    area = np.bincount(labels.ravel(), weights=solid_angle(h, w).ravel(),
+                       minlength=n + 1) / (4 * np.pi)
+    small = area < min_area
+    small[0] = False
+    n_dropped = int(small[1:].sum())
+    if n_dropped:
+        labels = np.where(small[labels], 0, labels).astype(np.int32)
+    if fill:
+        todo = valid & (labels == 0)
+        if todo.any() and labels.max() > 0:
+            labels = _watershed_wrapped(boundary, labels, todo)
+    labels[~valid] = 0
+    labels, k = _renumber(labels)
+    info = {"threshold": threshold, "n_components": int(n), "n_dropped": n_dropped,
+            "n_segments": int(k)}
+    return labels.astype(np.int32), info

@@ -1,0 +1,182 @@
+"""Equirectangular images on the sphere: pixel ↔ lon/lat ↔ ray, solid angles,
+wrap-aware neighbourhoods and resampling.
+
+Conventions (DESIGN.md §1): an image has H rows and W = 2H columns; the centre
+of pixel (i, j) is at ``lon = ((j + 0.5) / W)·2π − π`` and
+``lat = π/2 − ((i + 0.5) / H)·π``; its unit ray is
+``b = (cos lat·sin lon, sin lat, −cos lat·cos lon)`` in a right-handed, y-up
+frame whose image centre looks along −z. Columns wrap (lon is periodic); rows
+do not.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from popup_cli.errors import InputError
+
+__all__ = [
+    "check_equirect_shape",
+    "pixel2lonlat",
+    "lonlat2pixel",
+    "lonlat2ray",
+    "ray2lonlat",
+    "equirect_lonlat",
+    "equirect_rays",
+    "solid_angle",
+    "pad_wrap",
+    "wrap_neighbours_differ",
+    "sample_equirect",
+]
+
+
+def check_equirect_shape(shape, name="image"):
+    """Return (H, W) of an equirectangular map, or raise InputError.
+
+    shape : tuple, the array's shape; only its first two entries are checked.
+    """
+    if len(shape) < 2:
+        raise InputError(f"{name} must have shape (H, W[, C]), got {tuple(shape)}")
+    h, w = int(shape[0]), int(shape[1])
+    if h < 2 or w != 2 * h:
+        raise InputError(f"{name} must be equirectangular with W = 2H, got {h}x{w} (HxW)")
+    return h, w
+
+
+def pixel2lonlat(i, j, h, w):
+    """Pixel coordinates (row i, column j; fractional allowed, 0 = first pixel's
+    centre) → (lon, lat) in radians. lon in [−π, π), lat in (−π/2, π/2)."""
+    i = np.asarray(i, dtype=np.float64)
+    j = np.asarray(j, dtype=np.float64)
+    lon = (j + 0.5) / w * (2 * np.pi) - np.pi
+    lat = np.pi / 2 - (i + 0.5) / h * np.pi
+    return lon, lat
+
+
+def lonlat2pixel(lon, lat, h, w):
+    """(lon, lat) in radians → fractional pixel coordinates (i, j), the inverse
+    of :func:`pixel2lonlat`; j is wrapped into [−0.5, W − 0.5)."""
+    lon = np.asarray(lon, dtype=np.float64)
+    lat = np.asarray(lat, dtype=np.float64)
+    j = (lon + np.pi) / (2 * np.pi) * w - 0.5
+    j = np.mod(j + 0.5, w) - 0.5
+    i = (np.pi / 2 - lat) / np.pi * h - 0.5
+    return i, j
+
+
+def lonlat2ray(lon, lat):
+    """(lon, lat) → unit rays (..., 3) in the camera frame."""
+    lon = np.asarray(lon, dtype=np.float64)
+    lat = np.asarray(lat, dtype=np.float64)
+    c = np.cos(lat)
+    return np.stack([c * np.sin(lon), np.sin(lat), -c * np.cos(lon)], axis=-1)
+
+
+def ray2lonlat(xyz):
+    """Rays (..., 3), any non-zero length → (lon, lat) in radians."""
+    xyz = np.asarray(xyz, dtype=np.float64)
+    x, y, z = xyz[..., 0], xyz[..., 1], xyz[..., 2]
+    lon = np.arctan2(x, -z)
+    lat = np.arctan2(y, np.hypot(x, z))
+    return lon, lat
+
+
+@lru_cache(maxsize=8)
+def equirect_lonlat(h, w):
+    """Per-pixel (lon, lat) maps, each (H, W) float64, read-only and cached."""
+    lon, lat = pixel2lonlat(np.arange(h)[:, None], np.arange(w)[None, :], h, w)
+    lon, lat = np.broadcast_to(lon, (h, w)).copy(), np.broadcast_to(lat, (h, w)).copy()
+    lon.setflags(write=False)
+    lat.setflags(write=False)
+    return lon, lat
+
+
+@lru_cache(maxsize=8)
+def equirect_rays(h, w, dtype=np.float32):
+    """Per-pixel unit rays b, (H, W, 3), read-only and cached."""
+    lon, lat = equirect_lonlat(h, w)
+    rays = lonlat2ray(lon, lat).astype(dtype)
+    rays.setflags(write=False)
+    return rays
+
+
+@lru_cache(maxsize=8)
+def solid_angle(h, w):
+    """Solid angle of each pixel in steradians, (H, W) float64; sums to 4π.
+
+    A pixel spans Δlon = 2π/W and the latitudes between its row's edges, so its
+    solid angle is ``Δlon·(sin lat_top − sin lat_bottom)``.
+    """
+    edges = np.pi / 2 - np.arange(h + 1) / h * np.pi
+    rows = (2 * np.pi / w) * (np.sin(edges[:-1]) - np.sin(edges[1:]))
+    out = np.broadcast_to(rows[:, None], (h, w)).copy()
+    out.setflags(write=False)
+    return out
+
+
+def pad_wrap(image, rows, cols):
+    """Pad an (H, W, ...) map by ``cols`` columns that wrap around and ``rows``
+    rows that repeat the edge row (rows do not wrap)."""
+    pad = [(rows, rows), (0, 0)] + [(0, 0)] * (image.ndim - 2)
+    out = np.pad(image, pad, mode="edge") if rows else image
+    if cols:
+        out = np.concatenate([out[:, -cols:], out, out[:, :cols]], axis=1)
+    return out
+
+
+def wrap_neighbours_differ(labels):
+    """(H, W) bool: pixels whose 4-neighbour (columns wrapping) has another value."""
+    out = np.zeros(labels.shape, dtype=bool)
+    dv = labels[1:] != labels[:-1]
+    out[1:] |= dv
+    out[:-1] |= dv
+    dh = labels != np.roll(labels, -1, axis=1)
+    out |= dh
+    out |= np.roll(dh, 1, axis=1)
+    return out
+
+
+def sample_equirect(image, lon, lat, *, mode="bilinear", valid=None):
+    """Sample an equirectangular map at directions (lon, lat).
+
+    image : (H, W) or (H, W, C) array.
+    lon, lat : arrays of one shape S, radians.
+    mode : ``"bilinear"`` (columns wrap, rows clamp) or ``"nearest"`` (for labels).
+    valid : optional (H, W) bool; bilinear weights of invalid pixels are dropped
+        and the rest renormalised, so unknown values never bleed in. Where no
+        neighbour is valid the result is 0.
+
+    Returns an array of shape S (+ (C,)), float64 for bilinear, image's dtype for
+    nearest.
+    """
+    h, w = image.shape[:2]
+    fi, fj = lonlat2pixel(lon, lat, h, w)
+    if mode == "nearest":
+        i = np.clip(np.rint(fi).astype(np.int64), 0, h - 1)
+        j = np.mod(np.rint(fj).astype(np.int64), w)
+        return image[i, j]
+    if mode != "bilinear":
+        raise InputError(f"mode must be 'bilinear' or 'nearest', got {mode!r}")
+    fi = np.clip(fi, 0.0, h - 1.0)
+    i0 = np.minimum(np.floor(fi).astype(np.int64), h - 2)
+    j0 = np.floor(fj).astype(np.int64)
+    wi = fi - i0
+    wj = fj - j0
+    j0 = np.mod(j0, w)
+    j1 = np.mod(j0 + 1, w)
+    corners = [(i0, j0, (1 - wi) * (1 - wj)), (i0, j1, (1 - wi) * wj),
+               (i0 + 1, j0, wi * (1 - wj)), (i0 + 1, j1, wi * wj)]
+    acc = 0.0
+    wsum = 0.0
+    for ii, jj, wt in corners:
+        if valid is not None:
+            wt = wt * valid[ii, jj]
+        val = image[ii, jj].astype(np.float64)
+        acc = acc + (val * wt[..., None] if image.ndim == 3 else val * wt)
+        wsum = wsum + wt
+    if valid is None:
+        return acc
+    safe = np.where(wsum > 0, wsum, 1.0)
+    return acc / (safe[..., None] if image.ndim == 3 else safe)
