@@ -17,7 +17,7 @@ from scipy import ndimage
 from popup_cli.bundle import Bundle, new_meta
 from popup_cli.sphere import equirect_rays, pad_wrap, wrap_neighbours_differ
 
-__all__ = ["analytic_room", "add_noise", "room_surfaces"]
+__all__ = ["analytic_room", "add_noise", "room_surfaces", "room_depth"]
 
 
 def _chamfered_rectangle(rng, n_walls):
@@ -116,9 +116,9 @@ def room_surfaces(rng, *, n_walls=None, n_boxes=2):
 
 
 def _cast(surfaces, rays):
-    """Nearest hit along each ray: (depth (H, W), index of surface (H, W))."""
-    best = np.full(rays.shape[:2], np.inf)
-    which = np.full(rays.shape[:2], -1, dtype=np.int64)
+    """Nearest hit along each ray (..., 3): (depth (...), index of surface (...))."""
+    best = np.full(rays.shape[:-1], np.inf)
+    which = np.full(rays.shape[:-1], -1, dtype=np.int64)
     for idx, srf in enumerate(surfaces):
         if srf["d"] <= 0:  # seen from behind: hidden by the rest of the solid
             continue
@@ -157,6 +157,16 @@ def _texture(h, w, labels, normals, rng):
         jj = np.arange(j0, j0 + ww) % w
         col[i0:i0 + hh, jj] = rng.uniform(0, 1, 3)
     return (np.clip(col, 0, 1) * 255 + 0.5).astype(np.uint8)
+
+
+def room_depth(dirs, *, seed=0, n_walls=None, n_boxes=2):
+    """Exact depth (range, metres) of the room ``analytic_room(seed=seed, ...)``
+    along unit directions ``dirs`` (..., 3): ground truth at any direction, such
+    as a mesh's vertices."""
+    surfaces = room_surfaces(np.random.default_rng(seed), n_walls=n_walls, n_boxes=n_boxes)
+    dirs = np.asarray(dirs, np.float64)
+    depth, _ = _cast(surfaces, dirs.reshape(-1, 1, 3))
+    return depth.reshape(dirs.shape[:-1])
 
 
 def analytic_room(h=256, *, seed=0, n_walls=None, n_boxes=2, blur_px=1.5):

@@ -13,8 +13,9 @@ RANSAC_THRESHOLD = 0.05
 #: Default minimum segment area as a fraction of the sphere (4π sr).
 MIN_AREA = 0.001
 
-#: A segment whose best plane explains less than this share of its pixels is split.
-MIN_INLIER_FRACTION = 0.8
+#: A segment whose best plane explains less than this share of its solid angle
+#: is split (a leak through a gap in the boundary map).
+MIN_INLIER_FRACTION = 0.9
 
 #: Mesh faces whose vertices lie on different planes with a depth ratio above
 #: this are occlusion edges and are dropped.
@@ -22,3 +23,7 @@ OCCLUSION_RATIO = 1.25
 
 #: Largest angle (degrees) between a plane's normal and +y for it to count as floor.
 FLOOR_MAX_TILT_DEG = 15.0
+
+#: A mesh vertex takes its plane's exact depth only within this ratio of the
+#: interpolated popped-up depth there (else the interpolated depth).
+VERTEX_SNAP_RATIO = 1.05

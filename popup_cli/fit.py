@@ -170,11 +170,12 @@ def _fit_segment(pts, nrm, weights, *, method, threshold, iterations, min_fracti
             start = _median_normal(q) if attempt == 0 else _dominant_normal(q, rng)
             est = _estimate_ransac(p, q, start, **kw)
             if attempt == 0 and split:
-                frac = 0.0 if est is None else _inlier_fraction(p, q, *est, threshold)
+                wq = weights[sample]
+                frac = 0.0 if est is None else _inlier_fraction(p, q, wq, *est, threshold)
                 if frac < min_fraction:
                     alt = _estimate_ransac(p, q, _dominant_normal(q, rng), **kw)
                     if alt is not None and (est is None or _inlier_fraction(
-                            p, q, *alt, threshold) > frac):
+                            p, q, wq, *alt, threshold) > frac):
                         est = alt
         if est is None:
             break
@@ -189,7 +190,7 @@ def _fit_segment(pts, nrm, weights, *, method, threshold, iterations, min_fracti
         d = float(-(p[inl] @ n).mean(dtype=np.float64))  # least squares on all inliers
         res, agree = _score(p, q, n, d, cos_tol)
         inl = (res <= threshold) & agree
-        if not split or (attempt == 0 and inl.mean() >= min_fraction):
+        if not split or (attempt == 0 and _share(weights, inl) >= min_fraction):
             inlier = np.zeros(len(pts), bool)
             inlier[idx[inl]] = True
             out.append((n, d, remaining.copy(), inlier))
@@ -215,9 +216,14 @@ def _fit_segment(pts, nrm, weights, *, method, threshold, iterations, min_fracti
     return out
 
 
-def _inlier_fraction(pts, nrm, n, d, threshold):
+def _share(weights, mask):
+    """The share of the solid angle (not of the pixels) that ``mask`` covers."""
+    return float(weights[mask].sum() / max(weights.sum(), 1e-300))
+
+
+def _inlier_fraction(pts, nrm, weights, n, d, threshold):
     res, agree = _score(pts, nrm, n, d, _normal_tolerance(pts, nrm, n, d, threshold))
-    return float(((res <= threshold) & agree).mean())
+    return _share(weights, (res <= threshold) & agree)
 
 
 def fit_planes(depth, normals, labels, *, method="ransac", threshold=RANSAC_THRESHOLD,
@@ -233,7 +239,8 @@ def fit_planes(depth, normals, labels, *, method="ransac", threshold=RANSAC_THRE
     threshold : inlier tolerance on the plane distance, relative to the distance
         (0.03 = 3 %): residual ``|n·X + d| ≤ threshold·d``.
     iterations : RANSAC hypotheses per plane.
-    min_inlier_fraction : below this share of inliers a segment is split.
+    min_inlier_fraction : a segment whose inliers cover less than this share of
+        its solid angle is split.
     split : False fits exactly one plane per segment, as the paper does.
     min_area : fraction of the sphere a split-off plane must cover.
     max_ratio : popped-up / measured depth beyond this (or its inverse) is a jump.

@@ -1,0 +1,77 @@
+"""popup fit: one plane per segment, and the popped-up depth."""
+
+from __future__ import annotations
+
+from typing import Annotated, Optional
+
+import typer
+
+from popup_cli.commands.options import Debug, Input, MinArea, Output, Seed
+from popup_cli.commands.runner import say, stage
+from popup_cli.constants import MIN_AREA, MIN_INLIER_FRACTION, RANSAC_THRESHOLD
+
+
+def fit(
+    input: Input = "-",
+    output: Output = None,
+    method: Annotated[str, typer.Option(
+        "--method", help="ransac: median normal + 1-parameter RANSAC on d (the paper's); "
+                         "open3d: Open3D's 3-point segment_plane.")] = "ransac",
+    threshold: Annotated[float, typer.Option(
+        "--threshold", help="Inlier tolerance on |n·X + d|, relative to d.")] = RANSAC_THRESHOLD,
+    iterations: Annotated[int, typer.Option(
+        "--iterations", help="RANSAC hypotheses per plane.", min=1)] = 200,
+    min_inlier_fraction: Annotated[float, typer.Option(
+        "--min-inlier-fraction", help="Segments whose plane explains less are split.")]
+    = MIN_INLIER_FRACTION,
+    no_split: Annotated[bool, typer.Option(
+        "--no-split", help="One plane per segment, never split (the paper's).")] = False,
+    min_area: MinArea = MIN_AREA,
+    camera_height: Annotated[Optional[float], typer.Option(
+        "--camera-height", help="Rescale the scene so the floor is this many metres "
+                                "below the camera.", show_default=False)] = None,
+    seed: Seed = 0,
+    debug: Debug = False,
+):
+    """Fit planes to segments and pop pixels onto them.
+
+    Needs 'depth', 'normals' and 'labels'; writes 'planes', 'plane_depth',
+    updated 'labels' (split or dropped segments) and per-plane statistics in meta.
+
+    Example: popup fit segmented.npz -o fitted.npz --camera-height 1.6
+    """
+    from popup_cli.bundle import read_bundle, write_bundle
+    from popup_cli.fileio import check_binary_target
+    from popup_cli.fit import camera_height_scale, fit_planes
+
+    with stage("fit", debug):
+        check_binary_target(output)
+        bundle = read_bundle(input)
+        depth, normals, labels = bundle.require("depth", "normals", "labels", stage="fit")
+        res = fit_planes(depth, normals, labels, method=method, threshold=threshold,
+                         iterations=iterations, min_inlier_fraction=min_inlier_fraction,
+                         split=not no_split, min_area=min_area, seed=seed)
+        bundle["planes"], bundle["labels"], bundle["plane_depth"] = \
+            res.planes, res.labels, res.plane_depth
+        scale_note = ""
+        if camera_height is not None:
+            scale, floor = camera_height_scale(res.planes, res.stats, camera_height)
+            bundle["depth"] = depth * scale
+            bundle["plane_depth"] = res.plane_depth * scale
+            bundle["planes"][:, 3] *= scale
+            for st in res.stats:
+                st["rms_m"] *= scale
+            bundle.meta["scale"] = {"factor": scale, "camera_height_m": camera_height,
+                                    "floor_label": floor}
+            scale_note = f", scaled ×{scale:.3f} to a {camera_height} m camera height"
+        bundle.meta["planes"] = res.stats
+        bundle.add_stage("fit", {"method": method, "threshold": threshold,
+                                 "iterations": iterations,
+                                 "min_inlier_fraction": min_inlier_fraction,
+                                 "split": not no_split, "min_area": min_area,
+                                 "camera_height": camera_height, "seed": seed, **res.info})
+        write_bundle(bundle, output)
+        say("fit", f"{res.info['n_planes']} planes from {res.info['n_segments']} segments "
+                   f"({res.info['n_split']} split off); kept measured depth at "
+                   f"{res.info['n_grazing']} grazing and {res.info['n_jump']} jump "
+                   f"pixels{scale_note}")

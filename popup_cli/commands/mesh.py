@@ -1,0 +1,65 @@
+"""popup mesh: the popped-up model on an icosahedral grid, as PLY or GLB."""
+
+from __future__ import annotations
+
+from typing import Annotated, Optional
+
+import typer
+
+from popup_cli.commands.options import Debug, Input, Output
+from popup_cli.commands.runner import say, stage
+from popup_cli.constants import OCCLUSION_RATIO
+
+
+def mesh(
+    input: Input = "-",
+    output: Output = None,
+    format: Annotated[Optional[str], typer.Option(
+        "--format", help="ply or glb; default from the -o extension.",
+        show_default=False)] = None,
+    level: Annotated[Optional[int], typer.Option(
+        "--level", help="Icosphere level (10·4^L + 2 vertices); default matches the "
+                        "working resolution.", show_default=False)] = None,
+    keep_occlusions: Annotated[bool, typer.Option(
+        "--keep-occlusions", help="Keep triangles across occlusion edges.")] = False,
+    color: Annotated[str, typer.Option(
+        "--color", help="rgb (the panorama) or planes (a colour per plane).")] = "rgb",
+    occlusion_ratio: Annotated[float, typer.Option(
+        "--occlusion-ratio", help="Depth ratio across a triangle that marks an "
+                                  "occlusion edge.")] = OCCLUSION_RATIO,
+    debug: Debug = False,
+):
+    """Mesh the popped-up depth: icosphere vertices at their planes' exact
+    depths, occlusion edges cut, faces facing the camera.
+
+    Uses 'plane_depth', 'labels' and 'planes' (or just 'depth' before fit).
+
+    Example: popup mesh fitted.npz -o room.glb
+    """
+    from pathlib import Path
+
+    from popup_cli.bundle import read_bundle
+    from popup_cli.errors import InputError
+    from popup_cli.fileio import is_stream, write_output
+    from popup_cli.mesh import EXPORTERS, build_mesh
+
+    with stage("mesh", debug):
+        fmt = format or ("" if is_stream(output) else Path(output).suffix.lower().lstrip("."))
+        if fmt not in EXPORTERS:
+            raise InputError(f"cannot tell the mesh format from {output or 'stdout'!r}: use "
+                             f"-o FILE.ply, -o FILE.glb or --format ply|glb")
+        if is_stream(output):
+            from popup_cli.fileio import check_binary_target
+            check_binary_target(output, "mesh")
+        bundle = read_bundle(input)
+        if "plane_depth" in bundle:
+            pd = bundle["plane_depth"]
+        else:
+            (pd,) = bundle.require("depth", stage="mesh")
+        m = build_mesh(pd, labels=bundle.get("labels"), planes=bundle.get("planes"),
+                       rgb=bundle.get("rgb"), level=level, keep_occlusions=keep_occlusions,
+                       color=color, occlusion_ratio=occlusion_ratio)
+        write_output(EXPORTERS[fmt](m), output, "mesh")
+        say("mesh", f"{m.info['n_vertices']} vertices, {m.info['n_faces']} faces (level "
+                    f"{m.info['level']}, {m.info['n_faces_occlusion']} occlusion faces cut) "
+                    f"→ {output or 'stdout'}")

@@ -1,0 +1,56 @@
+"""popup segment: plane segments from the boundary map."""
+
+from __future__ import annotations
+
+from typing import Annotated, Optional
+
+import typer
+
+from popup_cli.commands.options import Debug, Input, MinArea, Output
+from popup_cli.commands.runner import say, stage
+from popup_cli.constants import MIN_AREA
+
+
+def segment(
+    input: Input = "-",
+    output: Output = None,
+    min_area: MinArea = MIN_AREA,
+    no_fill: Annotated[bool, typer.Option(
+        "--no-fill", help="Leave boundary pixels unlabelled (the paper's 'fat edges').")] = False,
+    threshold: Annotated[Optional[float], typer.Option(
+        "--threshold", help="Fixed boundary threshold (1/m) instead of Otsu's.",
+        show_default=False)] = None,
+    debug: Debug = False,
+):
+    """Segment planes: Otsu threshold on the boundary map, connected components
+    (wrapping at ±180°), small segments dropped, edges filled by watershed.
+
+    Writes 'labels' (0 = no plane). Pixels with unknown depth get label 0.
+
+    Example: popup segment scene.npz -o segmented.npz
+    """
+    from popup_cli.bundle import read_bundle, write_bundle
+    from popup_cli.fileio import check_binary_target
+    from popup_cli.segment import segment_planes
+
+    with stage("segment", debug):
+        check_binary_target(output)
+        bundle = read_bundle(input)
+        (boundary,) = bundle.require("boundary", stage="segment")
+        valid = None
+        if "depth" in bundle:
+            valid = bundle["depth"] > 0
+            if not valid.any():
+                from popup_cli.errors import InputError
+                raise InputError("all depth is unknown (0 or non-finite)")
+        labels, info = segment_planes(boundary, valid=valid, min_area=min_area,
+                                      fill=not no_fill, threshold=threshold)
+        bundle["labels"] = labels
+        for key in ("planes", "plane_depth"):  # stale once the segments change
+            bundle.arrays.pop(key, None)
+        bundle.add_stage("segment", {"min_area": min_area, "fill": not no_fill,
+                                     "threshold": threshold, **info})
+        write_bundle(bundle, output)
+        say("segment", f"{info['n_segments']} segments (threshold "
+                       f"{info['threshold'] if info['threshold'] is None else round(info['threshold'], 4)}, "
+                       f"{info['n_dropped']} small dropped)")

@@ -1,0 +1,235 @@
+"""Maps from and to other tools: images, depth, normals and boundary maps as
+PNG (8/16-bit), JPEG, EXR and ``.npy``.
+
+Readers return arrays in popup's conventions (DESIGN.md §2); writers return
+bytes (the caller writes them atomically). EXR goes through OpenCV's OpenEXR
+codec, which OpenCV only enables when ``OPENCV_IO_ENABLE_OPENEXR`` is set
+before it is imported: this module sets it.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+
+os.environ.setdefault("OPENCV_IO_ENABLE_OPENEXR", "1")
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+from popup_cli.errors import InputError  # noqa: E402
+from popup_cli.sphere import check_equirect_shape, equirect_rays, pad_wrap  # noqa: E402
+
+__all__ = ["read_image_rgb", "read_array", "read_depth", "read_normals", "read_boundary",
+           "resize_map", "encode_png", "encode_exr", "orient_normals", "parse_size"]
+
+IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".exr", ".npy", ".tif", ".tiff")
+
+
+def parse_size(text):
+    """``"HxW"`` (W = 2H) → (H, W)."""
+    try:
+        h, w = (int(v) for v in str(text).lower().split("x"))
+    except ValueError:
+        raise InputError(f"size must be HxW, e.g. 512x1024, got {text!r}") from None
+    check_equirect_shape((h, w), "size")
+    return h, w
+
+
+def read_array(path):
+    """Read a map file as a NumPy array, unchanged in dtype and channels.
+
+    PNG/JPEG/TIFF/EXR through OpenCV (colour channels returned in RGB order),
+    ``.npy`` through NumPy without unpickling.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"no such file: {path}")
+    ext = path.suffix.lower()
+    if ext not in IMAGE_EXTS:
+        raise InputError(f"{path}: unsupported file type {ext!r}; use one of "
+                         f"{', '.join(IMAGE_EXTS)}")
+    if ext == ".npy":
+        try:
+            arr = np.load(path, allow_pickle=False)
+        except ValueError as exc:
+            raise InputError(f"{path}: cannot read .npy ({exc})") from None
+        if arr.dtype.kind not in "uif" or arr.ndim not in (2, 3):
+            raise InputError(f"{path}: expected a numeric (H, W[, C]) array, got "
+                             f"{arr.dtype.name} {arr.shape}")
+        return arr
+    data = np.frombuffer(path.read_bytes(), np.uint8)
+    arr = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    if arr is None:
+        raise InputError(f"{path}: not a readable image (corrupt or truncated?)")
+    if arr.ndim == 3:
+        arr = arr[..., [2, 1, 0] + list(range(3, arr.shape[2]))] if arr.shape[2] >= 3 else arr
+    return arr
+
+
+def read_image_rgb(path):
+    """An RGB panorama: (H, W, 3) uint8 from 8/16-bit, grey, RGB or RGBA files."""
+    arr = read_array(path)
+    if arr.ndim == 2:
+        arr = np.repeat(arr[..., None], 3, axis=2)
+    elif arr.shape[2] == 1:
+        arr = np.repeat(arr, 3, axis=2)
+    elif arr.shape[2] == 2:
+        arr = np.repeat(arr[..., :1], 3, axis=2)
+    else:
+        arr = arr[..., :3]
+    if arr.dtype == np.uint16:
+        arr = (arr.astype(np.float32) / 257.0 + 0.5).astype(np.uint8)
+    elif arr.dtype.kind == "f":
+        if not np.isfinite(arr).all():
+            raise InputError(f"{path}: colour image has NaN or Inf values")
+        arr = (np.clip(arr, 0, 1) * 255 + 0.5).astype(np.uint8)
+    elif arr.dtype != np.uint8:
+        raise InputError(f"{path}: unsupported colour image dtype {arr.dtype.name}")
+    check_equirect_shape(arr.shape, str(path))
+    return np.ascontiguousarray(arr)
+
+
+def _single_channel(arr, path, what):
+    if arr.ndim == 3:
+        if arr.shape[2] not in (1, 3, 4):
+            raise InputError(f"{path}: {what} must have one channel, got {arr.shape[2]}")
+        arr = arr[..., 0]
+    return arr
+
+
+def read_depth(path, *, scale=None):
+    """A depth map in metres (range along the ray), 0 = unknown.
+
+    scale : metres per stored unit; default 1 for float files (EXR, float npy)
+        and 0.001 for integer files (16-bit PNG in millimetres, as ``popup
+        export`` writes them).
+    """
+    arr = _single_channel(read_array(path), path, "depth")
+    check_equirect_shape(arr.shape, f"{path} (depth)")
+    if scale is None:
+        scale = 1.0 if arr.dtype.kind == "f" else 0.001
+    if not scale > 0:
+        raise InputError(f"depth scale must be > 0, got {scale}")
+    depth = arr.astype(np.float64) * scale
+    if (depth[np.isfinite(depth)] < 0).any():
+        raise InputError(f"{path}: depth has negative values")
+    depth[~np.isfinite(depth)] = 0.0
+    if not (depth > 0).any():
+        raise InputError(f"{path}: all depth is unknown (0 or non-finite)")
+    return depth.astype(np.float32)
+
+
+def orient_normals(normals):
+    """Unit normals facing the camera (n·b ≤ 0); zero vectors stay zero.
+
+    Returns (normals (H, W, 3) float32, fraction of non-zero normals flipped).
+    """
+    h, w = normals.shape[:2]
+    n = normals.astype(np.float32)
+    norm = np.linalg.norm(n, axis=-1, keepdims=True)
+    known = norm[..., 0] > 1e-6
+    n = np.where(known[..., None], n / np.where(norm > 1e-6, norm, 1.0), 0.0)
+    away = known & (np.einsum("ijk,ijk->ij", n, equirect_rays(h, w)) > 0)
+    n[away] *= -1
+    return n.astype(np.float32), float(away.sum() / max(known.sum(), 1))
+
+
+def read_normals(path):
+    """Surface normals (H, W, 3) float32 in the camera frame, unit, facing the
+    camera. Float files (EXR, npy) hold n directly; 8/16-bit PNGs hold the usual
+    colouring ``(n + 1) / 2``. Black (all-zero) PNG pixels are unknown.
+
+    Returns (normals, fraction flipped to face the camera).
+    """
+    arr = read_array(path)
+    if arr.ndim != 3 or arr.shape[2] < 3:
+        raise InputError(f"{path}: normals must have 3 channels, got shape {arr.shape}")
+    arr = arr[..., :3]
+    check_equirect_shape(arr.shape, f"{path} (normals)")
+    if arr.dtype.kind == "f":
+        if not np.isfinite(arr).all():
+            raise InputError(f"{path}: normals have NaN or Inf values")
+        n = arr.astype(np.float32)
+    else:
+        top = float(np.iinfo(arr.dtype).max)
+        n = arr.astype(np.float32) / top * 2 - 1
+        n[(arr == 0).all(axis=-1)] = 0
+    return orient_normals(n)
+
+
+def read_boundary(path):
+    """A plane-boundary map (H, W) float32 ≥ 0. Float files keep their values
+    (1/m); 8/16-bit images are scaled to [0, 1]."""
+    arr = _single_channel(read_array(path), path, "boundary")
+    check_equirect_shape(arr.shape, f"{path} (boundary)")
+    if arr.dtype.kind == "f":
+        if not np.isfinite(arr).all():
+            raise InputError(f"{path}: boundary map has NaN or Inf values")
+        out = arr.astype(np.float32)
+    else:
+        out = arr.astype(np.float32) / float(np.iinfo(arr.dtype).max)
+    if (out < 0).any():
+        raise InputError(f"{path}: boundary map has negative values")
+    return out
+
+
+def resize_map(arr, size, *, kind):
+    """Resize an equirectangular map to ``size`` = (H, W), columns wrapping.
+
+    kind : ``"nearest"`` (depth, labels: never mixes values across an edge),
+        ``"linear"`` (colour, boundary) or ``"normals"`` (linear, renormalised).
+    """
+    h, w = arr.shape[:2]
+    if (h, w) == tuple(size):
+        return arr
+    th, tw = size
+    if kind == "nearest":
+        i = np.minimum(((np.arange(th) + 0.5) * h / th).astype(np.int64), h - 1)
+        j = np.minimum(((np.arange(tw) + 0.5) * w / tw).astype(np.int64), w - 1)
+        return arr[i[:, None], j[None, :]]
+    pad = 2
+    src = pad_wrap(arr, 0, pad).astype(np.float32)
+    scale = tw / w
+    inter = cv2.INTER_AREA if th < h else cv2.INTER_LINEAR
+    out = cv2.resize(src, (tw + int(round(2 * pad * scale)), th), interpolation=inter)
+    off = int(round(pad * scale))
+    out = out[:, off:off + tw]
+    if arr.ndim == 3 and out.ndim == 2:
+        out = out[..., None]
+    if kind == "normals":
+        return orient_normals(out)[0]
+    if arr.dtype == np.uint8:
+        return np.clip(out + 0.5, 0, 255).astype(np.uint8)
+    return out.astype(arr.dtype)
+
+
+def encode_png(arr):
+    """PNG bytes of an (H, W) or (H, W, 3) uint8/uint16 array (RGB order)."""
+    if arr.ndim == 3:
+        arr = arr[..., ::-1]
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(arr))
+    if not ok:  # pragma: no cover - OpenCV failure
+        raise InputError("could not encode PNG")
+    return buf.tobytes()
+
+
+def encode_exr(arr):
+    """EXR bytes (32-bit float) of an (H, W) or (H, W, 3) array; three channels
+    are stored as R, G, B = x, y, z."""
+    arr = np.ascontiguousarray(arr.astype(np.float32))
+    if arr.ndim == 3:
+        arr = np.ascontiguousarray(arr[..., ::-1])
+    ok, buf = cv2.imencode(".exr", arr, [cv2.IMWRITE_EXR_TYPE, cv2.IMWRITE_EXR_TYPE_FLOAT])
+    if not ok:
+        raise InputError("could not encode EXR: this OpenCV build has no OpenEXR codec "
+                         "(install opencv-python-headless<5)")
+    return buf.tobytes()
+
+
+def encode_npy(arr):
+    """``.npy`` bytes of an array."""
+    buf = io.BytesIO()
+    np.save(buf, arr, allow_pickle=False)
+    return buf.getvalue()

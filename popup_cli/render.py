@@ -1,0 +1,58 @@
+"""Render meshes to images without a GPU or a display (Open3D ray casting).
+
+Used to look at results: a perspective view from any eye point, shaded by the
+mesh's vertex colours and a head light.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["look_at_rays", "render_mesh"]
+
+
+def look_at_rays(eye, target, *, width=640, height=480, fov_deg=90.0, up=(0.0, 1.0, 0.0)):
+    """Rays (height, width, 6) of a pinhole camera at ``eye`` looking at ``target``
+    (origin xyz then unit direction, as Open3D's ``RaycastingScene`` wants)."""
+    eye, target, up = (np.asarray(a, np.float64) for a in (eye, target, up))
+    fwd = target - eye
+    fwd /= np.linalg.norm(fwd)
+    right = np.cross(fwd, up)
+    if np.linalg.norm(right) < 1e-6:
+        right = np.cross(fwd, (0.0, 0.0, -1.0))
+    right /= np.linalg.norm(right)
+    true_up = np.cross(right, fwd)
+    f = 0.5 * width / np.tan(np.radians(fov_deg) / 2)
+    xs = (np.arange(width) + 0.5 - width / 2) / f
+    ys = (height / 2 - np.arange(height) - 0.5) / f
+    d = fwd + xs[None, :, None] * right + ys[:, None, None] * true_up
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    o = np.broadcast_to(eye, d.shape)
+    return np.concatenate([o, d], axis=-1).astype(np.float32)
+
+
+def render_mesh(mesh, eye, target, *, width=640, height=480, fov_deg=90.0,
+                background=(30, 30, 30)):
+    """(height, width, 3) uint8 image of ``mesh`` (a :class:`popup_cli.mesh.Mesh`)."""
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
+                        o3d.core.Tensor(mesh.faces.astype(np.uint32)))
+    rays = look_at_rays(eye, target, width=width, height=height, fov_deg=fov_deg)
+    hit = scene.cast_rays(o3d.core.Tensor(rays))
+    prim = hit["primitive_ids"].numpy().astype(np.int64)
+    uv = hit["primitive_uvs"].numpy()
+    ok = prim != scene.INVALID_ID
+    img = np.empty((height, width, 3), np.float64)
+    img[:] = background
+    if ok.any():
+        tri = mesh.faces[prim[ok]]
+        u, v = uv[ok, 0], uv[ok, 1]
+        col = mesh.colors.astype(np.float64)
+        c = (1 - u - v)[:, None] * col[tri[:, 0]] + u[:, None] * col[tri[:, 1]] + \
+            v[:, None] * col[tri[:, 2]]
+        n = hit["primitive_normals"].numpy()[ok]
+        shade = 0.35 + 0.65 * np.abs(np.einsum("ij,ij->i", n, rays[ok][:, 3:]))
+        img[ok] = c * shade[:, None]
+    return np.clip(img, 0, 255).astype(np.uint8)
