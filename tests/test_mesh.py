@@ -1,0 +1,116 @@
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from popup_cli.analytic import room_depth
+from popup_cli.fit import fit_planes
+from popup_cli.icosphere import icosphere, n_vertices
+from popup_cli.mesh import build_mesh, export_glb, export_ply
+from popup_cli.segment import segment_planes
+
+VALIDATOR = Path(__file__).parent / "tools" / "validate_gltf.js"
+
+
+@pytest.fixture(scope="module")
+def fitted(room):
+    labels, _ = segment_planes(room["boundary"], valid=room["depth"] > 0)
+    return fit_planes(room["depth"], room["normals"], labels)
+
+
+@pytest.fixture(scope="module")
+def mesh(room, fitted):
+    return build_mesh(fitted.plane_depth, labels=fitted.labels, planes=fitted.planes,
+                      rgb=room["rgb"], level=6)
+
+
+def test_vertices_sit_at_the_true_depth(mesh):
+    dirs, _ = icosphere(6)
+    true = room_depth(dirs, seed=3)
+    r = np.linalg.norm(mesh.vertices, axis=1)
+    rel = np.abs(r - true) / true
+    assert np.median(rel) < 1e-5  # exact plane depth, not an interpolation
+    assert np.mean(rel < 1e-3) > 0.97  # all but vertices on a plane edge
+    assert mesh.info["n_faces_unknown_depth"] == 0
+
+
+def test_faces_face_the_camera(mesh):
+    t = mesh.vertices[mesh.faces].astype(np.float64)
+    normal = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    assert (np.einsum("ij,ij->i", normal, t.mean(1)) < 0).all()
+
+
+def test_occlusion_edges_are_cut_unless_kept(room, fitted):
+    kw = dict(labels=fitted.labels, planes=fitted.planes, level=6)
+    cut = build_mesh(fitted.plane_depth, **kw)
+    kept = build_mesh(fitted.plane_depth, keep_occlusions=True, **kw)
+    assert cut.info["n_faces_occlusion"] > 0  # the boxes occlude the walls
+    assert len(kept.faces) == len(icosphere(6)[1])
+    assert len(cut.faces) == len(kept.faces) - cut.info["n_faces_occlusion"]
+
+
+def test_ply_reloads_in_open3d_and_trimesh(tmp_path, mesh):
+    import open3d as o3d
+    import trimesh
+
+    path = tmp_path / "room.ply"
+    path.write_bytes(export_ply(mesh))
+    o = o3d.io.read_triangle_mesh(str(path))
+    assert len(o.vertices) == n_vertices(6) and len(o.triangles) == len(mesh.faces)
+    np.testing.assert_allclose(np.asarray(o.vertices), mesh.vertices, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(o.vertex_colors) * 255, mesh.colors, atol=0.51)
+    t = trimesh.load(path, process=False)
+    assert t.vertices.shape == (n_vertices(6), 3)
+    np.testing.assert_array_equal(t.faces, mesh.faces)
+    labels = t.metadata["_ply_raw"]["vertex"]["data"]["label"]
+    np.testing.assert_array_equal(labels, mesh.labels)
+
+
+def test_glb_round_trip(tmp_path, mesh):
+    import trimesh
+
+    path = tmp_path / "room.glb"
+    path.write_bytes(export_glb(mesh))
+    scene = trimesh.load(path, process=False)
+    geom = next(iter(scene.geometry.values()))
+    np.testing.assert_allclose(geom.vertices, mesh.vertices, atol=1e-6)
+    assert len(geom.faces) == len(mesh.faces)
+
+
+def _validator_available():
+    return shutil.which("node") and subprocess.run(
+        ["node", "-e", "require('gltf-validator')"], capture_output=True).returncode == 0
+
+
+@pytest.mark.skipif(not os.environ.get("POPUP_REQUIRE_GLTF_VALIDATOR") and
+                    not _validator_available(),
+                    reason="Khronos glTF Validator (npm gltf-validator) not installed; "
+                           ".ci/run installs it and sets POPUP_REQUIRE_GLTF_VALIDATOR=1")
+def test_glb_passes_the_khronos_validator(tmp_path, mesh):
+    path = tmp_path / "room.glb"
+    path.write_bytes(export_glb(mesh))
+    out = subprocess.run(["node", str(VALIDATOR), str(path)], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)
+    assert report["numErrors"] == 0, report["messages"]
+    assert report["numWarnings"] == 0, report["messages"]
+
+
+def test_plane_colouring(room, fitted):
+    m = build_mesh(fitted.plane_depth, labels=fitted.labels, planes=fitted.planes,
+                   rgb=room["rgb"], level=4, color="planes")
+    for k in np.unique(m.labels):
+        cols = np.unique(m.colors[m.labels == k], axis=0)
+        assert len(cols) == 1
+    assert len(np.unique(m.colors, axis=0)) == len(np.unique(m.labels))
+
+
+def test_depth_only_mesh(room):
+    m = build_mesh(room["depth"], level=5)
+    r = np.linalg.norm(m.vertices, axis=1)
+    true = room_depth(icosphere(5)[0], seed=3)
+    assert np.median(np.abs(r - true) / true) < 0.01
