@@ -52,7 +52,11 @@ class FitResult:
 
 
 def _median_normal(nrm):
-    n = np.median(nrm, axis=0)
+    """Component-wise median of normals (N, 3), renormalised (None if degenerate)."""
+    if len(nrm) == 0:
+        return None
+    k = len(nrm) // 2
+    n = np.partition(np.ascontiguousarray(nrm.T), k, axis=1)[:, k].astype(np.float64)
     norm = np.linalg.norm(n)
     return n / norm if norm > 1e-9 else None
 
@@ -71,7 +75,7 @@ def _ransac_distance(dvals, threshold, iterations, rng):
     values within ``threshold·|d|``, then its least-squares refinement (the
     inliers' mean). Returns (d, inlier mask)."""
     srt = np.sort(dvals)
-    cand = dvals[rng.choice(len(dvals), size=min(iterations, len(dvals)), replace=False)]
+    cand = dvals[rng.integers(0, len(dvals), min(iterations, len(dvals)))]
     cand = cand[cand > 0]
     if cand.size == 0:
         return None, np.zeros(len(dvals), bool)
@@ -95,7 +99,7 @@ def _estimate_ransac(pts, nrm, normal, *, threshold, iterations, rng):
         agree = nrm @ normal > cos_agree
         if agree.sum() < MIN_PIXELS:
             return None
-        if np.median(pts[agree] @ normal) > 0:  # face the camera: n·X < 0 on the plane
+        if ((pts[agree] @ normal) > 0).mean() > 0.5:  # face the camera: n·X < 0 on the plane
             normal = -normal
             agree = nrm @ normal > cos_agree
             if agree.sum() < MIN_PIXELS:
@@ -150,69 +154,73 @@ def _normal_tolerance(pts, nrm, n, d, threshold):
 
 def _fit_segment(pts, nrm, weights, *, method, threshold, iterations, min_fraction, split,
                  min_area, rng, seed):
-    """Planes of one segment: list of (n, d, member mask, inlier mask).
+    """Planes of one segment: list of (n, d, member mask, inlier count, RMS residual).
 
-    Robust estimates run on at most MAX_SAMPLES random pixels; the final
-    least-squares refinement of d and the inlier and member sets use them all.
+    Robust estimates run on at most MAX_SAMPLES random pixels (the Open3D
+    baseline sees them all); the least-squares refinement of d and the inlier
+    and member sets use every pixel. The first plane starts from the median
+    normal; if it explains less than ``min_fraction`` of the segment (a leak),
+    planes are split off one by one from the dominant normal of what is left,
+    each claiming the pixels it explains, until the rest covers less than
+    ``min_area``; leftovers join the plane that explains them best, if any.
     """
     out = []
-    remaining = np.ones(len(pts), bool)
+    cur = np.arange(len(pts))  # indices (into the segment) of the pixels left
+    P, Q, W = pts, nrm, weights
     for attempt in range(MAX_PLANES_PER_SEGMENT):
-        idx = np.flatnonzero(remaining) if attempt else np.arange(len(pts))
-        if len(idx) < MIN_PIXELS:
+        if len(cur) < MIN_PIXELS:
             break
-        sample = idx if len(idx) <= MAX_SAMPLES else idx[rng.integers(0, len(idx), MAX_SAMPLES)]
-        p, q = pts[sample], nrm[sample]
+        sample = slice(None) if len(cur) <= MAX_SAMPLES or method == "open3d" else \
+            rng.integers(0, len(cur), MAX_SAMPLES)
+        p, q = P[sample], Q[sample]
         if method == "open3d":
             est = _fit_open3d(p, threshold=threshold, iterations=iterations, seed=seed + attempt)
+            cos_tol = None
         else:
             kw = dict(threshold=threshold, iterations=iterations, rng=rng)
             start = _median_normal(q) if attempt == 0 else _dominant_normal(q, rng)
             est = _estimate_ransac(p, q, start, **kw)
             if attempt == 0 and split:
-                wq = weights[sample]
+                wq = W[sample]
                 frac = 0.0 if est is None else _inlier_fraction(p, q, wq, *est, threshold)
-                if frac < min_fraction:
+                if frac < min_fraction:  # the median normal is a mixture: try the dominant one
                     alt = _estimate_ransac(p, q, _dominant_normal(q, rng), **kw)
                     if alt is not None and (est is None or _inlier_fraction(
                             p, q, wq, *alt, threshold) > frac):
                         est = alt
+            cos_tol = None if est is None else _normal_tolerance(p, q, *est, threshold)
         if est is None:
             break
         n, d = est
-        cos_tol = _normal_tolerance(pts[sample], nrm[sample], n, d, threshold) \
-            if method == "ransac" else None
-        p, q = (pts, nrm) if attempt == 0 else (pts[idx], nrm[idx])
-        res, agree = _score(p, q, n, d, cos_tol)
-        inl = (res <= threshold) & agree
+        signed = P @ n.astype(np.float32)  # n·X; the plane has n·X + d = 0
+        agree = np.ones(len(P), bool) if cos_tol is None else Q @ n.astype(np.float32) > cos_tol
+        inl = (np.abs(signed + d) <= threshold * d) & agree
         if not inl.any():
             break
-        d = float(-(p[inl] @ n).mean(dtype=np.float64))  # least squares on all inliers
-        res, agree = _score(p, q, n, d, cos_tol)
-        inl = (res <= threshold) & agree
-        if not split or (attempt == 0 and _share(weights, inl) >= min_fraction):
-            inlier = np.zeros(len(pts), bool)
-            inlier[idx[inl]] = True
-            out.append((n, d, remaining.copy(), inlier))
-            remaining[:] = False
+        d = float(-signed[inl].mean(dtype=np.float64))  # least squares on all inliers
+        res = np.abs(signed + d)
+        inl = (res <= threshold * d) & agree
+        n_inl = int(inl.sum())
+        rms = float(np.sqrt(np.mean(np.square(res[inl], dtype=np.float64)))) if n_inl else 0.0
+        if not split or (attempt == 0 and _share(W, inl) >= min_fraction):
+            out.append((n, d, np.ones(len(pts), bool), n_inl, rms))
+            cur = cur[:0]
             break
-        claim = (res <= CLAIM_FACTOR * threshold) & agree
-        if weights[idx[claim]].sum() < min_area:  # what is left is no plane (or curved)
+        claim = (res <= CLAIM_FACTOR * threshold * d) & agree
+        if W[claim].sum() < min_area:  # what is left is no plane (or curved)
             break
         member = np.zeros(len(pts), bool)
-        member[idx[claim]] = True
-        inlier = np.zeros(len(pts), bool)
-        inlier[idx[inl]] = True
-        out.append((n, d, member, inlier))
-        remaining &= ~member
-    if out and remaining.any():
+        member[cur[claim]] = True
+        out.append((n, d, member, n_inl, rms))
+        keep = ~claim
+        cur, P, Q, W = cur[keep], P[keep], Q[keep], W[keep]
+    if out and len(cur):
         # leftovers join the segment's plane that explains them best, if any does
-        idx = np.flatnonzero(remaining)
-        res = np.stack([np.abs(pts[idx] @ n + d) / d for n, d, _, _ in out], axis=1)
+        res = np.stack([np.abs(P @ o[0] + o[1]) / o[1] for o in out], axis=1)
         best = np.argmin(res, axis=1)
-        ok = res[np.arange(len(idx)), best] <= CLAIM_FACTOR * threshold
+        ok = res[np.arange(len(cur)), best] <= CLAIM_FACTOR * threshold
         for k in range(len(out)):
-            out[k][2][idx[ok & (best == k)]] = True
+            out[k][2][cur[ok & (best == k)]] = True
     return out
 
 
@@ -261,32 +269,34 @@ def fit_planes(depth, normals, labels, *, method="ransac", threshold=RANSAC_THRE
     if not valid.any():
         raise InputError("all depth is unknown (0 or non-finite): nothing to fit")
     rays = equirect_rays(h, w)
-    flat = labels.ravel()
-    sel = np.flatnonzero(valid.ravel() & (flat > 0))
-    order = sel[np.argsort(flat[sel], kind="stable")]
-    seg_ids, starts = np.unique(flat[order], return_index=True)
-    bounds = np.r_[starts, len(order)]
+    flat = np.where(valid, labels, 0).ravel()
+    keys = flat.astype(np.uint16) if flat.max() < 2 ** 16 else flat
+    order = np.argsort(keys, kind="stable")  # radix sort: pixels grouped by segment
+    counts = np.bincount(flat, minlength=1)
+    bounds = np.cumsum(counts)
+    order = order[bounds[0]:]  # drop label 0
+    bounds = bounds - bounds[0]
+    seg_ids = np.flatnonzero(counts[1:]) + 1
+    bounds = np.r_[0, bounds[1:]]
     pts_all = depth.ravel()[order, None].astype(np.float32) * rays.reshape(-1, 3)[order]
     nrm_all = normals.reshape(-1, 3)[order].astype(np.float32)
     wts_all = solid_angle(h, w).ravel()[order] / (4 * np.pi)
     planes, stats = [], []
     new_labels = np.zeros(h * w, dtype=np.int32)
     n_split = 0
-    for s, seg in enumerate(seg_ids):
-        a, b = bounds[s], bounds[s + 1]
+    for seg in seg_ids:
+        a, b = bounds[seg - 1], bounds[seg]
         found = _fit_segment(pts_all[a:b], nrm_all[a:b], wts_all[a:b], method=method,
                              threshold=threshold, iterations=iterations,
                              min_fraction=min_inlier_fraction, split=split,
                              min_area=min_area, rng=rng, seed=seed + int(seg))
         n_split += max(0, len(found) - 1)
-        for n, d, member, inlier in found:
+        for n, d, member, n_inliers, rms in found:
             k = len(planes) + 1
             new_labels[order[a:b][member]] = k
-            res = pts_all[a:b][inlier] @ n + d
             planes.append(np.r_[n, d])
             stats.append({"label": k, "segment": int(seg), "n_pixels": int(member.sum()),
-                          "n_inliers": int(inlier.sum()),
-                          "rms_m": float(np.sqrt(np.mean(res ** 2))) if len(res) else 0.0,
+                          "n_inliers": n_inliers, "rms_m": rms,
                           "area": float(wts_all[a:b][member].sum())})
     planes = np.array(planes, dtype=np.float32).reshape(-1, 4)
     new_labels = new_labels.reshape(h, w)

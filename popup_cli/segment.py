@@ -56,17 +56,20 @@ def label_wrapped(mask):
         graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
                            shape=(n + 1, n + 1))
         _, comp = connected_components(graph, directed=False)
-        table = (comp + 1).astype(np.int32)
-        table[0] = 0
-        lab, n = _renumber(table[lab])
+        # number the merged components 1..m in the order of their smallest label
+        _, first, inverse = np.unique(comp[1:], return_index=True, return_inverse=True)
+        rank = np.empty(len(first), np.int32)
+        rank[np.argsort(first)] = np.arange(1, len(first) + 1, dtype=np.int32)
+        table = np.concatenate([[0], rank[inverse.reshape(-1)]]).astype(np.int32)
+        lab, n = table[lab], len(first)
     return lab.astype(np.int32), int(n)
 
 
 def _renumber(labels):
     """Relabel the positive ids present to 1..m, keeping their order."""
-    ids = labels.ravel()
-    present = np.unique(ids[ids > 0])
-    table = np.zeros(int(labels.max()) + 1 if labels.size else 1, dtype=np.int32)
+    counts = np.bincount(labels.ravel()) if labels.size else np.zeros(1, np.int64)
+    present = np.flatnonzero(counts[1:]) + 1
+    table = np.zeros(len(counts), dtype=np.int32)
     table[present] = np.arange(1, len(present) + 1, dtype=np.int32)
     return table[labels], len(present)
 
@@ -83,7 +86,12 @@ def _watershed_wrapped(boundary, markers, fill_mask):
         return np.concatenate([a[:, -pad:], a, a[:, :pad]], axis=1)
 
     work = wrap(fill_mask)
-    mask = ndimage.binary_dilation(work, iterations=1) & wrap((markers > 0) | fill_mask)
+    grown = work.copy()  # 4-connected dilation by one pixel
+    grown[1:] |= work[:-1]
+    grown[:-1] |= work[1:]
+    grown[:, 1:] |= work[:, :-1]
+    grown[:, :-1] |= work[:, 1:]
+    mask = grown & wrap((markers > 0) | fill_mask)
     flooded = watershed(wrap(boundary), wrap(markers), mask=mask, connectivity=1)
     return np.where(fill_mask, flooded[:, pad:pad + w], markers).astype(np.int32)
 
