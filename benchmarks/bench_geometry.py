@@ -66,7 +66,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     rows = []
     for h in [int(s) for s in args.sizes.split(",")]:
-        gt = analytic_room(h, seed=args.seed)
+        gt = analytic_room(h, seed=args.seed, blur_px=1.5 * h / 256)  # blur scales with size
         scene = add_noise(gt, seed=args.seed, gaps=12)
         valid = scene["depth"] > 0
         segment_planes(scene["boundary"], valid=valid)  # warm-up (imports)
@@ -92,7 +92,7 @@ def main(argv=None):
         f"{__import__('os').cpu_count()} cores, Python {platform.python_version()}; "
         f"median of {args.repeat} runs (Open3D and mesh: {max(1, args.repeat // 2)}).",
         "Input: analytic room (seed %d) + 2 %% depth noise, 5° normal noise, noisy boundary "
-        "map with 12 gaps." % args.seed,
+        "map with 12 gaps (edge blur σ = 1.5 px per 256 rows)." % args.seed,
         "",
         "| size | segment | fit (popup) | segment + fit | fit (Open3D, 1000 it.) | "
         "Open3D / popup fit | normal error worst / mean, popup | Open3D | "

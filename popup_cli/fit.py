@@ -152,8 +152,24 @@ def _normal_tolerance(pts, nrm, n, d, threshold):
                                            NORMAL_AGREEMENT_DEG))))
 
 
+def _total_least_squares(pts, n, max_turn_deg=10.0):
+    """The plane through points (N, 3) minimising orthogonal distances, as (n, d)
+    oriented like ``n``; None if it turns more than ``max_turn_deg`` from n."""
+    c = pts.mean(axis=0, dtype=np.float64)
+    x = pts - c.astype(np.float32)
+    cov = (x.T @ x).astype(np.float64)
+    _, vec = np.linalg.eigh(cov)
+    m = vec[:, 0]
+    if m @ n < 0:
+        m = -m
+    if m @ n < np.cos(np.radians(max_turn_deg)):
+        return None
+    d = float(-m @ c)
+    return (m, d) if d > 0 else None
+
+
 def _fit_segment(pts, nrm, weights, *, method, threshold, iterations, min_fraction, split,
-                 min_area, rng, seed):
+                 min_area, rng, seed, refine_normal=False):
     """Planes of one segment: list of (n, d, member mask, inlier count, RMS residual).
 
     Robust estimates run on at most MAX_SAMPLES random pixels (the Open3D
@@ -200,6 +216,13 @@ def _fit_segment(pts, nrm, weights, *, method, threshold, iterations, min_fracti
         d = float(-signed[inl].mean(dtype=np.float64))  # least squares on all inliers
         res = np.abs(signed + d)
         inl = (res <= threshold * d) & agree
+        if refine_normal and inl.sum() >= MIN_PIXELS:
+            refined = _total_least_squares(P[inl], n)
+            if refined is not None:
+                n, d = refined
+                signed = P @ n.astype(np.float32)
+                res = np.abs(signed + d)
+                inl = (res <= threshold * d) & agree
         n_inl = int(inl.sum())
         rms = float(np.sqrt(np.mean(np.square(res[inl], dtype=np.float64)))) if n_inl else 0.0
         if not split or (attempt == 0 and _share(W, inl) >= min_fraction):
@@ -236,7 +259,8 @@ def _inlier_fraction(pts, nrm, weights, n, d, threshold):
 
 def fit_planes(depth, normals, labels, *, method="ransac", threshold=RANSAC_THRESHOLD,
                iterations=200, min_inlier_fraction=MIN_INLIER_FRACTION, split=True,
-               min_area=MIN_AREA, max_ratio=MAX_DEPTH_RATIO, rng=None, seed=0):
+               min_area=MIN_AREA, max_ratio=MAX_DEPTH_RATIO, refine_normal=False, rng=None,
+               seed=0):
     """Fit one plane per segment (splitting leaked segments) and pop pixels onto them.
 
     depth : (H, W) float32, metres, range along the ray; 0 = unknown.
@@ -252,6 +276,10 @@ def fit_planes(depth, normals, labels, *, method="ransac", threshold=RANSAC_THRE
     split : False fits exactly one plane per segment, as the paper does.
     min_area : fraction of the sphere a split-off plane must cover.
     max_ratio : popped-up / measured depth beyond this (or its inverse) is a jump.
+    refine_normal : after the RANSAC on d, refine n and d together by total least
+        squares over the inliers' points. Off by default (the paper's median
+        normal, refining d alone): on the analytic benchmark it lowers the RMS
+        of the popped-up depth but makes the worst small plane worse.
     rng : numpy Generator or seed for the RANSAC sampling (``seed`` if None).
 
     Returns a :class:`FitResult`.
@@ -289,7 +317,8 @@ def fit_planes(depth, normals, labels, *, method="ransac", threshold=RANSAC_THRE
         found = _fit_segment(pts_all[a:b], nrm_all[a:b], wts_all[a:b], method=method,
                              threshold=threshold, iterations=iterations,
                              min_fraction=min_inlier_fraction, split=split,
-                             min_area=min_area, rng=rng, seed=seed + int(seg))
+                             min_area=min_area, rng=rng, seed=seed + int(seg),
+                             refine_normal=refine_normal and method == "ransac")
         n_split += max(0, len(found) - 1)
         for n, d, member, n_inliers, rms in found:
             k = len(planes) + 1

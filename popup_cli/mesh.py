@@ -105,7 +105,12 @@ def build_mesh(plane_depth, *, labels=None, planes=None, rgb=None, level=None,
         raise InputError("all depth is unknown (0 or non-finite): nothing to mesh")
     interp = sample_at_vertices(plane_depth, dirs, valid=valid_px)
     known = sample_at_vertices(valid_px.astype(np.float32), dirs) > 0
-    interp = np.where(known, interp, 0.0)
+    # bilinear weights across an occlusion edge make a ramp of flying vertices
+    # between the near and the far surface: take the nearest pixel there
+    near = sample_at_vertices(plane_depth, dirs, mode="nearest").astype(np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mixed = (near > 0) & (np.abs(interp - near) > (VERTEX_SNAP_RATIO - 1) * near)
+    interp = np.where(known, np.where(mixed, near, interp), 0.0)
     if labels is not None and planes is not None:
         labels_v = sample_at_vertices(labels, dirs, mode="nearest").astype(np.int32)
         labels_v[labels_v > len(planes)] = 0

@@ -27,6 +27,10 @@ def fit(
     no_split: Annotated[bool, typer.Option(
         "--no-split", help="One plane per segment, never split (the paper's).")] = False,
     min_area: MinArea = MIN_AREA,
+    refine_normal: Annotated[bool, typer.Option(
+        "--refine-normal", help="Refine each plane's normal by total least squares on its "
+                                "inlier points (default: the median normal, as the paper).")]
+    = False,
     camera_height: Annotated[Optional[float], typer.Option(
         "--camera-height", help="Rescale the scene so the floor is this many metres "
                                 "below the camera.", show_default=False)] = None,
@@ -50,7 +54,8 @@ def fit(
         depth, normals, labels = bundle.require("depth", "normals", "labels", stage="fit")
         res = fit_planes(depth, normals, labels, method=method, threshold=threshold,
                          iterations=iterations, min_inlier_fraction=min_inlier_fraction,
-                         split=not no_split, min_area=min_area, seed=seed)
+                         split=not no_split, min_area=min_area, refine_normal=refine_normal,
+                         seed=seed)
         bundle["planes"], bundle["labels"], bundle["plane_depth"] = \
             res.planes, res.labels, res.plane_depth
         scale_note = ""
@@ -69,6 +74,7 @@ def fit(
                                  "iterations": iterations,
                                  "min_inlier_fraction": min_inlier_fraction,
                                  "split": not no_split, "min_area": min_area,
+                                 "refine_normal": refine_normal,
                                  "camera_height": camera_height, "seed": seed, **res.info})
         write_bundle(bundle, output)
         say("fit", f"{res.info['n_planes']} planes from {res.info['n_segments']} segments "
