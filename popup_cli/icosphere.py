@@ -45,10 +45,10 @@ def _icosahedron():
 def _subdivide(v, f):
     """Split every triangle into four; midpoints are shared between faces."""
     edges = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    key = np.sort(edges, axis=1)
-    uniq, inv = np.unique(key, axis=0, return_inverse=True)
+    lo, hi = edges.min(axis=1), edges.max(axis=1)
+    uniq, inv = np.unique(lo * len(v) + hi, return_inverse=True)  # one int64 key per edge
     inv = inv.reshape(-1)
-    mid = v[uniq[:, 0]] + v[uniq[:, 1]]
+    mid = v[uniq // len(v)] + v[uniq % len(v)]
     mid /= np.linalg.norm(mid, axis=1, keepdims=True)
     nf = len(f)
     m01 = inv[:nf] + len(v)
@@ -60,7 +60,7 @@ def _subdivide(v, f):
     return np.concatenate([v, mid]), faces
 
 
-@lru_cache(maxsize=4)
+@lru_cache(maxsize=None)
 def icosphere(level):
     """Unit vertices (V, 3) float64 and faces (F, 3) int64 of the grid at ``level``.
 
@@ -69,9 +69,10 @@ def icosphere(level):
     """
     if not 0 <= int(level) <= MAX_LEVEL:
         raise InputError(f"level must be in 0..{MAX_LEVEL}, got {level}")
-    v, f = _icosahedron()
-    for _ in range(int(level)):
-        v, f = _subdivide(v, f)
+    if int(level) == 0:
+        v, f = _icosahedron()
+    else:
+        v, f = _subdivide(*icosphere(int(level) - 1))
     # Make winding outward-consistent (the base icosahedron already is; this
     # guards the invariant rather than trusting the table).
     tri = v[f]
