@@ -21,6 +21,7 @@ from popup_cli.errors import InputError
 from popup_cli.fileio import read_input, write_output
 
 __all__ = ["Bundle", "read_bundle", "write_bundle", "bundle_to_bytes", "bundle_from_bytes",
+           "npz_bytes",
            "validate_arrays", "new_meta", "FORMAT", "FRAME"]
 
 FORMAT = "popup-bundle"
@@ -227,12 +228,25 @@ def bundle_from_bytes(data, name="input"):
     return Bundle(arrays, meta).validated()
 
 
-def bundle_to_bytes(bundle):
-    """Serialise a bundle to the bytes of an (uncompressed) ``.npz`` archive."""
+def bundle_to_bytes(bundle, *, compress=False):
+    """Serialise a bundle to the bytes of an ``.npz`` archive (uncompressed by
+    default: stages in a pipe should not spend their time in zlib)."""
     arrays = validate_arrays(bundle.arrays)
     _check_meta(bundle.meta)
+    return npz_bytes({"meta": np.array(json.dumps(bundle.meta)), **arrays}, compress=compress)
+
+
+def npz_bytes(arrays, *, compress=False):
+    """The bytes of an ``.npz`` archive of ``arrays`` that depend on nothing else:
+    fixed member timestamps, so the same arrays always give the same bytes."""
     buf = io.BytesIO()
-    np.savez(buf, meta=np.array(json.dumps(bundle.meta)), **arrays)
+    method = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
+    with zipfile.ZipFile(buf, "w", compression=method, allowZip64=True) as zf:
+        for key, arr in arrays.items():
+            info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = method
+            with zf.open(info, "w", force_zip64=True) as fh:
+                np.lib.format.write_array(fh, np.asanyarray(arr), allow_pickle=False)
     return buf.getvalue()
 
 

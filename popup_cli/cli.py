@@ -7,11 +7,13 @@ from typing import Annotated
 import typer
 
 from popup_cli import __version__
+from popup_cli.commands.derive import derive
 from popup_cli.commands.export import export
 from popup_cli.commands.fit import fit
 from popup_cli.commands.import_ import import_
 from popup_cli.commands.mesh import mesh
 from popup_cli.commands.segment import segment
+from popup_cli.commands.synth import synth
 
 app = typer.Typer(
     name="popup",
@@ -43,6 +45,8 @@ app.command("export")(export)
 app.command("segment")(segment)
 app.command("fit")(fit)
 app.command("mesh")(mesh)
+app.command("derive")(derive)
+app.command("synth")(synth)
 
 
 def main():
