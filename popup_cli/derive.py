@@ -163,7 +163,10 @@ def normals_from_depth(depth, *, method="mesh", level=None, smooth=1):
 
         level = min(level_for_width(w) + 1, 10) if level is None else int(level)
         verts, faces = icosphere(level)
-        r = sample_at_vertices(d, verts, valid=valid)
+        # interpolate inverse depth: on a plane 1/r = −(n·b)/d is linear in the
+        # ray b, so planes stay far flatter than with interpolated range
+        inv = np.where(valid, 1.0 / np.where(valid, d, 1.0), 0.0)
+        r = 1.0 / np.maximum(sample_at_vertices(inv, verts, valid=valid), 1e-12)
         known = sample_at_vertices(valid.astype(np.float64), verts) > 0.999
         p = verts * r[:, None]
         t = p[faces]

@@ -1,0 +1,69 @@
+"""synth: exact, reproducible scenes that look like rooms."""
+
+import numpy as np
+import pytest
+
+from conftest import run_popup
+from popup_cli.bundle import bundle_from_bytes
+from popup_cli.sphere import equirect_rays
+from popup_cli.synth import synth_scene
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    return [synth_scene(7, i, size=(128, 256)) for i in range(6)]
+
+
+def test_planes_are_exact(scenes):
+    for b in scenes:
+        lab, planes = b["labels"], b["planes"]
+        x = b["depth"][..., None] * equirect_rays(*lab.shape)
+        m = lab > 0
+        p = planes[lab[m] - 1]
+        res = np.abs(np.einsum("ij,ij->i", x[m], p[:, :3]) + p[:, 3])
+        assert res.max() < 1e-3  # < 1 mm
+        assert set(np.unique(lab[m])) == set(range(1, len(planes) + 1))
+        assert (planes[:, 3] > 0).all()
+
+
+def test_normals_unit_facing_and_depth_everywhere(scenes):
+    for b in scenes:
+        n = b["normals"]
+        np.testing.assert_allclose(np.linalg.norm(n, axis=-1), 1, atol=1e-5)
+        assert (np.einsum("ijk,ijk->ij", n, equirect_rays(*n.shape[:2])) <= 1e-6).all()
+        assert (b["depth"] > 0).all()  # a closed room
+        lab = b["labels"]
+        np.testing.assert_allclose(n[lab > 0], b["planes"][lab[lab > 0] - 1, :3], atol=1e-5)
+
+
+def test_boundary_is_derived_from_the_exact_depth(scenes):
+    from popup_cli.derive import derive
+    b = scenes[0]
+    np.testing.assert_array_equal(b["boundary"], derive(b["depth"]).boundary)
+
+
+def test_variety(scenes):
+    metas = [b.meta["synth"] for b in scenes]
+    assert len({m["plan"] for m in metas}) >= 2
+    assert all(1.0 <= m["camera_height"] <= 1.8 for m in metas)
+    assert all(b["rgb"].std() > 10 for b in scenes)  # not flat colour
+
+
+def test_same_seed_same_bytes(tmp_path):
+    for d in ("a", "b"):
+        run_popup("synth", tmp_path / d, "--count", "2", "--seed", "4", "--size", "64x128",
+                  check=0)
+    for name in ("scene_000000.npz", "scene_000001.npz", "scene_000001.png"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+    b = bundle_from_bytes((tmp_path / "a" / "scene_000000.npz").read_bytes())
+    assert {"rgb", "depth", "normals", "boundary", "labels", "planes"} <= set(b.arrays)
+    other = run_popup("synth", tmp_path / "c", "--count", "1", "--seed", "5", "--size",
+                      "64x128", check=0)
+    assert other.returncode == 0
+    assert (tmp_path / "c" / "scene_000000.npz").read_bytes() != \
+        (tmp_path / "a" / "scene_000000.npz").read_bytes()
+
+
+def test_synth_bad_size(tmp_path):
+    proc = run_popup("synth", tmp_path / "x", "--size", "100x150")
+    assert proc.returncode == 2 and "W = 2H" in proc.stderr
