@@ -169,9 +169,22 @@ MATERIALS = {"wall": ["paint", "paint", "wallpaper"], "floor": ["wood", "tile", 
              "ceiling": ["paint"], "furniture": ["wood", "paint", "fabric"]}
 
 
+PALETTES = {  # linear RGB of common interior finishes, jittered per scene
+    "wall": [(0.85, 0.83, 0.78), (0.92, 0.9, 0.86), (0.75, 0.76, 0.74), (0.8, 0.72, 0.6),
+             (0.62, 0.7, 0.72), (0.72, 0.78, 0.66), (0.88, 0.78, 0.7), (0.55, 0.58, 0.62)],
+    "floor": [(0.45, 0.3, 0.18), (0.6, 0.45, 0.3), (0.3, 0.2, 0.12), (0.7, 0.68, 0.62),
+              (0.4, 0.4, 0.42), (0.55, 0.5, 0.42), (0.35, 0.32, 0.4), (0.78, 0.74, 0.66)],
+    "ceiling": [(0.9, 0.9, 0.88)],
+    "furniture": [(0.4, 0.26, 0.15), (0.6, 0.45, 0.28), (0.2, 0.2, 0.22), (0.85, 0.85, 0.82),
+                  (0.3, 0.35, 0.5), (0.55, 0.2, 0.18), (0.45, 0.5, 0.35), (0.7, 0.6, 0.45)],
+}
+
+
 def _material(rng, role):
     kind = str(rng.choice(MATERIALS[role]))
-    base = rng.uniform(0.25, 0.9, 3)
+    pal = PALETTES[role]
+    base = np.clip(np.array(pal[int(rng.integers(len(pal)))]) * rng.uniform(0.85, 1.15, 3),
+                   0, 1) if rng.random() < 0.85 else rng.uniform(0.25, 0.9, 3)
     if role == "ceiling":
         base = np.full(3, rng.uniform(0.75, 0.95)) * rng.uniform(0.95, 1.0, 3)
     return {"kind": kind, "base": base, "alt": np.clip(base * rng.uniform(0.5, 1.3, 3), 0, 1),

@@ -156,7 +156,7 @@ def _albedo(scene, surf, pts, rng):
     return out
 
 
-def shade(scene, geo, rng, *, ao_rays=3, ao_radius=0.4):
+def shade(scene, geo, rng, *, ao_rays=2, ao_radius=0.4):
     """A photo-like uint8 RGB panorama of the cast scene."""
     h, w = geo["depth"].shape
     pts, n = geo["points"], geo["normals"].astype(np.float64)
