@@ -112,8 +112,13 @@ def test_cli_derive_and_errors(tmp_path):
     out = bundle_from_bytes(proc.stdout)
     assert {"normals", "boundary", "depth"} <= set(out.arrays)
     assert out.meta["stages"][-1]["name"] == "derive"
-    for depth, msg in ((np.zeros((8, 16), np.float32), "all depth is unknown"),):
-        bad = bundle_to_bytes(Bundle({"depth": depth}, new_meta("t")))
+    from conftest import meta_array, npz_bytes
+    cases = [(np.zeros((8, 16), np.float32), "all depth is unknown"),
+             (np.full((8, 16), np.nan, np.float32), "all depth is unknown"),
+             (np.ones((8, 12), np.float32), "must be equirectangular with W = 2H, got 8x12")]
+    for depth, msg in cases:
+        bad = npz_bytes(meta=meta_array(), depth=depth)
         proc = run_popup("derive", "-", "-o", tmp_path / "x.npz", input=bad)
-        assert proc.returncode == 2 and f"popup derive: error: {msg}" in proc.stderr
+        assert proc.returncode == 2 and f"popup derive: error: " in proc.stderr
+        assert msg in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
         assert not (tmp_path / "x.npz").exists()

@@ -208,7 +208,8 @@ def random_scene(rng):
         along = (p1 - p0) / length
         inward = np.array([-along[1], along[0]])
         kind = str(rng.choice(["cabinet", "bed", "table", "sofa", "shelf", "wallbox",
-                               "column", "stairs", "door", "lamp", "vase", "globe"]))
+                               "column", "stairs", "door", "doorframe", "lamp", "vase",
+                               "globe"]))
         w = min(rng.uniform(0.5, 1.8), length - 0.3)
         dep = rng.uniform(0.35, 0.9) if kind not in ("bed",) else rng.uniform(1.5, 2.1)
         t = rng.uniform(w / 2 + 0.1, length - w / 2 - 0.1) if length > w + 0.2 else length / 2
@@ -361,6 +362,17 @@ def _furniture(scene, rng, kind, base, w, dep, yaw, ceil, along, inward):
         c, s = np.cos(ajar), np.sin(ajar)
         centre = hinge + np.array([c, 0, -s]) * 0.45
         scene.box(centre, (0.9, 2.0, 0.04), ajar, r, mat)
+    elif kind == "doorframe":  # a closed door set in a frame proud of the wall
+        wall = base - np.array([inward[0], 0, inward[1]]) * (dep / 2)
+        c, s = np.cos(yaw), np.sin(yaw)
+        for ex in (-1, 1):
+            off = np.array([c * ex * 0.5, 0, -s * ex * 0.5])
+            scene.box(wall + off + np.array([inward[0], 0, inward[1]]) * 0.04,
+                      (0.08, 2.1, 0.08), yaw, r, mat)
+        scene.box(wall + np.array([inward[0], 0, inward[1]]) * 0.04 + [0, 2.05, 0],
+                  (1.08, 0.08, 0.08), yaw, r, mat)
+        scene.box(wall + np.array([inward[0], 0, inward[1]]) * 0.015, (0.92, 2.02, 0.03), yaw,
+                  r, _material(rng, r))
     elif kind == "lamp":
         scene.cylinder(base, rng.uniform(0.1, 0.25), rng.uniform(0.8, 1.6), r, mat)
     elif kind == "vase":
