@@ -8,6 +8,7 @@ import typer
 
 from popup_cli import __version__
 from popup_cli.commands.derive import derive
+from popup_cli.commands.eval import eval_
 from popup_cli.commands.export import export
 from popup_cli.commands.fit import fit
 from popup_cli.commands.import_ import import_
@@ -47,6 +48,7 @@ app.command("fit")(fit)
 app.command("mesh")(mesh)
 app.command("derive")(derive)
 app.command("synth")(synth)
+app.command("eval")(eval_)
 
 
 def main():
