@@ -13,8 +13,10 @@ from popup_cli.commands.export import export
 from popup_cli.commands.fit import fit
 from popup_cli.commands.import_ import import_
 from popup_cli.commands.mesh import mesh
+from popup_cli.commands.predict import predict
 from popup_cli.commands.segment import segment
 from popup_cli.commands.synth import synth
+from popup_cli.commands.train import export_onnx, train
 
 app = typer.Typer(
     name="popup",
@@ -41,6 +43,7 @@ def _main(version: Annotated[bool, typer.Option(
     """Piecewise-planar 3D models from one indoor 360° panorama."""
 
 
+app.command("predict")(predict)
 app.command("import")(import_)
 app.command("export")(export)
 app.command("segment")(segment)
@@ -49,6 +52,8 @@ app.command("mesh")(mesh)
 app.command("derive")(derive)
 app.command("synth")(synth)
 app.command("eval")(eval_)
+app.command("train")(train)
+app.command("export-onnx")(export_onnx)
 
 
 def main():

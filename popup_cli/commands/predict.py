@@ -1,0 +1,51 @@
+"""popup predict: depth, normals and boundary map from a panorama (ONNX Runtime)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Optional
+
+import typer
+
+from popup_cli.commands.options import Debug, Output
+from popup_cli.commands.runner import say, stage
+
+
+def predict(
+    pano: Annotated[str, typer.Argument(help="Panorama (JPEG/PNG, 8/16-bit, grey or RGBA, 2:1).")],
+    output: Output = None,
+    model: Annotated[Optional[str], typer.Option(
+        "--model", help="ONNX model with a popup contract (default: the shipped one, or "
+                        "$POPUP_MODEL).", show_default=False)] = None,
+    size: Annotated[Optional[str], typer.Option(
+        "--size", help="Working size HxW of the bundle (default: the model's training size).",
+        show_default=False)] = None,
+    threads: Annotated[Optional[int], typer.Option(
+        "--threads", help="ONNX Runtime threads (default: all cores).", show_default=False)]
+    = None,
+    debug: Debug = False,
+):
+    """Predict depth, surface normals and the plane-boundary map with the
+    network and write a scene bundle. With no -o and a terminal on stdout it
+    writes PANO.popup.npz beside the input.
+
+    Example: popup predict room.jpg | popup segment | popup fit | popup mesh -o room.glb
+    """
+    import sys
+    from pathlib import Path
+
+    with stage("predict", debug):
+        from popup_cli.bundle import write_bundle
+        from popup_cli.fileio import is_stream
+        from popup_cli.maps import parse_size
+        from popup_cli.predict import load_model, predict_bundle
+
+        target = output
+        if is_stream(output) and sys.stdout.isatty():
+            target = str(Path(pano).with_suffix("")) + ".popup.npz"
+        m = load_model(model, threads)
+        bundle = predict_bundle(pano, model=m, size=parse_size(size) if size else None)
+        bundle.add_stage("predict", {"model": m.name, "sha256": m.sha256,
+                                     "size": list(bundle.shape)})
+        write_bundle(bundle, target)
+        h, w = bundle.shape
+        say("predict", f"{Path(pano).name} → {target or 'stdout'} ({h}x{w}, model {m.name})")

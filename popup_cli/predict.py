@@ -1,0 +1,140 @@
+"""Run a plane-aware network (ONNX, DESIGN §4) on a panorama with ONNX Runtime.
+
+The model's ``metadata_props`` hold its contract (``popup_contract``): input
+channels and their normalisation, stride, training size, output names. Any
+model exported by ``popup export-onnx`` — or a user's own with that metadata —
+runs with no code change.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from popup_cli.errors import InputError, MissingDependencyError
+
+__all__ = ["Model", "load_model", "predict_maps", "default_model_path", "predict_bundle"]
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+DEFAULT_MODEL = "popup-small.onnx"
+
+
+def default_model_path():
+    """The shipped model: $POPUP_MODEL, else models/popup-small.onnx."""
+    env = os.environ.get("POPUP_MODEL")
+    return Path(env) if env else MODELS_DIR / DEFAULT_MODEL
+
+
+class Model:
+    """An ONNX Runtime session and the contract read from its metadata."""
+
+    def __init__(self, path, threads=None):
+        try:
+            import onnxruntime as ort
+        except ImportError:
+            raise MissingDependencyError("popup predict needs onnxruntime: "
+                                         "pip install onnxruntime") from None
+        path = Path(path)
+        if not path.exists():
+            raise InputError(f"no such model: {path}")
+        data = path.read_bytes()
+        self.sha256 = hashlib.sha256(data).hexdigest()
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = threads or (os.cpu_count() or 1)
+        opts.inter_op_num_threads = 1
+        opts.log_severity_level = 3
+        try:
+            self.session = ort.InferenceSession(data, opts, providers=["CPUExecutionProvider"])
+        except Exception as exc:  # onnxruntime raises its own exception types
+            msg = str(exc).splitlines()[0][:160]
+            raise InputError(f"{path}: not a loadable ONNX model ({msg})") from None
+        meta = self.session.get_modelmeta().custom_metadata_map
+        if "popup_contract" not in meta:
+            raise InputError(f"{path}: the model states no popup contract in its metadata "
+                             f"(metadata_props 'popup_contract'; see DESIGN.md §4)")
+        try:
+            self.contract = json.loads(meta["popup_contract"])
+        except json.JSONDecodeError:
+            raise InputError(f"{path}: its 'popup_contract' metadata is not JSON") from None
+        self.path = path
+        self.name = self.contract.get("name", path.stem)
+        self._check()
+
+    def _check(self):
+        c = self.contract
+        inputs = self.session.get_inputs()
+        if len(inputs) != 1 or inputs[0].name != c.get("input", "image"):
+            raise InputError(f"{self.path}: expected one input named "
+                             f"{c.get('input', 'image')!r}, the model has "
+                             f"{[i.name for i in inputs]}")
+        shape = inputs[0].shape
+        if len(shape) != 4 or (isinstance(shape[1], int) and shape[1] != c.get("n_channels")):
+            raise InputError(f"{self.path}: input shape {shape} does not fit the contract's "
+                             f"{c.get('n_channels')} channels (N, C, H, W)")
+        outs = [o.name for o in self.session.get_outputs()]
+        missing = [o for o in ("depth", "normals", "boundary") if o not in outs]
+        if missing:
+            raise InputError(f"{self.path}: the model has no output(s) {missing}; it has {outs}")
+        unknown = set(c.get("channels", [])) - {"R", "G", "B", "lat", "lon"}
+        if unknown or c.get("channels", [])[:3] != ["R", "G", "B"]:
+            raise InputError(f"{self.path}: unsupported input channels {c.get('channels')}")
+
+    def run(self, rgb):
+        """Raw outputs for an (H, W, 3) uint8 image at the model's run size."""
+        from popup_cli.sphere import equirect_lonlat
+        h, w = rgb.shape[:2]
+        chans = [rgb.astype(np.float32).transpose(2, 0, 1) / 255.0]
+        lon, lat = equirect_lonlat(h, w)
+        for name in self.contract["channels"][3:]:
+            chans.append((lat / (np.pi / 2) if name == "lat" else lon / np.pi)[None]
+                         .astype(np.float32))
+        x = np.concatenate(chans)[None]
+        depth, normals, boundary = self.session.run(["depth", "normals", "boundary"],
+                                                    {self.contract.get("input", "image"): x})
+        return depth[0, 0], normals[0].transpose(1, 2, 0), boundary[0, 0]
+
+
+@lru_cache(maxsize=2)
+def load_model(path=None, threads=None):
+    """A cached :class:`Model` (the shipped one by default)."""
+    return Model(path or default_model_path(), threads)
+
+
+def predict_maps(model, rgb, *, size=None, run_size=None):
+    """depth, normals, boundary at ``size`` (H, W; default the model's training
+    size) from an (H, W, 3) uint8 panorama of any 2:1 size. The network runs at
+    ``run_size`` (default ``size`` rounded to the model's stride)."""
+    from popup_cli.maps import orient_normals, resize_map
+    stride = int(model.contract.get("stride", 1))
+    size = tuple(size or model.contract.get("train_size", rgb.shape[:2]))
+    run_size = tuple(run_size or size)
+    if run_size[0] % stride or run_size[1] != 2 * run_size[0]:
+        raise InputError(f"the network runs at HxW with W = 2H and H divisible by {stride}, "
+                         f"got {run_size[0]}x{run_size[1]}")
+    img = resize_map(rgb, run_size, kind="linear")
+    depth, normals, boundary = model.run(img)
+    depth = resize_map(np.maximum(depth, 1e-3).astype(np.float32), size, kind="linear")
+    normals = resize_map(normals.astype(np.float32), size, kind="normals")
+    normals, _ = orient_normals(normals)
+    boundary = np.maximum(resize_map(boundary.astype(np.float32), size, kind="linear"), 0)
+    return depth, normals, boundary
+
+
+def predict_bundle(image_path, *, model=None, size=None):
+    """A scene bundle (rgb, depth, normals, boundary) predicted from an image file."""
+    from popup_cli.bundle import Bundle, new_meta
+    from popup_cli.maps import read_image_rgb, resize_map
+
+    model = model or load_model()
+    rgb = read_image_rgb(image_path)
+    depth, normals, boundary = predict_maps(model, rgb, size=size)
+    work = depth.shape
+    meta = new_meta(Path(image_path).name)
+    meta["model"] = {"name": model.name, "sha256": model.sha256, "file": model.path.name}
+    return Bundle({"rgb": resize_map(rgb, work, kind="linear"), "depth": depth,
+                   "normals": normals, "boundary": boundary}, meta).validated()

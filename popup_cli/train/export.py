@@ -1,0 +1,77 @@
+"""ONNX export with popup's contract in ``metadata_props`` (DESIGN §4)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from popup_cli import __version__
+
+__all__ = ["export", "CONTRACT_KEY"]
+
+CONTRACT_KEY = "popup_contract"
+
+
+def contract(cfg, name):
+    """The metadata a model states so that ``popup predict`` can run it."""
+    from popup_cli.train.net import CHANNEL_MODES, STRIDE
+    channels = ["R", "G", "B"] + {"latlon": ["lat", "lon"], "lat": ["lat"], "lon": ["lon"],
+                                  "none": []}[cfg["channels"]]
+    return {"name": name, "format": "popup-model", "version": 1, "popup": __version__,
+            "input": "image", "channels": channels, "n_channels": CHANNEL_MODES[cfg["channels"]],
+            "normalisation": {"rgb": "[0,1]", "lat": "lat/(pi/2)", "lon": "lon/pi"},
+            "layout": "NCHW float32", "stride": STRIDE, "train_size": list(cfg["size"]),
+            "outputs": ["depth", "normals", "boundary"],
+            "units": {"depth": "metres (range)", "boundary": "1/m"},
+            "frame": "equirect-yup-v1", "width": cfg["width"], "loss": cfg.get("loss", {}),
+            "training_data": cfg["data"]}
+
+
+def export(checkpoint, output, *, name="popup", opset=17, check=True):
+    """Write ``output`` (.onnx) from a checkpoint; returns info dict with
+    ``size_mb`` and ``parity`` (max |ONNX Runtime − PyTorch| on random input)."""
+    from popup_cli.train import require_torch
+    torch = require_torch()
+    import io
+
+    import onnx
+
+    from popup_cli.fileio import atomic_write
+    from popup_cli.train.loop import load_checkpoint
+    from popup_cli.train.net import CHANNEL_MODES, Exported, PlaneAwareNet
+
+    state = load_checkpoint(checkpoint)
+    cfg = state["config"]
+    net = PlaneAwareNet(width=cfg["width"], channels=CHANNEL_MODES[cfg["channels"]])
+    net.load_state_dict(state["model"])
+    net.eval()
+    model = Exported(net)
+    h, w = cfg["size"]
+    x = torch.rand(1, net.channels, h, w)
+    buf = io.BytesIO()
+    torch.onnx.export(model, (x,), buf, input_names=["image"],
+                      output_names=["depth", "normals", "boundary"], opset_version=opset,
+                      dynamic_axes={"image": {0: "N", 2: "H", 3: "W"},
+                                    **{k: {0: "N", 2: "H", 3: "W"}
+                                       for k in ("depth", "normals", "boundary")}},
+                      dynamo=False)
+    proto = onnx.load_from_string(buf.getvalue())
+    meta = contract(cfg, name)
+    meta["checkpoint"] = {"epoch": state["epoch"], "step": state["step"],
+                          "wall_s": round(state["wall_s"], 1)}
+    entry = proto.metadata_props.add()
+    entry.key, entry.value = CONTRACT_KEY, json.dumps(meta)
+    data = proto.SerializeToString()
+    parity = float("nan")
+    if check:
+        import onnxruntime as ort
+        sess = ort.InferenceSession(data, providers=["CPUExecutionProvider"])
+        x = torch.rand(1, net.channels, h // 2 * 2, w // 2 * 2)
+        with torch.no_grad():
+            ref = [t.numpy() for t in model(x)]
+        got = sess.run(None, {"image": x.numpy()})
+        parity = max(float(np.abs(a - b).max()) for a, b in zip(ref, got))
+    atomic_write(Path(output), data)
+    return {"size_mb": len(data) / 1e6, "parity": parity, "contract": meta}

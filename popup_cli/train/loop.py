@@ -1,0 +1,218 @@
+"""The training run: Adam (lr 2e-4 halved every 3 epochs by default), seeded
+shuffles and augmentation, a held-out split scored with popup eval's metrics
+every epoch, atomic checkpoints every few minutes and at each epoch's end, and
+``resume`` from the last checkpoint — mid-epoch included, with the same batches
+it would have seen."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from popup_cli.errors import InputError
+
+__all__ = ["TrainConfig", "train", "load_checkpoint", "evaluate_split"]
+
+
+@dataclass
+class TrainConfig:
+    """Everything a run depends on (stored in every checkpoint)."""
+
+    data: str
+    out: str
+    size: tuple = (128, 256)
+    width: float = 0.25
+    channels: str = "latlon"
+    epochs: int = 12
+    batch: int = 8
+    lr: float = 2e-4
+    lr_step: int = 3
+    val_count: int = 200
+    seed: int = 0
+    loss: dict = field(default_factory=dict)
+    checkpoint_minutes: float = 5.0
+    max_steps: int = 0  # stop after this many steps in total (0: no limit)
+
+
+def _torch():
+    from popup_cli.train import require_torch
+    return require_torch()
+
+
+def _atomic_save(obj, path):
+    torch = _torch()
+    from popup_cli.fileio import atomic_write
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    atomic_write(path, buf.getvalue())
+
+
+def load_checkpoint(path):
+    """A checkpoint dict (``model``, ``config``, ...) from ``path``."""
+    torch = _torch()
+    try:
+        return torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as exc:  # torch raises many kinds for a bad file
+        raise InputError(f"{path}: not a readable popup checkpoint ({exc})") from None
+
+
+def _targets(batch, device):
+    torch = _torch()
+    t = lambda a: torch.from_numpy(np.ascontiguousarray(a)).to(device)  # noqa: E731
+    return {"depth": t(batch["depth"][:, None]), "normals": t(batch["normals"].transpose(0, 3, 1, 2)),
+            "boundary": t(batch["boundary"][:, None])}
+
+
+def evaluate_split(net, data, channels, device, batch=8):
+    """Depth (median-scaled) and normal figures of ``net`` on held-out arrays."""
+    torch = _torch()
+    from popup_cli import metrics as M
+    from popup_cli.train.data import input_tensor
+
+    net.eval()
+    sums, angles = M.DepthSums(), []
+    gts = list(data["depth"])
+    t_depth = M.max_depth_rule(gts)
+    with torch.no_grad():
+        for i in range(0, len(gts), batch):
+            x = torch.from_numpy(input_tensor(data["rgb"][i:i + batch], channels)).to(device)
+            out = net(x)
+            pd = out["depth"][:, 0].cpu().numpy()
+            pn = torch.nn.functional.normalize(out["normals"], dim=1).cpu().numpy()
+            for j in range(len(pd)):
+                g = data["depth"][i + j]
+                mask = (g > 0) & (g <= t_depth)
+                p = pd[j] * M.median_scale(pd[j], g, mask)
+                sums += M.depth_sums(p, g, mask)
+                angles.append(M.normal_angles(pn[j].transpose(1, 2, 0),
+                                              data["normals"][i + j], mask))
+    net.train()
+    return {"depth": M.finish_depth(sums), "normals": M.finish_normals(np.concatenate(angles))}
+
+
+def train(cfg, *, resume=False, log=print):
+    """Run (or resume) training; returns the path of the final checkpoint."""
+    torch = _torch()
+    from popup_cli.train.data import augment, input_tensor, load_folder, split_names
+    from popup_cli.train.loss import LossConfig, total_loss
+    from popup_cli.train.net import CHANNEL_MODES, STRIDE, PlaneAwareNet
+
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ckpt_path = out / "last.pt"
+    state = None
+    if resume:
+        if not ckpt_path.exists():
+            raise InputError(f"nothing to resume: {ckpt_path} does not exist")
+        state = load_checkpoint(ckpt_path)
+        saved = state["config"]
+        saved["out"], saved["data"] = cfg.out, cfg.data
+        cfg = TrainConfig(**{**saved, "epochs": max(cfg.epochs, saved["epochs"]),
+                             "max_steps": cfg.max_steps})
+    h, w = cfg.size
+    if h % STRIDE or w != 2 * h:
+        raise InputError(f"training size must be HxW with W = 2H and H divisible by {STRIDE}, "
+                         f"got {h}x{w}")
+    if cfg.channels not in CHANNEL_MODES:
+        raise InputError(f"channels must be one of {', '.join(CHANNEL_MODES)}")
+    torch.manual_seed(cfg.seed)
+    threads = os.cpu_count() or 1
+    torch.set_num_threads(threads)
+    device = "cuda" if torch.cuda.is_available() else "cpu"
+    names = [p.name for p in sorted(Path(cfg.data).glob("*.npz"))]
+    train_names, val_names = split_names(names, cfg.val_count)
+    log(f"loading {len(train_names)} training and {len(val_names)} held-out bundles "
+        f"at {h}x{w} ({device}, {threads} threads)")
+    train_data = load_folder(cfg.data, (h, w), train_names)
+    val_data = load_folder(cfg.data, (h, w), val_names) if val_names else None
+    net = PlaneAwareNet(width=cfg.width, channels=CHANNEL_MODES[cfg.channels]).to(device)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=cfg.lr_step, gamma=0.5)
+    loss_cfg = LossConfig(**cfg.loss)
+    epoch, start_batch, step, history, wall = 0, 0, 0, [], 0.0
+    if state is not None:
+        net.load_state_dict(state["model"])
+        opt.load_state_dict(state["optimizer"])
+        sched.load_state_dict(state["scheduler"])
+        epoch, start_batch, step = state["epoch"], state["batch"], state["step"]
+        history, wall = state["history"], state["wall_s"]
+        log(f"resumed at epoch {epoch + 1}, batch {start_batch}, step {step}")
+    n_batches = len(train_names) // cfg.batch
+    if n_batches == 0:
+        raise InputError(f"need at least {cfg.batch} training bundles, found {len(train_names)}")
+
+    def save(epoch_, batch_, path=ckpt_path):
+        _atomic_save({"model": net.state_dict(), "optimizer": opt.state_dict(),
+                      "scheduler": sched.state_dict(), "epoch": epoch_, "batch": batch_,
+                      "step": step, "history": history, "wall_s": wall,
+                      "config": asdict(cfg), "format": "popup-checkpoint-v1"}, path)
+
+    from rich.progress import (BarColumn, Progress, TextColumn, TimeElapsedColumn,
+                               TimeRemainingColumn)
+    from rich.console import Console
+    progress = Progress(TextColumn("epoch {task.fields[epoch]}"), BarColumn(),
+                        TextColumn("{task.completed}/{task.total} loss {task.fields[loss]:.4f}"),
+                        TimeElapsedColumn(), TimeRemainingColumn(),
+                        console=Console(file=sys.stderr), transient=False)
+    last_save = time.monotonic()
+    stop = False
+    with progress:
+        while epoch < cfg.epochs and not stop:
+            order = np.random.default_rng([cfg.seed, epoch]).permutation(len(train_names))
+            task = progress.add_task("train", total=n_batches, epoch=epoch + 1, loss=0.0,
+                                     completed=start_batch)
+            running = []
+            t_epoch = time.monotonic()
+            for b in range(start_batch, n_batches):
+                t0 = time.monotonic()
+                idx = np.sort(order[b * cfg.batch:(b + 1) * cfg.batch])
+                batch = augment({k: v[idx] for k, v in train_data.items()},
+                                np.random.default_rng([cfg.seed, epoch, b]))
+                x = torch.from_numpy(input_tensor(batch["rgb"], cfg.channels)).to(device)
+                loss, logs = total_loss(net(x), _targets(batch, device), loss_cfg)
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+                step += 1
+                running.append(logs["total"])
+                wall += time.monotonic() - t0
+                progress.update(task, advance=1, loss=float(np.mean(running[-50:])))
+                if not sys.stderr.isatty() and (b + 1) % 50 == 0:  # a log file, not a bar
+                    rate = (b + 1 - start_batch) / max(time.monotonic() - t_epoch, 1e-9)
+                    eta = (n_batches - b - 1 + (cfg.epochs - epoch - 1) * n_batches) / rate
+                    log(f"epoch {epoch + 1} batch {b + 1}/{n_batches} loss "
+                        f"{np.mean(running[-50:]):.4f}, {rate:.2f} batches/s, ETA "
+                        f"{eta / 60:.0f} min")
+                if time.monotonic() - last_save > 60 * cfg.checkpoint_minutes:
+                    save(epoch, b + 1)
+                    last_save = time.monotonic()
+                if cfg.max_steps and step >= cfg.max_steps:
+                    stop = True
+                    save(epoch, b + 1)
+                    break
+            if stop:
+                break
+            start_batch = 0
+            sched.step()
+            epoch += 1
+            record = {"epoch": epoch, "step": step, "train_loss": float(np.mean(running)),
+                      "lr": opt.param_groups[0]["lr"], "wall_s": wall}
+            if val_data is not None:
+                record["held_out"] = evaluate_split(net, val_data, cfg.channels, device)
+            history.append(record)
+            save(epoch, 0)
+            save(epoch, 0, out / f"epoch_{epoch:03d}.pt")
+            (out / "history.json").write_text(json.dumps(history, indent=1) + "\n")
+            msg = f"epoch {epoch}: loss {record['train_loss']:.4f}"
+            if "held_out" in record:
+                msg += (f", held-out AbsRel {record['held_out']['depth']['abs_rel']:.4f}, "
+                        f"normals {record['held_out']['normals']['mean_deg']:.2f}°")
+            log(msg)
+    return ckpt_path

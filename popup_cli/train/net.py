@@ -1,0 +1,130 @@
+"""The plane-aware network (paper Fig. 2): a RectNet-style encoder with
+rectangular input filter banks, strided and dilated convolutions and ELUs, U-Net
+skips, and two decoder branches (depth; normals + boundary), each predicting
+at ½ and full scale with the ½-scale prediction fed into the full-scale one.
+
+Convolutions pad columns by wrapping (the sphere's ±180° seam) and rows by
+repeating the edge. Fully convolutional: any H divisible by STRIDE, W = 2H.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+STRIDE = 4
+CHANNEL_MODES = {"latlon": 5, "none": 3, "lat": 4, "lon": 4}
+
+
+def wrap_pad(x, ph, pw):
+    """Pad columns circularly and rows by edge replication."""
+    if pw:
+        x = torch.cat([x[..., -pw:], x, x[..., :pw]], dim=-1)
+    if ph:
+        x = F.pad(x, (0, 0, ph, ph), mode="replicate")
+    return x
+
+
+class Conv(nn.Module):
+    """Convolution with sphere-aware padding, then ELU (unless ``act`` is False)."""
+
+    def __init__(self, cin, cout, k=(3, 3), stride=1, dilation=1, act=True):
+        super().__init__()
+        k = (k, k) if isinstance(k, int) else k
+        self.pad = ((k[0] - 1) // 2 * dilation, (k[1] - 1) // 2 * dilation)
+        self.conv = nn.Conv2d(cin, cout, k, stride=stride, dilation=dilation)
+        self.act = act
+
+    def forward(self, x):
+        y = self.conv(wrap_pad(x, *self.pad))
+        return F.elu(y) if self.act else y
+
+
+class Bank(nn.Module):
+    """Parallel rectangular filters, concatenated (RectNet's input blocks)."""
+
+    def __init__(self, cin, cout_each, kernels):
+        super().__init__()
+        self.convs = nn.ModuleList(Conv(cin, cout_each, k) for k in kernels)
+
+    def forward(self, x):
+        return torch.cat([c(x) for c in self.convs], dim=1)
+
+
+class Up(nn.Module):
+    """×2 upsampling by a transposed convolution, then ELU."""
+
+    def __init__(self, cin, cout):
+        super().__init__()
+        self.conv = nn.ConvTranspose2d(cin, cout, 4, stride=2, padding=1)
+
+    def forward(self, x):
+        return F.elu(self.conv(x))
+
+
+class Branch(nn.Module):
+    """One decoder: features at ¼ → ½ (+skip, head) → full (+skip, +½ pred, head)."""
+
+    def __init__(self, c4, c2, c1, out):
+        super().__init__()
+        self.mid = Conv(c4, c4)
+        self.up2 = Up(c4, c2)
+        self.fuse2 = Conv(2 * c2, c2)
+        self.head2 = Conv(c2, out, act=False)
+        self.up1 = Up(c2, c1)
+        self.fuse1 = Conv(2 * c1 + out, c1)
+        self.head1 = Conv(c1, out, act=False)
+
+    def forward(self, f4, s2, s1):
+        x = self.fuse2(torch.cat([self.up2(self.mid(f4)), s2], 1))
+        p2 = self.head2(x)
+        up = F.interpolate(p2, scale_factor=2.0, mode="bilinear", align_corners=False)
+        x = self.fuse1(torch.cat([self.up1(x), s1, up], 1))
+        return p2, self.head1(x)
+
+
+class PlaneAwareNet(nn.Module):
+    """Depth, normals and the plane-boundary map from an RGB(+lat/lon) panorama.
+
+    width : channel multiplier (1.0 ≈ 7.5M parameters; 0.5 ≈ 1.9M).
+    channels : input channels, 5 (RGB + lat + lon), 4 (one of them) or 3.
+
+    forward(x (N, C, H, W)) → dict of (N, *, H, W) tensors ``depth`` (> 0),
+    ``normals`` (unnormalised), ``boundary`` (≥ 0), and ``*_half`` at ½ scale.
+    """
+
+    def __init__(self, width=0.5, channels=5):
+        super().__init__()
+        c = lambda n: max(4, int(round(n * width)))  # noqa: E731
+        self.width, self.channels = width, channels
+        self.bank1 = Bank(channels, c(8), [(3, 9), (5, 11), (5, 7), (7, 7)])
+        self.bank2 = Bank(4 * c(8), c(16), [(3, 9), (3, 7), (3, 5), (5, 5)])
+        s1 = 4 * c(16)
+        self.enc2 = nn.Sequential(Conv(s1, c(128), stride=2), Conv(c(128), c(128)))
+        self.enc4 = nn.Sequential(Conv(c(128), c(256), stride=2),
+                                  *[Conv(c(256), c(256), dilation=d) for d in (2, 4, 8, 16)])
+        self.depth = Branch(c(256), c(128), s1, 1)
+        self.surface = Branch(c(256), c(128), s1, 4)
+
+    def forward(self, x):
+        s1 = self.bank2(self.bank1(x))
+        s2 = self.enc2(s1)
+        f4 = self.enc4(s2)
+        d2, d1 = self.depth(f4, s2, s1)
+        n2, n1 = self.surface(f4, s2, s1)
+        return {"depth": F.softplus(d1) + 1e-3, "normals": n1[:, :3],
+                "boundary": F.softplus(n1[:, 3:]), "depth_half": F.softplus(d2) + 1e-3,
+                "normals_half": n2[:, :3], "boundary_half": F.softplus(n2[:, 3:])}
+
+
+class Exported(nn.Module):
+    """The full-scale outputs only, in the ONNX contract's order."""
+
+    def __init__(self, net):
+        super().__init__()
+        self.net = net
+
+    def forward(self, image):
+        out = self.net(image)
+        return out["depth"], out["normals"], out["boundary"]

@@ -1,0 +1,177 @@
+"""The network, the plane-aware loss, a short training run, ONNX export and
+popup predict. Needs the train extra (PyTorch); CI installs it and sets
+POPUP_REQUIRE_TORCH=1 so that a missing torch fails instead of skipping."""
+
+import json
+import math
+import os
+
+import numpy as np
+import pytest
+
+if not os.environ.get("POPUP_REQUIRE_TORCH"):
+    pytest.importorskip("torch")
+import torch  # noqa: E402
+
+from conftest import run_popup  # noqa: E402
+from popup_cli.train.loss import (LossConfig, berhu, plane_weight, rays_like,  # noqa: E402
+                                  scale_terms, total_loss)
+from popup_cli.train.net import PlaneAwareNet, wrap_pad  # noqa: E402
+
+
+def test_berhu_branches():
+    x = torch.tensor([0.1, -0.5, 1.0, -2.0])
+    mask = torch.ones(4, dtype=torch.bool)
+    t = 0.2 * 2.0  # 20 % of the largest error
+    want = [0.1, (0.25 + t * t) / (2 * t), (1 + t * t) / (2 * t), (4 + t * t) / (2 * t)]
+    np.testing.assert_allclose(berhu(x, mask).numpy(), want, rtol=1e-6)
+    small = torch.tensor([0.05, 0.2, 0.3])  # T = 0.06: 0.05 is below it
+    np.testing.assert_allclose(berhu(small, torch.ones(3, dtype=torch.bool)).numpy()[0],
+                               0.05, rtol=1e-6)
+
+
+def test_plane_weight():
+    x = torch.tensor([1.0, 2.0, 3.0])
+    c = torch.tensor([0.0, 1.0, 2.0])
+    np.testing.assert_allclose(plane_weight(x, c).numpy(), [1, 2 / math.e, 3 / math.e ** 2],
+                               rtol=1e-6)
+
+
+def test_plane_distance_term_is_zero_for_the_true_plane_and_grows_off_it():
+    h, w = 16, 32
+    rays = rays_like(torch.zeros(1, 1, h, w))
+    n = torch.tensor([0.0, 0.0, 1.0]).view(1, 3, 1, 1).expand(1, 3, h, w)  # wall z = -2
+    bz = rays[:, 2:3]
+    valid = bz < -0.3
+    depth = torch.where(valid, 2.0 / (-bz).clamp_min(1e-3), torch.ones_like(bz))
+    gt = {"depth": depth, "normals": n, "boundary": torch.zeros(1, 1, h, w)}
+    pred = {"depth": depth.clone(), "normals": n.clone(), "boundary": torch.zeros(1, 1, h, w)}
+    l_z, l_n, l_c, l_d = scale_terms(pred, gt, valid, rays, LossConfig())
+    assert float(l_z) == 0 and float(l_d) == 0 and float(l_c) == 0
+    assert float(l_n) == pytest.approx(-1.0)
+    pred["depth"] = depth * 1.1  # the plane pushed back by 10 %: n·X off by 0.2 m
+    l_z, _, _, l_d = scale_terms(pred, gt, valid, rays, LossConfig(berhu=False))
+    assert float(l_d) == pytest.approx(0.2 ** 2, rel=1e-4)  # L2 ablation: (n·X − n*·X*)²
+    assert float(l_z) > 0
+
+
+def test_network_shapes_and_wrap_padding():
+    net = PlaneAwareNet(width=0.125)
+    out = net(torch.rand(2, 5, 32, 64))
+    assert out["depth"].shape == (2, 1, 32, 64) and out["normals_half"].shape == (2, 3, 16, 32)
+    assert (out["depth"] > 0).all() and (out["boundary"] >= 0).all()
+    x = torch.arange(6.0).view(1, 1, 1, 6)
+    assert wrap_pad(x, 0, 2)[0, 0, 0].tolist() == [4, 5, 0, 1, 2, 3, 4, 5, 0, 1]
+    assert PlaneAwareNet(width=0.125, channels=3)(torch.rand(1, 3, 32, 64))["depth"].shape[1] == 1
+
+
+def test_baseline_and_ablation_switches():
+    net = PlaneAwareNet(width=0.125)
+    out = net(torch.rand(1, 5, 32, 64))
+    gt = {"depth": torch.rand(1, 1, 32, 64) + 1,
+          "normals": torch.nn.functional.normalize(torch.randn(1, 3, 32, 64), dim=1),
+          "boundary": torch.rand(1, 1, 32, 64)}
+    _, logs = total_loss(out, gt, LossConfig(kind="baseline"))
+    assert "l2_1" in logs and "z_1" not in logs
+    full, _ = total_loss(out, gt)
+    no_plane, _ = total_loss(out, gt, LossConfig(plane_loss=False))
+    assert float(no_plane) < float(full)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    from popup_cli.synth import synth_many
+    from popup_cli.train.loop import TrainConfig, train
+    root = tmp_path_factory.mktemp("train")
+    synth_many(root / "data", 10, seed=3, size=(32, 64))
+    cfg = TrainConfig(data=str(root / "data"), out=str(root / "run"), size=(32, 64),
+                      width=0.125, epochs=6, batch=4, lr=2e-3, val_count=2, seed=1)
+    train(cfg, log=lambda m: None)
+    return root, cfg
+
+
+def test_a_few_steps_lower_the_loss(tiny_run):
+    root, _ = tiny_run
+    hist = json.loads((root / "run" / "history.json").read_text())
+    assert len(hist) == 6 and hist[-1]["train_loss"] < hist[0]["train_loss"]
+    assert "abs_rel" in hist[-1]["held_out"]["depth"]
+
+
+def test_resume_continues_where_it_stopped(tiny_run, tmp_path):
+    import shutil
+    from popup_cli.train.loop import TrainConfig, load_checkpoint, train
+    root, cfg = tiny_run
+    shutil.copytree(root / "run", tmp_path / "run")
+    (tmp_path / "run" / "last.pt").unlink()
+    shutil.copy(tmp_path / "run" / "epoch_003.pt", tmp_path / "run" / "last.pt")
+    cfg2 = TrainConfig(**{**cfg.__dict__, "out": str(tmp_path / "run")})
+    train(cfg2, resume=True, log=lambda m: None)
+    a = load_checkpoint(root / "run" / "last.pt")["model"]
+    b = load_checkpoint(tmp_path / "run" / "last.pt")["model"]
+    for k in a:
+        torch.testing.assert_close(a[k], b[k])  # same batches, same seeds: same weights
+
+
+def test_export_parity_and_predict(tiny_run, tmp_path):
+    root, _ = tiny_run
+    model = tmp_path / "m.onnx"
+    run_popup("export-onnx", root / "run" / "last.pt", "-o", model, check=0)
+    from popup_cli.predict import Model
+    m = Model(model)
+    assert m.contract["channels"] == ["R", "G", "B", "lat", "lon"] and m.contract["stride"] == 4
+    import onnxruntime as ort
+    from popup_cli.train.export import export
+    info = export(root / "run" / "last.pt", tmp_path / "m2.onnx")
+    assert info["parity"] < 1e-4
+    # dynamic H, W: run at another size than the training one
+    out = ort.InferenceSession(str(model)).run(None, {"image": np.random.rand(1, 5, 48, 96)
+                                                      .astype(np.float32)})
+    assert out[0].shape == (1, 1, 48, 96)
+    import cv2
+    img = (np.random.default_rng(0).random((40, 80, 3)) * 255).astype(np.uint8)
+    cv2.imwrite(str(tmp_path / "pano.png"), img)
+    proc = run_popup("predict", tmp_path / "pano.png", "--model", model, "--size", "32x64",
+                     check=0)
+    from popup_cli.bundle import bundle_from_bytes
+    b = bundle_from_bytes(proc.stdout)
+    assert b.shape == (32, 64) and b.meta["model"]["sha256"] == m.sha256
+    np.testing.assert_allclose(np.linalg.norm(b["normals"], axis=-1), 1, atol=1e-4)
+    seg = run_popup("segment", input=proc.stdout, check=0)
+    fit = run_popup("fit", input=seg.stdout, check=0)
+    run_popup("mesh", "-", "-o", tmp_path / "room.glb", "--level", "4", input=fit.stdout,
+              check=0)
+
+
+@pytest.mark.parametrize("case", ["bad model", "not 2:1", "corrupt jpeg", "no contract"])
+def test_predict_errors(case, tmp_path, tiny_run):
+    import cv2
+    good = tmp_path / "pano.png"
+    cv2.imwrite(str(good), np.zeros((32, 64, 3), np.uint8))
+    args, msg = None, None
+    if case == "bad model":
+        (tmp_path / "m.onnx").write_bytes(b"not a model")
+        args, msg = [good, "--model", tmp_path / "m.onnx"], "not a loadable ONNX model"
+    elif case == "not 2:1":
+        cv2.imwrite(str(tmp_path / "sq.png"), np.zeros((40, 60, 3), np.uint8))
+        args, msg = [tmp_path / "sq.png"], "W = 2H, got 40x60"
+    elif case == "corrupt jpeg":
+        (tmp_path / "c.jpg").write_bytes(b"\xff\xd8\xff\xe0" + b"\x00" * 20)
+        args, msg = [tmp_path / "c.jpg"], "not a readable image"
+    else:
+        import onnx
+        from onnx import TensorProto, helper
+        node = helper.make_node("Identity", ["image"], ["depth"])
+        graph = helper.make_graph([node], "g", [helper.make_tensor_value_info(
+            "image", TensorProto.FLOAT, [1, 5, 8, 16])], [helper.make_tensor_value_info(
+                "depth", TensorProto.FLOAT, [1, 5, 8, 16])])
+        onnx.save(helper.make_model(graph), str(tmp_path / "plain.onnx"))
+        args, msg = [good, "--model", tmp_path / "plain.onnx"], "states no popup contract"
+    root, _ = tiny_run
+    model = tmp_path / "ok.onnx"
+    if case in ("not 2:1", "corrupt jpeg"):
+        run_popup("export-onnx", root / "run" / "last.pt", "-o", model, check=0)
+        args += ["--model", model]
+    proc = run_popup("predict", *args, "-o", tmp_path / "out.npz")
+    assert proc.returncode == 2, proc.stderr
+    assert msg in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out.npz").exists()
