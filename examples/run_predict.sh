@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# The main job: a panorama through the shipped network and the geometry chain.
+# Usage: bash examples/run_predict.sh [PANO] [OUT_DIR]   (defaults: examples/room.png, out/)
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+pano="${1:-$here/room.png}"
+out="${2:-out}"
+mkdir -p "$out"
+popup predict "$pano" --size 256x512 \
+  | popup segment \
+  | popup fit --camera-height 1.13 -o "$out/pano.popup.npz"   # the example camera: 1.13 m
+popup mesh "$out/pano.popup.npz" -o "$out/pano.glb"
+echo "wrote $out/pano.popup.npz and $out/pano.glb" >&2
