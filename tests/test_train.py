@@ -142,6 +142,26 @@ def test_export_parity_and_predict(tiny_run, tmp_path):
               check=0)
 
 
+def test_predict_on_a_terminal_writes_beside_the_input(tiny_run, tmp_path):
+    import cv2
+    import pty
+    import subprocess
+    import sys
+    from conftest import ROOT
+    root, _ = tiny_run
+    model = tmp_path / "m.onnx"
+    run_popup("export-onnx", root / "run" / "last.pt", "-o", model, check=0)
+    cv2.imwrite(str(tmp_path / "hall.png"), np.zeros((32, 64, 3), np.uint8))
+    master, slave = pty.openpty()
+    proc = subprocess.run([sys.executable, "-m", "popup_cli", "predict", str(tmp_path / "hall.png"),
+                           "--model", str(model)], stdout=slave, stderr=subprocess.PIPE, cwd=ROOT)
+    os.close(slave)
+    os.close(master)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "hall.popup.npz").exists()
+    assert "hall.popup.npz" in proc.stderr.decode()
+
+
 @pytest.mark.parametrize("case", ["bad model", "not 2:1", "corrupt jpeg", "no contract"])
 def test_predict_errors(case, tmp_path, tiny_run):
     import cv2

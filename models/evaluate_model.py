@@ -1,0 +1,52 @@
+"""Score a model on held-out synthetic scenes, as in the model card.
+
+For each held-out bundle: predict (the model, at the bundle's size, from its
+RGB), then segment | fit; then popup eval's figures for the network's depth,
+the popped-up depth, predicted vs derived normals, and the plane metrics.
+
+    python models/evaluate_model.py MODEL.onnx DATA_DIR [--count 200] [--out DIR]
+"""
+
+import argparse
+import json
+from pathlib import Path
+
+from popup_cli.bundle import Bundle, new_meta, read_bundle, write_bundle
+from popup_cli.evaluate import evaluate
+from popup_cli.fit import fit_planes
+from popup_cli.predict import Model, predict_maps
+from popup_cli.segment import segment_planes
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("model")
+    ap.add_argument("data")
+    ap.add_argument("--count", type=int, default=200, help="the last COUNT bundles (held out)")
+    ap.add_argument("--out", type=Path, default=Path("runs/eval"))
+    args = ap.parse_args()
+    model = Model(args.model)
+    files = sorted(Path(args.data).glob("*.npz"))[-args.count:]
+    pred_dir = args.out / "pred"
+    pred_dir.mkdir(parents=True, exist_ok=True)
+    pairs = []
+    for f in files:
+        gt = read_bundle(f)
+        depth, normals, boundary = predict_maps(model, gt["rgb"], size=gt.shape)
+        labels, _ = segment_planes(boundary, valid=depth > 0)
+        res = fit_planes(depth, normals, labels)
+        b = Bundle({"rgb": gt["rgb"], "depth": depth, "normals": normals, "boundary": boundary,
+                    "labels": res.labels, "planes": res.planes,
+                    "plane_depth": res.plane_depth}, new_meta(f.name))
+        write_bundle(b, pred_dir / f.name)
+        pairs.append((f.name, b, gt))
+    out = {}
+    for use in ("depth", "plane_depth"):
+        r = evaluate(pairs, use=use, derived=(use == "depth"))
+        out[use] = {k: v for k, v in r.items() if k != "per_image"}
+    (args.out / "scores.json").write_text(json.dumps(out, indent=1) + "\n")
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
