@@ -24,8 +24,8 @@ import tempfile
 import time
 from pathlib import Path
 
-STAGES = ["idle", "import", "segment", "fit", "fit_open3d", "mesh", "derive", "derive_mesh",
-          "synth"]
+STAGES = ["idle", "predict", "import", "segment", "fit", "fit_open3d", "mesh", "derive",
+          "derive_mesh", "synth"]
 
 
 def make_inputs(h, folder):
@@ -57,6 +57,12 @@ def run_stage(stage, h, folder, repeat):
     if stage == "idle":
         def fn():
             return None
+    elif stage == "predict":
+        from popup_cli.predict import Model, predict_maps
+        model = Model(Path(__file__).resolve().parents[1] / "models" / "popup-small.onnx")
+
+        def fn():  # the network at the working size, from the bundle's RGB
+            return predict_maps(model, b["rgb"], size=(h, 2 * h))
     elif stage == "import":
         from popup_cli.exchange import import_maps
 
@@ -141,7 +147,8 @@ def main(argv=None):
              f"{platform.python_version()}; median of {args.repeat} runs after a warm-up; "
              f"time / peak resident memory of the stage's process.", "", head,
              "|---" * (len(sizes) + 1) + "|"]
-    names = {"idle": "(Python + imports only)", "import": "import (EXR/PNG maps → bundle)",
+    names = {"idle": "(Python + imports only)", "predict": "predict (shipped model, ONNX Runtime)",
+             "import": "import (EXR/PNG maps → bundle)",
              "segment": "segment", "fit": "fit (popup: median normal + 1-parameter RANSAC)",
              "fit_open3d": "fit (Open3D segment_plane, 1000 it.)", "mesh": "mesh + GLB",
              "derive": "derive (image normals)", "derive_mesh": "derive (paper's mesh normals)",

@@ -9,5 +9,5 @@ popup synth "$data" --count 1800 --seed 2026 --size 128x256 --jobs 2
 resume=""
 [ -f "$run/last.pt" ] && resume="--resume"
 popup train --data "$data" --out "$run" --size 128x256 --width 0.25 --channels latlon \
-  --epochs 9 --batch 8 --lr 2e-4 --lr-step 3 --val-count 200 --seed 0 $resume
+  --epochs 7 --batch 4 --lr 1e-3 --lr-step 3 --val-count 200 --seed 0 $resume
 popup export-onnx "$run/last.pt" -o models/popup-small.onnx --name popup-small

@@ -38,7 +38,6 @@ def export(checkpoint, output, *, name="popup", opset=17, check=True):
 
     import onnx
 
-    from popup_cli.fileio import atomic_write
     from popup_cli.train.loop import load_checkpoint
     from popup_cli.train.net import CHANNEL_MODES, Exported, PlaneAwareNet
 
@@ -51,13 +50,29 @@ def export(checkpoint, output, *, name="popup", opset=17, check=True):
     h, w = cfg["size"]
     x = torch.rand(1, net.channels, h, w)
     buf = io.BytesIO()
+    import warnings
+    with warnings.catch_warnings():  # the TorchScript exporter's notes on Slice folding
+        warnings.simplefilter("ignore")
+        _export(torch, model, x, buf, opset)
+    proto = onnx.load_from_string(buf.getvalue())
+    return _finish(proto, cfg, name, state, net, model, h, w, check, output)
+
+
+def _export(torch, model, x, buf, opset):
     torch.onnx.export(model, (x,), buf, input_names=["image"],
                       output_names=["depth", "normals", "boundary"], opset_version=opset,
                       dynamic_axes={"image": {0: "N", 2: "H", 3: "W"},
                                     **{k: {0: "N", 2: "H", 3: "W"}
                                        for k in ("depth", "normals", "boundary")}},
                       dynamo=False)
-    proto = onnx.load_from_string(buf.getvalue())
+
+
+def _finish(proto, cfg, name, state, net, model, h, w, check, output):
+    """Add the contract to the graph's metadata, check parity, write the file."""
+    import torch
+
+    from popup_cli.fileio import atomic_write
+
     meta = contract(cfg, name)
     meta["checkpoint"] = {"epoch": state["epoch"], "step": state["step"],
                           "wall_s": round(state["wall_s"], 1)}
