@@ -25,7 +25,7 @@ from functools import lru_cache
 import numpy as np
 
 from popup_cli.errors import InputError
-from popup_cli.sphere import check_equirect_shape, equirect_rays, pad_wrap
+from popup_cli.sphere import check_equirect_shape, equirect_rays
 
 __all__ = ["derive", "normals_from_depth", "shape_operator", "default_window", "estimate_noise",
            "DeriveResult", "NORMAL_METHODS"]

@@ -1,7 +1,6 @@
 """The command line as a user meets it: pipes, files, exit codes, one-line errors."""
 
 import io
-import json
 import os
 import pty
 import subprocess
@@ -11,7 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, meta_array, npz_bytes, run_popup
-from popup_cli.bundle import bundle_from_bytes, bundle_to_bytes
+from popup_cli.bundle import bundle_from_bytes
 
 
 def one_line_error(proc, stage, pattern, code=2):

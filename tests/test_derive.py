@@ -119,6 +119,6 @@ def test_cli_derive_and_errors(tmp_path):
     for depth, msg in cases:
         bad = npz_bytes(meta=meta_array(), depth=depth)
         proc = run_popup("derive", "-", "-o", tmp_path / "x.npz", input=bad)
-        assert proc.returncode == 2 and f"popup derive: error: " in proc.stderr
+        assert proc.returncode == 2 and "popup derive: error: " in proc.stderr
         assert msg in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
         assert not (tmp_path / "x.npz").exists()

@@ -11,7 +11,6 @@ import pytest
 from conftest import run_popup
 from popup_cli import metrics as M
 from popup_cli.bundle import Bundle, bundle_to_bytes, new_meta
-from popup_cli.errors import InputError
 from popup_cli.evaluate import evaluate
 
 
@@ -165,7 +164,7 @@ def test_eval_on_synthetic_scenes_through_the_chain(tmp_path, room):
     assert set(res["normals"]) == set(M.NORMAL_KEYS)
     assert set(res["planes"]) == set(M.PLANE_KEYS)
     assert res["depth"]["abs_rel"] < 0.01  # popped-up depth: far below the 2 % noise
-    raw = run_popup("eval", pred, "--gt", gt, "--json", tmp_path / "raw.json", check=0)
+    run_popup("eval", pred, "--gt", gt, "--json", tmp_path / "raw.json", check=0)
     assert json.loads((tmp_path / "raw.json").read_text())["depth"]["abs_rel"] > 0.012
     assert "abs_rel" in proc.stderr and (tmp_path / "s.csv").read_text().startswith("name,")
 

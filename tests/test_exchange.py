@@ -7,7 +7,7 @@ import pytest
 
 from conftest import run_popup
 from popup_cli import maps
-from popup_cli.bundle import Bundle, bundle_from_bytes, bundle_to_bytes
+from popup_cli.bundle import bundle_from_bytes
 from popup_cli.errors import InputError
 from popup_cli.exchange import export_files, import_maps
 
