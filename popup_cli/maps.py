@@ -148,15 +148,21 @@ def read_normals(path):
         raise InputError(f"{path}: normals must have 3 channels, got shape {arr.shape}")
     arr = arr[..., :3]
     check_equirect_shape(arr.shape, f"{path} (normals)")
-    if arr.dtype.kind == "f":
-        if not np.isfinite(arr).all():
-            raise InputError(f"{path}: normals have NaN or Inf values")
-        n = arr.astype(np.float32)
-    else:
-        top = float(np.iinfo(arr.dtype).max)
-        n = arr.astype(np.float32) / top * 2 - 1
+    n = _as_float(arr, path, "normals")
+    if arr.dtype.kind != "f":  # the (n + 1) / 2 colouring; black = unknown
+        n = n * 2 - 1
         n[(arr == 0).all(axis=-1)] = 0
     return orient_normals(n)
+
+
+def _as_float(arr, path, what):
+    """float32 values: float files as stored (and finite), integer images scaled
+    to [0, 1] by their dtype's maximum."""
+    if arr.dtype.kind == "f":
+        if not np.isfinite(arr).all():
+            raise InputError(f"{path}: NaN or Inf values in the {what}")
+        return arr.astype(np.float32)
+    return arr.astype(np.float32) / float(np.iinfo(arr.dtype).max)
 
 
 def read_boundary(path):
@@ -164,12 +170,7 @@ def read_boundary(path):
     (1/m); 8/16-bit images are scaled to [0, 1]."""
     arr = _single_channel(read_array(path), path, "boundary")
     check_equirect_shape(arr.shape, f"{path} (boundary)")
-    if arr.dtype.kind == "f":
-        if not np.isfinite(arr).all():
-            raise InputError(f"{path}: boundary map has NaN or Inf values")
-        out = arr.astype(np.float32)
-    else:
-        out = arr.astype(np.float32) / float(np.iinfo(arr.dtype).max)
+    out = _as_float(arr, path, "boundary map")
     if (out < 0).any():
         raise InputError(f"{path}: boundary map has negative values")
     return out
