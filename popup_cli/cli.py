@@ -14,6 +14,8 @@ from popup_cli.commands.fit import fit
 from popup_cli.commands.import_ import import_
 from popup_cli.commands.mesh import mesh
 from popup_cli.commands.predict import predict
+from popup_cli.commands.preview import preview
+from popup_cli.commands.run import run
 from popup_cli.commands.segment import segment
 from popup_cli.commands.synth import synth
 from popup_cli.commands.train import export_onnx, train
@@ -54,6 +56,8 @@ app.command("synth")(synth)
 app.command("eval")(eval_)
 app.command("train")(train)
 app.command("export-onnx")(export_onnx)
+app.command("preview")(preview)
+app.command("run")(run)
 
 
 def main():

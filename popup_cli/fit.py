@@ -21,7 +21,7 @@ from popup_cli.constants import (FLOOR_MAX_TILT_DEG, GRAZING_COS, MAX_DEPTH_RATI
 from popup_cli.errors import InputError, ProcessingError
 from popup_cli.sphere import check_equirect_shape, equirect_rays, solid_angle
 
-__all__ = ["fit_planes", "project_to_planes", "camera_height_scale", "FitResult", "METHODS"]
+__all__ = ["fit_planes", "fit_bundle", "project_to_planes", "camera_height_scale", "FitResult", "METHODS"]
 
 METHODS = ("ransac", "open3d")
 NORMAL_AGREEMENT_DEG = 30.0  # a pixel whose normal is further off is no inlier
@@ -386,3 +386,36 @@ def camera_height_scale(planes, stats, height):
                               "cannot rescale to the camera height")
     _, k = max(floors)
     return float(height / planes[k, 3]), k + 1
+
+
+def fit_bundle(bundle, *, camera_height=None, **kwargs):
+    """``popup fit`` on a :class:`popup_cli.bundle.Bundle`, in place.
+
+    Needs 'depth', 'normals' and 'labels'; writes 'planes', 'plane_depth' and the
+    updated 'labels', per-plane statistics in ``meta['planes']``, and, with
+    ``camera_height`` (metres), rescales depth, plane depth and the planes' d so
+    the floor lies that far below the camera (``meta['scale']``). ``kwargs`` go
+    to :func:`fit_planes`. Returns its :class:`FitResult` (unscaled).
+    """
+    depth, normals, labels = bundle.require("depth", "normals", "labels", stage="fit")
+    res = fit_planes(depth, normals, labels, **kwargs)
+    bundle["planes"], bundle["labels"], bundle["plane_depth"] = \
+        res.planes.copy(), res.labels, res.plane_depth
+    stats = [dict(st) for st in res.stats]
+    if camera_height is not None:
+        scale, floor = camera_height_scale(res.planes, res.stats, camera_height)
+        bundle["depth"] = depth * scale
+        bundle["plane_depth"] = res.plane_depth * scale
+        bundle["planes"][:, 3] *= scale
+        for st in stats:
+            st["rms_m"] *= scale
+        bundle.meta["scale"] = {"factor": scale, "camera_height_m": camera_height,
+                                "floor_label": floor}
+    bundle.meta["planes"] = stats
+    params = {k: kwargs.get(k, v) for k, v in (
+        ("method", "ransac"), ("threshold", RANSAC_THRESHOLD), ("iterations", 200),
+        ("min_inlier_fraction", MIN_INLIER_FRACTION), ("split", True), ("min_area", MIN_AREA),
+        ("refine_normal", False))}
+    bundle.add_stage("fit", {**params, "camera_height": camera_height,
+                             "seed": kwargs.get("seed", 0), **res.info})
+    return res

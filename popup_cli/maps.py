@@ -18,6 +18,11 @@ os.environ.setdefault("OPENCV_IO_ENABLE_OPENEXR", "1")
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
+try:  # a corrupt file is reported once, by popup, not also by libpng's warnings
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+except AttributeError:  # pragma: no cover - older OpenCV builds
+    pass
+
 from popup_cli.errors import InputError  # noqa: E402
 from popup_cli.sphere import check_equirect_shape, equirect_rays, pad_wrap  # noqa: E402
 

@@ -19,7 +19,7 @@ from popup_cli.constants import MIN_AREA
 from popup_cli.errors import InputError
 from popup_cli.sphere import check_equirect_shape, solid_angle
 
-__all__ = ["segment_planes", "otsu_threshold", "label_wrapped", "SegmentWarning"]
+__all__ = ["segment_planes", "segment_bundle", "otsu_threshold", "label_wrapped", "SegmentWarning"]
 
 
 class SegmentWarning(UserWarning):
@@ -135,3 +135,26 @@ def segment_planes(boundary, *, valid=None, min_area=MIN_AREA, fill=True, thresh
     info = {"threshold": threshold, "n_components": int(n), "n_dropped": n_dropped,
             "n_segments": int(k)}
     return labels.astype(np.int32), info
+
+
+def segment_bundle(bundle, *, min_area=MIN_AREA, fill=True, threshold=None):
+    """``popup segment`` on a :class:`popup_cli.bundle.Bundle`, in place.
+
+    Needs 'boundary' ('depth', when present, marks the valid pixels); writes
+    'labels', drops the stale 'planes' and 'plane_depth' and records the stage.
+    Returns the info dict of :func:`segment_planes`.
+    """
+    (boundary,) = bundle.require("boundary", stage="segment")
+    valid = None
+    if "depth" in bundle:
+        valid = bundle["depth"] > 0
+        if not valid.any():
+            raise InputError("all depth is unknown (0 or non-finite)")
+    labels, info = segment_planes(boundary, valid=valid, min_area=min_area, fill=fill,
+                                  threshold=threshold)
+    bundle["labels"] = labels
+    for key in ("planes", "plane_depth"):  # stale once the segments change
+        bundle.arrays.pop(key, None)
+    bundle.add_stage("segment", {"min_area": min_area, "fill": fill, "threshold": threshold,
+                                 **info})
+    return info

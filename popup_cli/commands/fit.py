@@ -46,36 +46,19 @@ def fit(
     """
     from popup_cli.bundle import read_bundle, write_bundle
     from popup_cli.fileio import check_binary_target
-    from popup_cli.fit import camera_height_scale, fit_planes
+    from popup_cli.fit import fit_bundle
 
     with stage("fit", debug):
         check_binary_target(output)
         bundle = read_bundle(input)
-        depth, normals, labels = bundle.require("depth", "normals", "labels", stage="fit")
-        res = fit_planes(depth, normals, labels, method=method, threshold=threshold,
-                         iterations=iterations, min_inlier_fraction=min_inlier_fraction,
-                         split=not no_split, min_area=min_area, refine_normal=refine_normal,
-                         seed=seed)
-        bundle["planes"], bundle["labels"], bundle["plane_depth"] = \
-            res.planes, res.labels, res.plane_depth
+        res = fit_bundle(bundle, method=method, threshold=threshold, iterations=iterations,
+                         min_inlier_fraction=min_inlier_fraction, split=not no_split,
+                         min_area=min_area, refine_normal=refine_normal,
+                         camera_height=camera_height, seed=seed)
         scale_note = ""
         if camera_height is not None:
-            scale, floor = camera_height_scale(res.planes, res.stats, camera_height)
-            bundle["depth"] = depth * scale
-            bundle["plane_depth"] = res.plane_depth * scale
-            bundle["planes"][:, 3] *= scale
-            for st in res.stats:
-                st["rms_m"] *= scale
-            bundle.meta["scale"] = {"factor": scale, "camera_height_m": camera_height,
-                                    "floor_label": floor}
-            scale_note = f", scaled ×{scale:.3f} to a {camera_height} m camera height"
-        bundle.meta["planes"] = res.stats
-        bundle.add_stage("fit", {"method": method, "threshold": threshold,
-                                 "iterations": iterations,
-                                 "min_inlier_fraction": min_inlier_fraction,
-                                 "split": not no_split, "min_area": min_area,
-                                 "refine_normal": refine_normal,
-                                 "camera_height": camera_height, "seed": seed, **res.info})
+            scale_note = (f", scaled ×{bundle.meta['scale']['factor']:.3f} to a "
+                          f"{camera_height} m camera height")
         write_bundle(bundle, output)
         say("fit", f"{res.info['n_planes']} planes from {res.info['n_segments']} segments "
                    f"({res.info['n_split']} split off); kept measured depth at "

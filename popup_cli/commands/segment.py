@@ -31,25 +31,12 @@ def segment(
     """
     from popup_cli.bundle import read_bundle, write_bundle
     from popup_cli.fileio import check_binary_target
-    from popup_cli.segment import segment_planes
+    from popup_cli.segment import segment_bundle
 
     with stage("segment", debug):
         check_binary_target(output)
         bundle = read_bundle(input)
-        (boundary,) = bundle.require("boundary", stage="segment")
-        valid = None
-        if "depth" in bundle:
-            valid = bundle["depth"] > 0
-            if not valid.any():
-                from popup_cli.errors import InputError
-                raise InputError("all depth is unknown (0 or non-finite)")
-        labels, info = segment_planes(boundary, valid=valid, min_area=min_area,
-                                      fill=not no_fill, threshold=threshold)
-        bundle["labels"] = labels
-        for key in ("planes", "plane_depth"):  # stale once the segments change
-            bundle.arrays.pop(key, None)
-        bundle.add_stage("segment", {"min_area": min_area, "fill": not no_fill,
-                                     "threshold": threshold, **info})
+        info = segment_bundle(bundle, min_area=min_area, fill=not no_fill, threshold=threshold)
         write_bundle(bundle, output)
         say("segment", f"{info['n_segments']} segments (threshold "
                        f"{info['threshold'] if info['threshold'] is None else round(info['threshold'], 4)}, "

@@ -123,7 +123,8 @@ def train(cfg, *, resume=False, log=print):
     if cfg.channels not in CHANNEL_MODES:
         raise InputError(f"channels must be one of {', '.join(CHANNEL_MODES)}")
     torch.manual_seed(cfg.seed)
-    threads = os.cpu_count() or 1
+    # OMP_NUM_THREADS, when set, wins (several runs side by side on one machine).
+    threads = int(os.environ.get("OMP_NUM_THREADS") or 0) or os.cpu_count() or 1
     torch.set_num_threads(threads)
     device = "cuda" if torch.cuda.is_available() else "cpu"
     names = [p.name for p in sorted(Path(cfg.data).glob("*.npz"))]

@@ -1,0 +1,266 @@
+"""Running the per-panorama task over many inputs: local processes or Dask.
+
+Both engines stream the inputs (a bounded window of tasks in flight, never the
+whole list), run :func:`popup_cli.batch.task.process_item` on each, and hand
+every record to ``on_result`` as it arrives; :func:`run_batch` then writes
+``OUT_DIR/summary.json``. The task and its outputs are the same whichever
+engine runs it, so the outputs are too (byte for byte, at the same thread
+count: ONNX Runtime's float sums may depend on it).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+from popup_cli.batch.inputs import IMAGE_SUFFIXES, count_items, iter_items
+from popup_cli.batch.task import abort_cleanup, process_item, skipped_record
+from popup_cli.errors import InputError, MissingDependencyError
+
+__all__ = ["run_batch", "ENGINES", "SUMMARY_NAME"]
+
+ENGINES = ("local", "dask")
+SUMMARY_NAME = "summary.json"
+WINDOW = 2  # tasks in flight per worker slot
+
+
+def _tasks(inputs, out_dir, records, opts):
+    """(index, path, folder) per unique input still to do; duplicates (recorded as
+    failed) and finished outputs (skipped) come as (index, None, None), their
+    record already in ``records``."""
+    seen_real, seen_rel = set(), {}
+    for item in iter_items(inputs, exclude=[out_dir]):
+        real = os.path.realpath(item.path)
+        if real in seen_real:
+            continue  # the same file named twice (a folder and a file in it)
+        seen_real.add(real)
+        folder = str(Path(out_dir) / item.rel)
+        index = len(records)
+        records.append(None)
+        if item.rel in seen_rel:
+            records[index] = {"input": item.path, "output": folder, "status": "failed",
+                              "error": f"output folder {item.rel}/ is already made from "
+                                       f"{seen_rel[item.rel]}", "seconds": 0.0,
+                              "n_planes": None}
+            yield index, None, None
+            continue
+        seen_rel[item.rel] = item.path
+        done = None if opts.overwrite else skipped_record(item.path, folder)
+        if done is not None:
+            records[index] = done
+            yield index, None, None
+            continue
+        yield index, item.path, folder
+
+
+def _worker_stop(signum, frame):
+    """SIGTERM in a worker (from the parent, or its death): no half-made folder
+    stays behind, and the worker exits at once (not after its queued tasks)."""
+    abort_cleanup()
+    os._exit(128 + signum)
+
+
+def _init_worker(threads):
+    """A local worker: its thread budget, quiet on Ctrl-C (the parent stops it),
+    cleans up on SIGTERM, and dies with its parent (Linux)."""
+    os.environ["POPUP_WORKER_THREADS"] = str(threads)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _worker_stop)
+    try:
+        import cv2
+        cv2.setNumThreads(threads)
+    except ImportError:  # pragma: no cover - cv2 is a dependency
+        pass
+    if sys.platform.startswith("linux"):
+        import ctypes
+        try:
+            ctypes.CDLL("libc.so.6").prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        except OSError:  # pragma: no cover
+            pass
+
+
+def _run_serial(tasks, opts, records, on_result):
+    for index, path, folder in tasks:
+        rec = records[index] if path is None else process_item(path, folder, opts)
+        records[index] = rec
+        on_result(rec)
+
+
+def _stop_workers(pool):
+    procs = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    deadline = time.monotonic() + 10
+    for p in procs:
+        p.join(max(0.0, deadline - time.monotonic()))
+        if p.is_alive():
+            p.kill()
+
+
+def _run_local(tasks, opts, records, on_result, jobs):
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    threads = opts.threads or max(1, (os.cpu_count() or 1) // jobs)
+    saved = {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
+    for k in saved:  # read by numpy's BLAS when a worker imports it
+        os.environ[k] = str(threads)
+    pool = None  # started at the first panorama to do (a rerun may have none)
+    pending = {}
+    try:
+        for index, path, folder in tasks:
+            if path is None:
+                on_result(records[index])
+                continue
+            if pool is None:
+                pool = ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"),
+                                           initializer=_init_worker, initargs=(threads,))
+            pending[pool.submit(process_item, path, folder, opts)] = index
+            while len(pending) >= WINDOW * jobs:
+                _collect(pending, records, on_result, wait, FIRST_COMPLETED)
+        while pending:
+            _collect(pending, records, on_result, wait, FIRST_COMPLETED)
+        if pool is not None:
+            pool.shutdown()
+    except BaseException:
+        if pool is not None:
+            _stop_workers(pool)
+        raise
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _collect(pending, records, on_result, wait, when):
+    done, _ = wait(list(pending), return_when=when)
+    for fut in done:
+        index = pending.pop(fut)
+        records[index] = fut.result()
+        on_result(records[index])
+
+
+def _dask_client(scheduler):
+    try:
+        from distributed import Client
+    except ImportError:
+        raise MissingDependencyError("--engine dask needs Dask's distributed scheduler: "
+                                     "pip install 'popup-cli[dask]'") from None
+    if scheduler is None:
+        raise InputError("--engine dask needs --scheduler ADDRESS (e.g. tcp://host:8786)")
+    if isinstance(scheduler, str):
+        try:
+            return Client(scheduler, timeout="20s"), True
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"cannot reach the Dask scheduler at {scheduler}: "
+                             f"{str(exc).splitlines()[0]}") from None
+    return scheduler, False  # a Client (or anything with its API) made by the caller
+
+
+def _run_dask(tasks, opts, records, on_result, scheduler):
+    from distributed import as_completed
+
+    client, own = _dask_client(scheduler)
+    try:
+        slots = sum(client.nthreads().values()) or 1
+        stream = as_completed()
+        in_flight = 0
+        futures, index_of = [], {}
+        try:
+            for index, path, folder in tasks:
+                if path is None:
+                    on_result(records[index])
+                    continue
+                fut = client.submit(process_item, path, folder, opts, pure=False,
+                                    key=f"popup-run-{index}-{os.getpid()}-{time.time_ns()}")
+                index_of[fut.key] = index
+                futures.append(fut)
+                stream.add(fut)
+                in_flight += 1
+                while in_flight >= WINDOW * slots:
+                    in_flight -= _next_dask(stream, index_of, records, on_result)
+            while in_flight:
+                in_flight -= _next_dask(stream, index_of, records, on_result)
+        except BaseException:
+            client.cancel([f for f in futures if not f.done()])
+            raise
+    finally:
+        if own:
+            client.close()
+
+
+def _next_dask(stream, index_of, records, on_result):
+    fut = next(stream)
+    index = index_of.pop(fut.key)
+    records[index] = fut.result()
+    on_result(records[index])
+    fut.release()
+    return 1
+
+
+def _summary(records, out_dir, opts, engine, jobs, t0, interrupted):
+    from dataclasses import asdict
+
+    from popup_cli import __version__
+    done = [r for r in records if r is not None]
+    counts = {s: sum(r["status"] == s for r in done) for s in ("ok", "skipped", "failed")}
+    return {"popup_version": __version__, "engine": engine, "jobs": jobs,
+            "out_dir": str(out_dir), "seconds": round(time.perf_counter() - t0, 3),
+            "interrupted": interrupted, "n_inputs": len(records), **counts,
+            "options": asdict(opts), "items": done}
+
+
+def run_batch(inputs, out_dir, opts, *, jobs=None, engine="local", scheduler=None,
+              on_start=None, on_result=None):
+    """Turn every panorama in ``inputs`` into its folder below ``out_dir``.
+
+    inputs : paths, folders (recursive) or glob patterns.
+    opts : :class:`~popup_cli.batch.task.RunOptions`.
+    jobs : local worker processes (default: the cores); 1 runs in this process.
+    engine : ``"local"`` or ``"dask"`` (then ``scheduler``: an address such as
+        ``tcp://host:8786``, or a ``distributed.Client``).
+    on_start(total) and on_result(record) : progress callbacks.
+
+    Returns the summary (also written to ``out_dir/summary.json``, even after an
+    interruption, which then re-raises).
+    """
+    from popup_cli.fileio import atomic_write
+
+    if engine not in ENGINES:
+        raise InputError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    jobs = jobs or os.cpu_count() or 1
+    if jobs < 1:
+        raise InputError(f"--jobs must be ≥ 1, got {jobs}")
+    out_dir = Path(out_dir)
+    total = count_items(inputs, exclude=[out_dir])
+    if total == 0:
+        raise InputError(f"no panoramas ({', '.join(IMAGE_SUFFIXES)}) in "
+                         f"{', '.join(map(str, inputs))}")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if on_start:
+        on_start(total)
+    on_result = on_result or (lambda rec: None)
+    records, t0, interrupted = [], time.perf_counter(), False
+    tasks = _tasks(inputs, out_dir, records, opts)
+    try:
+        if engine == "dask":
+            _run_dask(tasks, opts, records, on_result, scheduler)
+        elif jobs == 1:
+            _run_serial(tasks, opts, records, on_result)
+        else:
+            _run_local(tasks, opts, records, on_result, jobs)
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
+    finally:
+        summary = _summary(records, out_dir, opts, engine, jobs, t0, interrupted)
+        atomic_write(out_dir / SUMMARY_NAME, (json.dumps(summary, indent=1) + "\n").encode())
+    return summary

@@ -1,0 +1,237 @@
+"""One panorama → one complete output folder, or nothing.
+
+The folder is built under a temporary name beside its final place and renamed
+into place when every file is written, so OUT_DIR never holds a half-finished
+result: after Ctrl-C, a kill or a crash a rerun finds either the finished
+folder (and skips it) or no folder (and makes it). ``result.json`` inside
+records what was made, from which input (size and modification time), and how
+long it took; it is what resume checks.
+
+Files of a finished folder:
+
+    bundle.npz    the scene bundle after predict | segment | fit
+    room.glb      the popped-up mesh (room.ply too with ``ply=True``)
+    planes.json   the planes: normal, distance, area, pixels, fit residual
+    preview.png   the contact sheet of :mod:`popup_cli.preview`
+    result.json   status, input, seconds, number of planes, popup version
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from popup_cli.constants import MIN_AREA
+
+__all__ = ["RunOptions", "process_item", "is_done", "skipped_record", "RESULT_NAME"]
+
+RESULT_NAME = "result.json"
+_IN_PROGRESS = set()  # temporary folders this process is filling (for abort_cleanup)
+BUNDLE_NAME = "bundle.npz"
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """What ``popup run`` passes to every stage (and records in result.json).
+
+    model : ONNX model path or None (the shipped one); size : (H, W) working
+    size or None (the model's); threads : ONNX Runtime threads per worker or
+    None (cores / workers); level : icosphere level or None; camera_height :
+    metres or None; min_area : fraction of the sphere; ply : also write
+    room.ply; preview : write preview.png; photo : put the photograph in the
+    preview; seed : RANSAC seed; overwrite : redo finished folders.
+    """
+
+    model: str | None = None
+    size: tuple | None = None
+    threads: int | None = None
+    level: int | None = None
+    camera_height: float | None = None
+    min_area: float = MIN_AREA
+    ply: bool = False
+    preview: bool = True
+    photo: bool = True
+    seed: int = 0
+    overwrite: bool = False
+
+
+def _input_stamp(path):
+    st = os.stat(path)
+    return {"input_bytes": st.st_size, "input_mtime_ns": st.st_mtime_ns}
+
+
+def is_done(path, folder):
+    """The previous result when ``folder`` holds a finished output of ``path``
+    (the same input size and modification time), else None."""
+    try:
+        res = json.loads((Path(folder) / RESULT_NAME).read_text())
+        stamp = _input_stamp(path)
+    except (OSError, ValueError):
+        return None
+    if res.get("status") != "ok" or any(res.get(k) != v for k, v in stamp.items()):
+        return None
+    return res
+
+
+def skipped_record(path, folder):
+    """The record of a panorama whose output is finished already, else None."""
+    prev = is_done(path, folder)
+    if prev is None:
+        return None
+    return {"input": str(path), "output": str(folder), "status": "skipped", "error": None,
+            "seconds": 0.0, "n_planes": prev.get("n_planes")}
+
+
+def _worker_threads():
+    """ONNX Runtime threads for this worker: cores / workers on this machine."""
+    env = os.environ.get("POPUP_WORKER_THREADS")
+    if env:
+        return int(env)
+    try:  # on a Dask worker: its cores shared by its task threads
+        from distributed import get_worker
+        return max(1, (os.cpu_count() or 1) // get_worker().state.nthreads)
+    except (ImportError, ValueError, AttributeError):
+        return os.cpu_count() or 1
+
+
+def abort_cleanup():
+    """Remove the temporary folders of unfinished panoramas (a worker being stopped)."""
+    for tmp in list(_IN_PROGRESS):
+        shutil.rmtree(tmp, ignore_errors=True)
+    _IN_PROGRESS.clear()
+
+
+def _peak_rss_mb():
+    import resource
+    return round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
+
+
+def _planes_json(bundle):
+    planes = bundle.get("planes")
+    stats = bundle.meta.get("planes", [])
+    rows = []
+    for k, p in enumerate(planes if planes is not None else []):
+        st = stats[k] if k < len(stats) else {}
+        rows.append({"label": k + 1, "normal": [round(float(v), 6) for v in p[:3]],
+                     "d_m": round(float(p[3]), 6), "area_sr": st.get("area"),
+                     "n_pixels": st.get("n_pixels"), "rms_m": st.get("rms_m")})
+    return {"source": bundle.meta.get("source"), "model": bundle.meta.get("model"),
+            "frame": bundle.meta.get("frame"), "scale": bundle.meta.get("scale"),
+            "planes": rows}
+
+
+def _write(folder, name, data):
+    with open(folder / name, "wb") as fh:
+        fh.write(data)
+
+
+def _build(path, tmp, opts):
+    """Run the chain on ``path`` and write every file into ``tmp``. Returns planes."""
+    from popup_cli.bundle import bundle_to_bytes
+    from popup_cli.fit import fit_bundle
+    from popup_cli.mesh import build_mesh, export_glb, export_ply
+    from popup_cli.predict import load_model, predict_bundle
+    from popup_cli.segment import segment_bundle
+
+    model = load_model(opts.model, opts.threads or _worker_threads())
+    bundle = predict_bundle(path, model=model, size=opts.size)
+    bundle.meta["source"] = Path(path).name
+    bundle.add_stage("predict", {"model": model.name, "sha256": model.sha256,
+                                 "size": list(bundle.shape)})
+    segment_bundle(bundle, min_area=opts.min_area)
+    fit_bundle(bundle, min_area=opts.min_area, camera_height=opts.camera_height,
+               seed=opts.seed)
+    mesh = build_mesh(bundle["plane_depth"], labels=bundle["labels"], planes=bundle["planes"],
+                      rgb=bundle["rgb"], level=opts.level)
+    bundle.add_stage("mesh", {"level": mesh.info["level"], "n_vertices": mesh.info["n_vertices"],
+                              "n_faces": mesh.info["n_faces"]})
+    _write(tmp, BUNDLE_NAME, bundle_to_bytes(bundle, compress=True))
+    _write(tmp, "room.glb", export_glb(mesh))
+    if opts.ply:
+        _write(tmp, "room.ply", export_ply(mesh))
+    _write(tmp, "planes.json", (json.dumps(_planes_json(bundle), indent=1) + "\n").encode())
+    if opts.preview:
+        from popup_cli.preview import preview_png
+        _write(tmp, "preview.png", preview_png(bundle, mesh=mesh, photo=opts.photo))
+    return len(bundle["planes"]), model
+
+
+def _swap_in(tmp, final):
+    """Rename the finished ``tmp`` folder to ``final`` (replacing an old one)."""
+    old = None
+    if final.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{final.name}.old-", dir=final.parent))
+        os.replace(final, old / final.name)
+    os.replace(tmp, final)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _clear_stale(final):
+    """Remove temporary folders that an interrupted run left beside ``final``."""
+    for kind in ("tmp", "old"):
+        for p in final.parent.glob(f".{glob.escape(final.name)}.{kind}-*"):
+            if p.is_dir():
+                shutil.rmtree(p, ignore_errors=True)
+
+
+def process_item(path, folder, opts):
+    """Make ``folder`` (absolute or relative to the working directory) from the
+    panorama ``path``; never raises for a bad input.
+
+    Returns a record: input, output, status (``ok``, ``skipped`` or
+    ``failed``), error (one line or None), seconds, n_planes, peak_rss_mb.
+    """
+    from popup_cli import __version__
+    from popup_cli.errors import PopupError
+
+    t0 = time.perf_counter()
+    final = Path(folder)
+    if not opts.overwrite:
+        rec = skipped_record(path, final)
+        if rec is not None:
+            return rec
+    rec = {"input": str(path), "output": str(final), "status": "failed", "error": None,
+           "seconds": 0.0, "n_planes": None}
+    tmp = None
+    try:
+        final.parent.mkdir(parents=True, exist_ok=True)
+        _clear_stale(final)
+        stamp = _input_stamp(path)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-", dir=final.parent))
+        _IN_PROGRESS.add(tmp)
+        n_planes, model = _build(path, tmp, opts)
+        seconds = round(time.perf_counter() - t0, 3)
+        result = {"status": "ok", "input": str(path), **stamp, "n_planes": n_planes,
+                  "seconds": seconds, "model": model.name, "model_sha256": model.sha256,
+                  "popup_version": __version__, "options": asdict(opts)}
+        _write(tmp, RESULT_NAME, (json.dumps(result, indent=1) + "\n").encode())
+        _swap_in(tmp, final)
+        _IN_PROGRESS.discard(tmp)
+        tmp = None
+        rec.update(status="ok", n_planes=n_planes, seconds=seconds)
+    except PopupError as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        if msg.startswith(str(path)):  # the record names the input already
+            msg = msg[len(str(path)):].lstrip(": ")
+        rec["error"] = msg
+    except MemoryError:
+        rec["error"] = "out of memory"
+    except OSError as exc:
+        rec["error"] = f"{exc.strerror or exc}: {exc.filename}" if exc.filename else str(exc)
+    except Exception as exc:  # one bad panorama must not stop the others
+        rec["error"] = f"internal error: {type(exc).__name__}: {exc}".splitlines()[0]
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+            _IN_PROGRESS.discard(tmp)
+    if rec["status"] == "failed":
+        rec["seconds"] = round(time.perf_counter() - t0, 3)
+    rec["peak_rss_mb"] = _peak_rss_mb()
+    return rec

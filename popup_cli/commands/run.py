@@ -1,0 +1,144 @@
+"""popup run: whole folders of panoramas → meshes, previews and a summary."""
+
+from __future__ import annotations
+
+from typing import Annotated, List, Optional
+
+import typer
+
+from popup_cli.commands.options import Debug, MinArea, Seed
+from popup_cli.commands.runner import say, stage
+from popup_cli.constants import MIN_AREA
+
+
+def _progress_reporter(total_box):
+    """on_start/on_result callbacks and a closer: a bar on a terminal, else one line each."""
+    import sys
+
+    state = {"done": 0, "bar": None, "task": None}
+
+    def line(rec):
+        name = rec["input"]
+        if rec["status"] == "failed":
+            return f"failed: {name}: {rec['error']}"
+        if rec["status"] == "skipped":
+            return f"skipped (done before): {name}"
+        return f"{name} → {rec['output']} ({rec['n_planes']} planes, {rec['seconds']:.1f} s)"
+
+    def on_start(total):
+        total_box.append(total)
+        if sys.stderr.isatty():
+            from rich.console import Console
+            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                                       TimeElapsedColumn, TimeRemainingColumn)
+            bar = Progress(TextColumn("popup run"), BarColumn(), MofNCompleteColumn(),
+                           TextColumn("{task.fields[rate]}"), TimeElapsedColumn(),
+                           TextColumn("ETA"), TimeRemainingColumn(),
+                           console=Console(stderr=True), transient=False)
+            bar.start()
+            state.update(bar=bar, task=bar.add_task("run", total=total, rate=""))
+        else:
+            say("run", f"{total} panoramas")
+
+    def on_result(rec):
+        state["done"] += 1
+        bar = state["bar"]
+        if bar is None:
+            say("run", f"[{state['done']}/{total_box[0]}] {line(rec)}")
+            return
+        if rec["status"] == "failed":
+            bar.console.print(f"popup run: {line(rec)}", markup=False, highlight=False)
+        bar.advance(state["task"])
+        speed = bar.tasks[0].speed
+        bar.update(state["task"], rate=f"{speed * 60:.1f}/min" if speed else "")
+
+    def close():
+        if state["bar"] is not None:
+            state["bar"].stop()
+
+    return on_start, on_result, close
+
+
+def run(
+    inputs: Annotated[List[str], typer.Argument(
+        help="Panoramas (JPEG/PNG): files, folders (searched recursively) or globs.",
+        show_default=False)],
+    out_dir: Annotated[str, typer.Option(
+        "-o", "--out", help="Output folder: OUT/<relative path>/<stem>/ per panorama, "
+                            "and OUT/summary.json.", show_default=False)],
+    jobs: Annotated[Optional[int], typer.Option(
+        "--jobs", "-j", help="Worker processes (default: the cores).", min=1,
+        show_default=False)] = None,
+    threads: Annotated[Optional[int], typer.Option(
+        "--threads", help="ONNX Runtime threads per worker (default: cores / jobs).", min=1,
+        show_default=False)] = None,
+    model: Annotated[Optional[str], typer.Option(
+        "--model", help="ONNX model (default: the shipped one, or $POPUP_MODEL).",
+        show_default=False)] = None,
+    size: Annotated[Optional[str], typer.Option(
+        "--size", help="Working size HxW (default: the model's training size).",
+        show_default=False)] = None,
+    level: Annotated[Optional[int], typer.Option(
+        "--level", help="Icosphere level of the mesh (default: matches the working size).",
+        show_default=False)] = None,
+    camera_height: Annotated[Optional[float], typer.Option(
+        "--camera-height", help="Rescale each scene so the floor is this many metres below "
+                                "the camera.", show_default=False)] = None,
+    min_area: MinArea = MIN_AREA,
+    seed: Seed = 0,
+    ply: Annotated[bool, typer.Option("--ply", help="Also write room.ply.")] = False,
+    no_preview: Annotated[bool, typer.Option(
+        "--no-preview", help="Skip preview.png (saves ~0.5 s per panorama).")] = False,
+    no_photo: Annotated[bool, typer.Option(
+        "--no-photo", help="Leave the photograph out of preview.png (grey instead).")] = False,
+    overwrite: Annotated[bool, typer.Option(
+        "--overwrite", help="Redo panoramas whose output folder is complete.")] = False,
+    engine: Annotated[str, typer.Option(
+        "--engine", help="local (worker processes here) or dask (a Dask cluster).")] = "local",
+    scheduler: Annotated[Optional[str], typer.Option(
+        "--scheduler", help="Dask scheduler address, e.g. tcp://10.0.0.5:8786 "
+                            "(with --engine dask).", show_default=False)] = None,
+    debug: Debug = False,
+):
+    """Run predict | segment | fit | mesh on every panorama, one output folder
+    each (bundle.npz, room.glb, planes.json, preview.png, result.json), on all
+    cores. Finished panoramas are skipped when run again; a bad file is
+    reported and the others go on; exit code 1 if any failed.
+
+    Example: popup run photos/ -o out/ --camera-height 1.6
+    """
+    import signal
+    from pathlib import Path
+
+    def on_term(signum, frame):
+        raise KeyboardInterrupt
+
+    with stage("run", debug):
+        from popup_cli.batch import RunOptions, run_batch
+        from popup_cli.maps import parse_size
+
+        opts = RunOptions(model=model, size=parse_size(size) if size else None,
+                          threads=threads, level=level, camera_height=camera_height,
+                          min_area=min_area, ply=ply, preview=not no_preview,
+                          photo=not no_photo, seed=seed, overwrite=overwrite)
+        if model is not None:
+            from popup_cli.predict import load_model
+            load_model(model, 1)  # a bad model is bad usage: say so once, before any work
+        total = []
+        on_start, on_result, close = _progress_reporter(total)
+        old = signal.signal(signal.SIGTERM, on_term)
+        try:
+            summary = run_batch(inputs, out_dir, opts, jobs=jobs, engine=engine,
+                                scheduler=scheduler, on_start=on_start, on_result=on_result)
+        finally:
+            close()
+            signal.signal(signal.SIGTERM, old)
+        rate = summary["ok"] / summary["seconds"] * 60 if summary["seconds"] > 0 else 0.0
+        say("run", f"{summary['ok']} done, {summary['skipped']} skipped (done before), "
+                   f"{summary['failed']} failed in {summary['seconds']:.1f} s "
+                   f"({rate:.1f} panoramas/min) → {Path(out_dir) / 'summary.json'}")
+        for rec in summary["items"]:
+            if rec["status"] == "failed":
+                say("run", f"failed: {rec['input']}: {rec['error']}")
+        if summary["failed"]:
+            raise typer.Exit(1)

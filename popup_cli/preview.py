@@ -1,0 +1,236 @@
+"""A contact sheet of a scene bundle: how a user judges a result in a second.
+
+Panels (each an equirectangular 2:1 image, or a render of the same size):
+
+    rgb            | depth (colour map, scale bar in metres) | normals
+    boundary map   | plane segments over the rgb             | popped-up depth
+    mesh, inside   | mesh from above (cut at camera height)  | mesh by plane, from above
+
+Renders use Open3D's ray casting (no GPU, no display). Panels whose map the
+bundle lacks say so. ``photo=False`` leaves the photograph out (grey instead of
+the RGB in every panel and mesh) for sheets that must not carry the picture.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["preview_sheet", "preview_png"]
+
+PANEL_W = 512
+TITLE_H = 26
+BG = (30, 30, 30)
+
+
+def _cv2():
+    import cv2
+    return cv2
+
+
+def _text(img, text, org, scale=0.5, color=(255, 255, 255)):
+    cv2 = _cv2()
+    cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
+    cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, color, 1, cv2.LINE_AA)
+
+
+def _fit(img, h, w, nearest=False):
+    cv2 = _cv2()
+    if img.shape[:2] == (h, w):
+        return np.ascontiguousarray(img)
+    interp = cv2.INTER_NEAREST if nearest else cv2.INTER_AREA if img.shape[1] > w \
+        else cv2.INTER_LINEAR
+    return cv2.resize(img, (w, h), interpolation=interp)
+
+
+def _colorize(x, lo, hi, cmap="turbo", invalid=None):
+    cv2 = _cv2()
+    t = np.clip((np.nan_to_num(x, nan=lo) - lo) / max(hi - lo, 1e-12), 0, 1)
+    code = {"turbo": cv2.COLORMAP_TURBO, "magma": cv2.COLORMAP_MAGMA}[cmap]
+    img = cv2.applyColorMap((t * 255).astype(np.uint8), code)[..., ::-1].copy()
+    if invalid is not None:
+        img[invalid] = 0
+    return img
+
+
+def _nice_max(v):
+    """A round number ≥ v for the end of a scale bar (1, 2, 2.5, 5 × 10^k)."""
+    if not v > 0:
+        return 1.0
+    k = 10 ** np.floor(np.log10(v))
+    for m in (1, 2, 2.5, 5, 10):
+        if m * k >= v * 0.999:
+            return float(m * k)
+    return float(10 * k)
+
+
+def _scale_bar(img, hi, cmap="turbo", unit="m"):
+    """Draw a colour bar 0..hi with labelled ticks along the panel's bottom."""
+    h, w = img.shape[:2]
+    x0, x1, y0 = 40, w - 40, h - 34
+    ramp = np.linspace(0, hi, x1 - x0)[None, :].repeat(10, 0)
+    img[y0 - 4:h - 2, x0 - 30:x1 + 30] = (img[y0 - 4:h - 2, x0 - 30:x1 + 30] * 0.3).astype(np.uint8)
+    img[y0:y0 + 10, x0:x1] = _colorize(ramp, 0, hi, cmap)
+    ticks = np.linspace(0, hi, 5)
+    for t in ticks:
+        x = int(round(x0 + (x1 - x0 - 1) * t / hi))
+        img[y0 + 10:y0 + 14, max(x - 1, 0):x + 1] = 255
+        label = f"{t:g}" + (f" {unit}" if t == ticks[-1] else "")
+        tw = 7 * len(label)
+        _text(img, label, (min(max(x - tw // 2, 2), w - tw - 2), h - 6), 0.4)
+
+
+def _label(img, text):
+    img = img.copy()
+    _text(img, text, (6, 18))
+    return img
+
+
+def _placeholder(h, w, text):
+    img = np.full((h, w, 3), BG, np.uint8)
+    _text(img, text, (w // 2 - 4 * len(text), h // 2), 0.5, (200, 200, 200))
+    return img
+
+
+def _segments(base, labels):
+    from popup_cli.mesh import plane_palette
+    cv2 = _cv2()
+    k = int(labels.max()) if labels.size else 0
+    col = plane_palette(k)[labels]
+    img = (0.45 * base + 0.55 * col).astype(np.uint8)
+    edge = np.zeros(labels.shape, bool)
+    edge[:, 1:] |= labels[:, 1:] != labels[:, :-1]
+    edge[1:, :] |= labels[1:, :] != labels[:-1, :]
+    edge = cv2.dilate(edge.astype(np.uint8), np.ones((2, 2), np.uint8)) > 0
+    img[edge] = 0
+    return img
+
+
+def _cut_above(mesh, y):
+    """The mesh without faces that reach above height ``y`` (the dollhouse cut)."""
+    from popup_cli.mesh import Mesh
+    keep = (mesh.vertices[mesh.faces][:, :, 1] <= y).all(axis=1)
+    return Mesh(mesh.vertices, mesh.faces[keep], mesh.colors, mesh.labels, mesh.info)
+
+
+def _renders(mesh, w, h):
+    """Three (h, w, 3) renders of the popped-up mesh: inside, plan view, dollhouse."""
+    from popup_cli.mesh import Mesh, plane_palette
+    from popup_cli.render import render_mesh
+
+    used = np.unique(mesh.faces)
+    if len(used) == 0:
+        return [_placeholder(h, w, "empty mesh")] * 3
+    v = mesh.vertices[used]
+    radius = float(np.percentile(np.hypot(v[:, 0], v[:, 2]), 95)) or 1.0
+    floor = float(np.percentile(v[:, 1], 2))
+    # inside: step back from the camera towards the wall behind it (+z), so that
+    # the geometry (and its occlusion holes) shows, not just the panorama again
+    behind = v[(v[:, 2] > 0) & (np.abs(v[:, 0]) < 0.3 * v[:, 2]) & (np.abs(v[:, 1]) < 0.5)]
+    back = 0.5 * float(np.median(behind[:, 2])) if len(behind) else 0.0
+    inside = render_mesh(mesh, (0, 0, back), (0, -0.3, back - 1), width=w, height=h,
+                         fov_deg=100, background=BG)
+    cut = _cut_above(mesh, 0.0)
+    top = render_mesh(cut, (0, 2.2 * radius, 1e-3), (0, floor, 0), width=w, height=h,
+                      fov_deg=90, background=BG)
+    k = int(mesh.labels.max()) if len(mesh.labels) else 0
+    by_plane = Mesh(cut.vertices, cut.faces, plane_palette(k)[mesh.labels], mesh.labels)
+    eye = np.array([0.9, 1.3, 1.5]) * radius
+    doll = render_mesh(by_plane, eye, (0, floor * 0.6, 0), width=w, height=h, fov_deg=70,
+                       background=BG)
+    return [_label(inside, "mesh, inside (looking -z)"),
+            _label(top, "from above, cut at camera height"),
+            _label(doll, "planes, dollhouse view")]
+
+
+def _title(width, bundle):
+    meta = bundle.meta
+    parts = [str(meta.get("source") or "bundle")]
+    if "model" in meta:
+        parts.append(f"model {meta['model'].get('name', '?')}")
+    h, w = bundle.shape
+    parts.append(f"{h}x{w}")
+    if "planes" in bundle:
+        parts.append(f"{len(bundle['planes'])} planes")
+    scale = meta.get("scale")
+    parts.append(f"metric: camera {scale['camera_height_m']} m above the floor" if scale
+                 else "scale: as predicted")
+    img = np.full((TITLE_H, width, 3), (15, 15, 15), np.uint8)
+    _text(img, "  |  ".join(parts), (8, 18), 0.5)
+    return img
+
+
+def preview_sheet(bundle, *, width=PANEL_W, photo=True, mesh=None):
+    """(H, W, 3) uint8 contact sheet of a :class:`popup_cli.bundle.Bundle`.
+
+    width : width of each of the 3 × 3 panels in pixels (height width / 2).
+    photo : False replaces the photograph by grey everywhere it would appear.
+    mesh : the bundle's :class:`popup_cli.mesh.Mesh` (coloured by rgb) when the
+        caller has built it already; built here otherwise.
+    """
+    w, h = int(width), int(width) // 2
+    bh, bw = bundle.shape
+    rgb = bundle.get("rgb")
+    if rgb is not None and not photo:
+        rgb = None
+    base = _fit(rgb, h, w) if rgb is not None else np.full((h, w, 3), 96, np.uint8)
+    depth = bundle.get("depth")
+    pd = bundle.get("plane_depth")
+    # one depth range for both depth panels, so they compare at a glance
+    ref = pd if pd is not None else depth
+    known = np.isfinite(ref) & (ref > 0) if ref is not None else None
+    hi = _nice_max(float(np.percentile(ref[known], 99))) if known is not None and known.any() \
+        else 1.0
+
+    def depth_panel(d, name):
+        if d is None:
+            return _placeholder(h, w, f"no {name}")
+        bad = ~(np.isfinite(d) & (d > 0))
+        img = _fit(_colorize(d, 0, hi, invalid=bad), h, w)
+        img = _label(img, name)
+        _scale_bar(img, hi)
+        return img
+
+    panels = [_label(base, "rgb" if rgb is not None else "rgb (left out)"),
+              depth_panel(depth, "depth")]
+    n = bundle.get("normals")
+    panels.append(_label(_fit(((n * 0.5 + 0.5) * 255).clip(0, 255).astype(np.uint8), h, w),
+                         "normals (xyz -> rgb)") if n is not None
+                  else _placeholder(h, w, "no normals"))
+    b = bundle.get("boundary")
+    if b is not None:
+        top = float(np.percentile(b, 99.5)) or 1.0
+        panels.append(_label(_fit(_colorize(b, 0, top, "magma"), h, w), "boundary map"))
+    else:
+        panels.append(_placeholder(h, w, "no boundary map"))
+    lab = bundle.get("labels")
+    if lab is not None:
+        k = len(np.unique(lab[lab > 0]))
+        panels.append(_label(_segments(base, _fit(lab.astype(np.int32), h, w, nearest=True)),
+                             f"plane segments ({k})"))
+    else:
+        panels.append(_placeholder(h, w, "no segments (run popup segment)"))
+    panels.append(depth_panel(pd, "popped-up depth") if pd is not None
+                  else _placeholder(h, w, "no popped-up depth (run popup fit)"))
+    mesh_depth = pd if pd is not None else depth
+    if mesh is None and mesh_depth is not None:
+        from popup_cli.mesh import build_mesh
+        mesh = build_mesh(mesh_depth, labels=bundle.get("labels"), planes=bundle.get("planes"),
+                          rgb=bundle.get("rgb"))
+    if mesh is not None:
+        if not photo:
+            from popup_cli.mesh import Mesh
+            mesh = Mesh(mesh.vertices, mesh.faces, np.full_like(mesh.colors, 160), mesh.labels)
+        panels += _renders(mesh, w, h)
+    else:
+        panels += [_placeholder(h, w, "no depth to mesh")] * 3
+    grid = np.vstack([np.hstack(panels[i:i + 3]) for i in (0, 3, 6)])
+    return np.vstack([_title(grid.shape[1], bundle), grid])
+
+
+def preview_png(bundle, **kw):
+    """The contact sheet as PNG bytes."""
+    cv2 = _cv2()
+    ok, buf = cv2.imencode(".png", preview_sheet(bundle, **kw)[..., ::-1])
+    if not ok:  # pragma: no cover - cv2 encodes any uint8 image
+        raise RuntimeError("PNG encoding failed")
+    return buf.tobytes()
