@@ -165,36 +165,31 @@ def _dask_client(scheduler):
     return scheduler, False  # a Client (or anything with its API) made by the caller
 
 
-def _run_dask(tasks, opts, records, on_result, scheduler):
+def _run_dask(tasks, opts, records, on_result, client):
     from distributed import as_completed
 
-    client, own = _dask_client(scheduler)
+    slots = sum(client.nthreads().values()) or 1
+    stream = as_completed()
+    in_flight = 0
+    futures, index_of = [], {}
     try:
-        slots = sum(client.nthreads().values()) or 1
-        stream = as_completed()
-        in_flight = 0
-        futures, index_of = [], {}
-        try:
-            for index, path, folder in tasks:
-                if path is None:
-                    on_result(records[index])
-                    continue
-                fut = client.submit(process_item, path, folder, opts, pure=False,
-                                    key=f"popup-run-{index}-{os.getpid()}-{time.time_ns()}")
-                index_of[fut.key] = index
-                futures.append(fut)
-                stream.add(fut)
-                in_flight += 1
-                while in_flight >= WINDOW * slots:
-                    in_flight -= _next_dask(stream, index_of, records, on_result)
-            while in_flight:
+        for index, path, folder in tasks:
+            if path is None:
+                on_result(records[index])
+                continue
+            fut = client.submit(process_item, path, folder, opts, pure=False,
+                                key=f"popup-run-{index}-{os.getpid()}-{time.time_ns()}")
+            index_of[fut.key] = index
+            futures.append(fut)
+            stream.add(fut)
+            in_flight += 1
+            while in_flight >= WINDOW * slots:
                 in_flight -= _next_dask(stream, index_of, records, on_result)
-        except BaseException:
-            client.cancel([f for f in futures if not f.done()])
-            raise
-    finally:
-        if own:
-            client.close()
+        while in_flight:
+            in_flight -= _next_dask(stream, index_of, records, on_result)
+    except BaseException:
+        client.cancel([f for f in futures if not f.done()])
+        raise
 
 
 def _next_dask(stream, index_of, records, on_result):
@@ -232,8 +227,6 @@ def run_batch(inputs, out_dir, opts, *, jobs=None, engine="local", scheduler=Non
     Returns the summary (also written to ``out_dir/summary.json``, even after an
     interruption, which then re-raises).
     """
-    from popup_cli.fileio import atomic_write
-
     if engine not in ENGINES:
         raise InputError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     jobs = jobs or os.cpu_count() or 1
@@ -244,6 +237,17 @@ def run_batch(inputs, out_dir, opts, *, jobs=None, engine="local", scheduler=Non
     if total == 0:
         raise InputError(f"no panoramas ({', '.join(IMAGE_SUFFIXES)}) in "
                          f"{', '.join(map(str, inputs))}")
+    client, own = _dask_client(scheduler) if engine == "dask" else (None, False)
+    try:
+        return _run(inputs, out_dir, opts, jobs, engine, client, total, on_start, on_result)
+    finally:
+        if own:
+            client.close()
+
+
+def _run(inputs, out_dir, opts, jobs, engine, client, total, on_start, on_result):
+    from popup_cli.fileio import atomic_write
+
     out_dir.mkdir(parents=True, exist_ok=True)
     if on_start:
         on_start(total)
@@ -252,7 +256,7 @@ def run_batch(inputs, out_dir, opts, *, jobs=None, engine="local", scheduler=Non
     tasks = _tasks(inputs, out_dir, records, opts)
     try:
         if engine == "dask":
-            _run_dask(tasks, opts, records, on_result, scheduler)
+            _run_dask(tasks, opts, records, on_result, client)
         elif jobs == 1:
             _run_serial(tasks, opts, records, on_result)
         else:

@@ -1,0 +1,104 @@
+"""popup preview: the contact sheet's layout, panels, renders and CLI."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from popup_cli.analytic import analytic_room
+from popup_cli.bundle import Bundle, bundle_to_bytes, new_meta
+from popup_cli.fit import fit_bundle
+from popup_cli.preview import BG, TITLE_H, _colorize, _nice_max, preview_sheet
+
+from conftest import run_popup
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    room = analytic_room(128, seed=5)
+    b = Bundle({k: room[k] for k in ("rgb", "depth", "normals", "boundary", "labels")},
+               new_meta("analytic"))
+    fit_bundle(b, camera_height=1.5)
+    return b
+
+
+def panel(sheet, row, col, w=512):
+    h = w // 2
+    return sheet[TITLE_H + row * h:TITLE_H + (row + 1) * h, col * w:(col + 1) * w]
+
+
+def test_layout_and_map_panels(fitted):
+    sheet = preview_sheet(fitted)
+    assert sheet.shape == (TITLE_H + 3 * 256, 3 * 512, 3) and sheet.dtype == np.uint8
+    rgb = cv2.resize(fitted["rgb"], (512, 256), interpolation=cv2.INTER_LINEAR)
+    got = panel(sheet, 0, 0)
+    assert np.abs(got[40:].astype(int) - rgb[40:]).max() <= 1  # below the caption
+    # the depth panel carries a colour bar from 0 to a round number of metres
+    hi = _nice_max(float(np.percentile(fitted["plane_depth"], 99)))
+    bar = panel(sheet, 0, 1)[256 - 34:256 - 24, 40:512 - 40]
+    ramp = _colorize(np.linspace(0, hi, 432)[None].repeat(10, 0), 0, hi)
+    assert np.abs(bar.astype(int) - ramp).max() <= 1
+    n = fitted["normals"]
+    want = cv2.resize(((n * 0.5 + 0.5) * 255).clip(0, 255).astype(np.uint8), (512, 256))
+    assert np.median(np.abs(panel(sheet, 0, 2)[40:].astype(int) - want[40:])) <= 1
+    # segments: one colour per plane, edges drawn in black
+    seg = panel(sheet, 1, 1)
+    assert (seg == 0).all(axis=2).mean() > 0.005
+
+
+def test_renders_see_the_room(fitted):
+    sheet = preview_sheet(fitted)
+    inside, top, doll = (panel(sheet, 2, c) for c in range(3))
+    for img in (inside, top, doll):
+        assert (img != BG).any(axis=2).mean() > 0.2
+    assert (inside[40:] != BG).any(axis=2).mean() > 0.95  # inside a closed room
+    assert (top[128] != BG).any()  # the floor under the camera, seen from above
+    h, w = top.shape[:2]
+    assert (top[h // 2 - 3:h // 2 + 3, w // 2 - 3:w // 2 + 3] != BG).any(axis=2).all()
+
+
+def test_no_photo_leaves_the_picture_out(fitted):
+    sheet = preview_sheet(fitted, photo=False, width=256)
+    assert sheet.shape == (TITLE_H + 3 * 128, 3 * 256, 3)
+    rgb_panel = panel(sheet, 0, 0, 256)
+    assert (rgb_panel[30:] == 96).all()
+    colours = {tuple(c) for c in fitted["rgb"].reshape(-1, 3)[::97]}
+    inside = panel(sheet, 2, 0, 256)
+    hit = inside[(inside != BG).any(axis=2)]
+    assert (np.ptp(hit.astype(int), axis=1) == 0).all()  # grey shading only
+    assert not colours & {tuple(c) for c in hit[::13]} - {tuple([v] * 3) for v in range(256)}
+
+
+def test_partial_bundles_say_what_is_missing():
+    room = analytic_room(64, seed=2)
+    only_depth = Bundle({"depth": room["depth"]}, new_meta("depth only"))
+    sheet = preview_sheet(only_depth, width=128)
+    assert sheet.shape == (TITLE_H + 3 * 64, 3 * 128, 3)
+    assert (panel(sheet, 0, 2, 128) == BG).mean() > 0.75  # "no normals"
+    assert (panel(sheet, 2, 0, 128) != BG).any(axis=2).mean() > 0.5  # meshed from depth
+
+
+@pytest.mark.parametrize("v, want", [(4.3, 5), (0.7, 1), (12, 20), (2.1, 2.5), (5, 5),
+                                     (0, 1)])
+def test_scale_bar_ends_on_a_round_number(v, want):
+    assert _nice_max(v) == pytest.approx(want)
+
+
+def test_cli_writes_png(fitted, tmp_path):
+    src = tmp_path / "fitted.npz"
+    src.write_bytes(bundle_to_bytes(fitted))
+    out = tmp_path / "p.png"
+    proc = run_popup("preview", src, "-o", out, "--width", "256", check=0)
+    img = cv2.imread(str(out))
+    assert img.shape == (TITLE_H + 3 * 128, 768, 3)
+    assert "popup preview: analytic → " in proc.stderr
+    piped = run_popup("preview", "--width", "256", input=src.read_bytes(), check=0)
+    assert piped.stdout == out.read_bytes()
+
+
+def test_cli_bad_input(tmp_path):
+    proc = run_popup("preview", tmp_path / "missing.npz", "-o", tmp_path / "p.png")
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == f"popup preview: error: no such file: {tmp_path / 'missing.npz'}"
+    assert not (tmp_path / "p.png").exists()
