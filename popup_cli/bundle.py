@@ -247,6 +247,11 @@ def npz_bytes(arrays, *, compress=False):
         for key, arr in arrays.items():
             info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = method
+            if compress:  # open(ZipInfo) ignores the archive's level (zlib's 6 otherwise)
+                if hasattr(info, "compress_level"):  # Python ≥ 3.13
+                    info.compress_level = 1
+                else:
+                    info._compresslevel = 1
             with zf.open(info, "w", force_zip64=True) as fh:
                 np.lib.format.write_array(fh, np.asanyarray(arr), allow_pickle=False)
     return buf.getvalue()

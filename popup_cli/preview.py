@@ -112,10 +112,10 @@ def _cut_above(mesh, y):
     return Mesh(mesh.vertices, mesh.faces[keep], mesh.colors, mesh.labels, mesh.info)
 
 
-def _renders(mesh, w, h):
+def _renders(mesh, w, h, threads=0):
     """Three (h, w, 3) renders of the popped-up mesh: inside, plan view, dollhouse."""
     from popup_cli.mesh import Mesh, plane_palette
-    from popup_cli.render import render_mesh
+    from popup_cli.render import raycast_scene, render_mesh
 
     used = np.unique(mesh.faces)
     if len(used) == 0:
@@ -128,15 +128,16 @@ def _renders(mesh, w, h):
     behind = v[(v[:, 2] > 0) & (np.abs(v[:, 0]) < 0.3 * v[:, 2]) & (np.abs(v[:, 1]) < 0.5)]
     back = 0.5 * float(np.median(behind[:, 2])) if len(behind) else 0.0
     inside = render_mesh(mesh, (0, 0, back), (0, -0.3, back - 1), width=w, height=h,
-                         fov_deg=100, background=BG)
+                         fov_deg=100, background=BG, threads=threads)
     cut = _cut_above(mesh, 0.0)
+    scene = raycast_scene(cut, threads=threads)  # the plan and dollhouse views share it
     top = render_mesh(cut, (0, 2.2 * radius, 1e-3), (0, floor, 0), width=w, height=h,
-                      fov_deg=90, background=BG)
+                      fov_deg=90, background=BG, scene=scene, threads=threads)
     k = int(mesh.labels.max()) if len(mesh.labels) else 0
     by_plane = Mesh(cut.vertices, cut.faces, plane_palette(k)[mesh.labels], mesh.labels)
     eye = np.array([0.9, 1.3, 1.5]) * radius
     doll = render_mesh(by_plane, eye, (0, floor * 0.6, 0), width=w, height=h, fov_deg=70,
-                       background=BG)
+                       background=BG, scene=scene, threads=threads)
     return [_label(inside, "mesh, inside (looking -z)"),
             _label(top, "from above, cut at camera height"),
             _label(doll, "planes, dollhouse view")]
@@ -159,13 +160,14 @@ def _title(width, bundle):
     return img
 
 
-def preview_sheet(bundle, *, width=PANEL_W, photo=True, mesh=None):
+def preview_sheet(bundle, *, width=PANEL_W, photo=True, mesh=None, threads=0):
     """(H, W, 3) uint8 contact sheet of a :class:`popup_cli.bundle.Bundle`.
 
     width : width of each of the 3 × 3 panels in pixels (height width / 2).
     photo : False replaces the photograph by grey everywhere it would appear.
     mesh : the bundle's :class:`popup_cli.mesh.Mesh` (coloured by rgb) when the
         caller has built it already; built here otherwise.
+    threads : ray-casting threads for the renders (0 = all cores).
     """
     w, h = int(width), int(width) // 2
     bh, bw = bundle.shape
@@ -220,7 +222,7 @@ def preview_sheet(bundle, *, width=PANEL_W, photo=True, mesh=None):
         if not photo:
             from popup_cli.mesh import Mesh
             mesh = Mesh(mesh.vertices, mesh.faces, np.full_like(mesh.colors, 160), mesh.labels)
-        panels += _renders(mesh, w, h)
+        panels += _renders(mesh, w, h, threads)
     else:
         panels += [_placeholder(h, w, "no depth to mesh")] * 3
     grid = np.vstack([np.hstack(panels[i:i + 3]) for i in (0, 3, 6)])

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["look_at_rays", "render_mesh"]
+__all__ = ["look_at_rays", "raycast_scene", "render_mesh"]
 
 
 def look_at_rays(eye, target, *, width=640, height=480, fov_deg=90.0, up=(0.0, 1.0, 0.0)):
@@ -31,16 +31,30 @@ def look_at_rays(eye, target, *, width=640, height=480, fov_deg=90.0, up=(0.0, 1
     return np.concatenate([o, d], axis=-1).astype(np.float32)
 
 
-def render_mesh(mesh, eye, target, *, width=640, height=480, fov_deg=90.0,
-                background=(30, 30, 30)):
-    """(height, width, 3) uint8 image of ``mesh`` (a :class:`popup_cli.mesh.Mesh`)."""
+def raycast_scene(mesh, *, threads=0):
+    """An Open3D ``RaycastingScene`` of ``mesh``'s triangles (build once, render
+    several views of the same geometry). threads : 0 = all cores."""
     import open3d as o3d
 
-    scene = o3d.t.geometry.RaycastingScene()
+    scene = o3d.t.geometry.RaycastingScene(nthreads=int(threads))
     scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
                         o3d.core.Tensor(mesh.faces.astype(np.uint32)))
+    return scene
+
+
+def render_mesh(mesh, eye, target, *, width=640, height=480, fov_deg=90.0,
+                background=(30, 30, 30), scene=None, threads=0):
+    """(height, width, 3) uint8 image of ``mesh`` (a :class:`popup_cli.mesh.Mesh`).
+
+    scene : a :func:`raycast_scene` of this mesh's vertices and faces, to reuse.
+    threads : ray-casting threads (0 = all cores; 1 in a batch worker).
+    """
+    import open3d as o3d
+
+    if scene is None:
+        scene = raycast_scene(mesh, threads=threads)
     rays = look_at_rays(eye, target, width=width, height=height, fov_deg=fov_deg)
-    hit = scene.cast_rays(o3d.core.Tensor(rays))
+    hit = scene.cast_rays(o3d.core.Tensor(rays), nthreads=int(threads))
     prim = hit["primitive_ids"].numpy().astype(np.int64)
     uv = hit["primitive_uvs"].numpy()
     ok = prim != scene.INVALID_ID

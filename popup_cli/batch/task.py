@@ -139,7 +139,8 @@ def _build(path, tmp, opts):
     from popup_cli.predict import load_model, predict_bundle
     from popup_cli.segment import segment_bundle
 
-    model = load_model(opts.model, opts.threads or _worker_threads())
+    threads = opts.threads or _worker_threads()
+    model = load_model(opts.model, threads)
     bundle = predict_bundle(path, model=model, size=opts.size)
     bundle.meta["source"] = Path(path).name
     bundle.add_stage("predict", {"model": model.name, "sha256": model.sha256,
@@ -158,7 +159,8 @@ def _build(path, tmp, opts):
     _write(tmp, "planes.json", (json.dumps(_planes_json(bundle), indent=1) + "\n").encode())
     if opts.preview:
         from popup_cli.preview import preview_png
-        _write(tmp, "preview.png", preview_png(bundle, mesh=mesh, photo=opts.photo))
+        _write(tmp, "preview.png", preview_png(bundle, mesh=mesh, photo=opts.photo,
+                                                  threads=threads))
     return len(bundle["planes"]), model
 
 
