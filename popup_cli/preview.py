@@ -75,13 +75,16 @@ def _scale_bar(img, hi, cmap="turbo", unit="m"):
         x = int(round(x0 + (x1 - x0 - 1) * t / hi))
         img[y0 + 10:y0 + 14, max(x - 1, 0):x + 1] = 255
         label = f"{t:g}" + (f" {unit}" if t == ticks[-1] else "")
-        tw = 7 * len(label)
-        _text(img, label, (min(max(x - tw // 2, 2), w - tw - 2), h - 6), 0.4)
+        fs = max(0.3, min(0.4, 0.4 * w / PANEL_W))
+        tw = int(17 * fs * len(label))
+        _text(img, label, (min(max(x - tw // 2, 2), w - tw - 2), h - 6), fs)
 
 
 def _label(img, text):
+    """The panel with its caption, the text sized to the panel's width."""
     img = img.copy()
-    _text(img, text, (6, 18))
+    scale = max(0.3, min(0.5, 0.5 * img.shape[1] / PANEL_W))
+    _text(img, text, (5, int(8 + 20 * scale)), scale)
     return img
 
 
@@ -139,7 +142,7 @@ def _renders(mesh, w, h, threads=0):
     doll = render_mesh(by_plane, eye, (0, floor * 0.6, 0), width=w, height=h, fov_deg=70,
                        background=BG, scene=scene, threads=threads)
     return [_label(inside, "mesh, inside (looking -z)"),
-            _label(top, "from above, cut at camera height"),
+            _label(top, "from above, cut at eye level"),
             _label(doll, "planes, dollhouse view")]
 
 
@@ -153,10 +156,10 @@ def _title(width, bundle):
     if "planes" in bundle:
         parts.append(f"{len(bundle['planes'])} planes")
     scale = meta.get("scale")
-    parts.append(f"metric: camera {scale['camera_height_m']} m above the floor" if scale
+    parts.append(f"metric: camera {scale['camera_height_m']} m above floor" if scale
                  else "scale: as predicted")
     img = np.full((TITLE_H, width, 3), (15, 15, 15), np.uint8)
-    _text(img, "  |  ".join(parts), (8, 18), 0.5)
+    _text(img, "  |  ".join(parts), (8, 18), max(0.35, min(0.5, 0.5 * width / (3 * PANEL_W))))
     return img
 
 
