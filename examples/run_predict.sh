@@ -11,3 +11,6 @@ popup predict "$pano" --size 256x512 \
   | popup fit --camera-height 1.13 -o "$out/pano.popup.npz"   # the example camera: 1.13 m
 popup mesh "$out/pano.popup.npz" -o "$out/pano.glb"
 echo "wrote $out/pano.popup.npz and $out/pano.glb" >&2
+popup preview "$out/pano.popup.npz" -o "$out/pano.preview.png"
+# the same through popup run (a folder per panorama: bundle, room.glb, planes.json, preview)
+popup run "$pano" -o "$out/run" --camera-height 1.13

@@ -38,7 +38,7 @@ def _progress_reporter(total_box):
             bar.start()
             state.update(bar=bar, task=bar.add_task("run", total=total, rate=""))
         else:
-            say("run", f"{total} panoramas")
+            say("run", f"{total} panorama{'' if total == 1 else 's'}")
 
     def on_result(rec):
         state["done"] += 1
