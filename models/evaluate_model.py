@@ -5,6 +5,8 @@ RGB), then segment | fit; then popup eval's figures for the network's depth,
 the popped-up depth, predicted vs derived normals, and the plane metrics.
 
     python models/evaluate_model.py MODEL.onnx DATA_DIR [--count 200] [--out DIR]
+        [--run-size HxW]   (run the network at HxW, e.g. its training size, and
+                            upsample its maps to the bundles' size)
 """
 
 import argparse
@@ -24,15 +26,18 @@ def main():
     ap.add_argument("data")
     ap.add_argument("--count", type=int, default=200, help="the last COUNT bundles (held out)")
     ap.add_argument("--out", type=Path, default=Path("runs/eval"))
+    ap.add_argument("--run-size", default=None, help="HxW the network runs at")
     args = ap.parse_args()
     model = Model(args.model)
+    run_size = tuple(int(v) for v in args.run_size.split("x")) if args.run_size else None
     files = sorted(Path(args.data).glob("*.npz"))[-args.count:]
     pred_dir = args.out / "pred"
     pred_dir.mkdir(parents=True, exist_ok=True)
     pairs = []
     for f in files:
         gt = read_bundle(f)
-        depth, normals, boundary = predict_maps(model, gt["rgb"], size=gt.shape)
+        depth, normals, boundary = predict_maps(model, gt["rgb"], size=gt.shape,
+                                                run_size=run_size)
         labels, _ = segment_planes(boundary, valid=depth > 0)
         res = fit_planes(depth, normals, labels)
         b = Bundle({"rgb": gt["rgb"], "depth": depth, "normals": normals, "boundary": boundary,
