@@ -75,7 +75,7 @@ def test_baseline_and_ablation_switches():
     assert "l2_1" in logs and "z_1" not in logs
     full, _ = total_loss(out, gt)
     no_plane, _ = total_loss(out, gt, LossConfig(plane_loss=False))
-    assert no_plane.item() < full.item()
+    assert float(no_plane.detach()) < float(full.detach())
 
 
 @pytest.fixture(scope="module")
