@@ -192,6 +192,7 @@ def test_dask_gives_byte_identical_outputs(first_run, panos, tmp_path):
                                     "got 'spark'"),
     (["PANO", "--engine", "dask"], "popup run: error: --engine dask needs --scheduler ADDRESS"),
     (["PANO", "--model", "MODEL"], "popup run: error: MODEL: not a loadable ONNX model"),
+    (["PANO", "-o", "PANO"], "popup run: error: output folder is a file: PANO"),
 ])
 def test_run_bad_usage(args, message, panos, tmp_path):
     empty = tmp_path / "empty"
@@ -201,7 +202,10 @@ def test_run_bad_usage(args, message, panos, tmp_path):
     subst = {"EMPTY": str(empty), "PANO": str(panos / "room_00.png"), "MODEL": str(bad_model)}
     args = [subst.get(a, a) for a in args]
     message = message.replace("EMPTY", str(empty)).replace("MODEL", str(bad_model))
-    proc = run_popup("run", *args, "-o", tmp_path / "out")
+    message = message.replace("PANO", subst["PANO"])
+    if "-o" not in args:
+        args += ["-o", str(tmp_path / "out")]
+    proc = run_popup("run", *args)
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(message), proc.stderr

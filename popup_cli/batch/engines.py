@@ -233,10 +233,13 @@ def run_batch(inputs, out_dir, opts, *, jobs=None, engine="local", scheduler=Non
     if jobs < 1:
         raise InputError(f"--jobs must be ≥ 1, got {jobs}")
     out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"output folder is a file: {out_dir}")
     total = count_items(inputs, exclude=[out_dir])
     if total == 0:
         raise InputError(f"no panoramas ({', '.join(IMAGE_SUFFIXES)}) in "
                          f"{', '.join(map(str, inputs))}")
+    jobs = min(jobs, total)  # no idle workers for a short list
     client, own = _dask_client(scheduler) if engine == "dask" else (None, False)
     try:
         return _run(inputs, out_dir, opts, jobs, engine, client, total, on_start, on_result)
