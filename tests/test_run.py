@@ -225,3 +225,18 @@ def test_inputs_are_streamed_in_a_stable_order(tmp_path):
         ("a.jpg", "a.jpg"), ("a.png", "a.png"), ("z.jpg", "z"), ("b/c.JPEG", "b/c")]
     assert [i.rel for i in iter_items([str(tmp_path / "*.jpg")])] == ["a", "z"]
     assert [i.rel for i in iter_items([tmp_path / "z.jpg"])] == ["z"]
+
+
+def test_duplicates_run_once_and_clashing_names_fail(panos, tmp_path):
+    other = tmp_path / "elsewhere"
+    other.mkdir()
+    (other / "room_00.png").write_bytes((panos / "room_01.png").read_bytes())
+    out = tmp_path / "out"
+    proc = run_popup("run", panos / "room_00.png", panos / "room_00.png", other / "room_00.png",
+                     "-o", out, "--jobs", "1", "--no-preview")
+    assert proc.returncode == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert [r["status"] for r in summary["items"]] == ["ok", "failed"]
+    assert summary["items"][1]["error"] == \
+        f"output folder room_00/ is already made from {panos / 'room_00.png'}"
+    assert "popup run: 2 panoramas" in proc.stderr

@@ -17,7 +17,7 @@ import sys
 import time
 from pathlib import Path
 
-from popup_cli.batch.inputs import IMAGE_SUFFIXES, count_items, iter_items
+from popup_cli.batch.inputs import IMAGE_SUFFIXES, iter_items
 from popup_cli.batch.task import abort_cleanup, process_item, skipped_record
 from popup_cli.errors import InputError, MissingDependencyError
 
@@ -28,16 +28,23 @@ SUMMARY_NAME = "summary.json"
 WINDOW = 2  # tasks in flight per worker slot
 
 
+def _unique_items(inputs, out_dir):
+    """The items of ``inputs``, each file once (a folder and a file in it may both
+    be named)."""
+    seen = set()
+    for item in iter_items(inputs, exclude=[out_dir]):
+        real = os.path.realpath(item.path)
+        if real not in seen:
+            seen.add(real)
+            yield item
+
+
 def _tasks(inputs, out_dir, records, opts):
     """(index, path, folder) per unique input still to do; duplicates (recorded as
     failed) and finished outputs (skipped) come as (index, None, None), their
     record already in ``records``."""
-    seen_real, seen_rel = set(), {}
-    for item in iter_items(inputs, exclude=[out_dir]):
-        real = os.path.realpath(item.path)
-        if real in seen_real:
-            continue  # the same file named twice (a folder and a file in it)
-        seen_real.add(real)
+    seen_rel = {}
+    for item in _unique_items(inputs, out_dir):
         folder = str(Path(out_dir) / item.rel)
         index = len(records)
         records.append(None)
@@ -235,7 +242,7 @@ def run_batch(inputs, out_dir, opts, *, jobs=None, engine="local", scheduler=Non
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(f"output folder is a file: {out_dir}")
-    total = count_items(inputs, exclude=[out_dir])
+    total = sum(1 for _ in _unique_items(inputs, out_dir))
     if total == 0:
         raise InputError(f"no panoramas ({', '.join(IMAGE_SUFFIXES)}) in "
                          f"{', '.join(map(str, inputs))}")
