@@ -25,15 +25,16 @@ def one_line_error(proc, stage, pattern, code=2):
 
 def test_help_and_version():
     proc = run_popup("--help", check=0)
-    for name in ("import", "export", "segment", "fit", "mesh"):
-        assert name.encode() in proc.stdout
+    for name in ("predict", "import", "export", "segment", "fit", "mesh", "derive", "synth",
+                 "eval", "train", "export-onnx", "preview", "run"):
+        assert f"  {name} ".encode() in proc.stdout, name
     assert run_popup("--version", check=0).stdout.decode().startswith("popup 0.")
 
 
 def test_help_does_not_import_heavy_libraries():
     code = ("import sys; from popup_cli.cli import app; "
             "heavy = [m for m in ('open3d', 'onnxruntime', 'torch', 'cv2', 'skimage', "
-            "'trimesh', 'scipy') if m in sys.modules]; print(heavy)")
+            "'trimesh', 'scipy', 'numpy', 'distributed') if m in sys.modules]; print(heavy)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert out.stdout.strip() == "[]", out.stdout + out.stderr
 
