@@ -47,7 +47,8 @@ class Model:
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads or (os.cpu_count() or 1)
         opts.inter_op_num_threads = 1
-        opts.log_severity_level = 3
+        opts.log_severity_level = 4  # popup reports failures itself, in one line
+        ort.set_default_logger_severity(4)
         try:
             self.session = ort.InferenceSession(data, opts, providers=["CPUExecutionProvider"])
         except Exception as exc:  # onnxruntime raises its own exception types
@@ -94,8 +95,13 @@ class Model:
             chans.append((lat / (np.pi / 2) if name == "lat" else lon / np.pi)[None]
                          .astype(np.float32))
         x = np.concatenate(chans)[None]
-        depth, normals, boundary = self.session.run(["depth", "normals", "boundary"],
-                                                    {self.contract.get("input", "image"): x})
+        try:
+            depth, normals, boundary = self.session.run(["depth", "normals", "boundary"],
+                                                        {self.contract.get("input", "image"): x})
+        except Exception as exc:  # onnxruntime's own error types (e.g. too small an input)
+            msg = str(exc).splitlines()[0].split("Status Message:")[-1].strip()[:160]
+            raise InputError(f"the model cannot run at {h}x{w} ({msg}); try a larger "
+                             f"--run-size") from None
         return depth[0, 0], normals[0].transpose(1, 2, 0), boundary[0, 0]
 
 
@@ -108,7 +114,8 @@ def load_model(path=None, threads=None):
 def predict_maps(model, rgb, *, size=None, run_size=None):
     """depth, normals, boundary at ``size`` (H, W; default the model's training
     size) from an (H, W, 3) uint8 panorama of any 2:1 size. The network runs at
-    ``run_size`` (default ``size`` rounded to the model's stride)."""
+    ``run_size`` (default ``size``; H divisible by the model's stride, W = 2H)
+    and its maps are resampled to ``size``."""
     from popup_cli.maps import orient_normals, resize_map
     stride = int(model.contract.get("stride", 1))
     size = tuple(size or model.contract.get("train_size", rgb.shape[:2]))
@@ -125,14 +132,14 @@ def predict_maps(model, rgb, *, size=None, run_size=None):
     return depth, normals, boundary
 
 
-def predict_bundle(image_path, *, model=None, size=None):
+def predict_bundle(image_path, *, model=None, size=None, run_size=None):
     """A scene bundle (rgb, depth, normals, boundary) predicted from an image file."""
     from popup_cli.bundle import Bundle, new_meta
     from popup_cli.maps import read_image_rgb, resize_map
 
     model = model or load_model()
     rgb = read_image_rgb(image_path)
-    depth, normals, boundary = predict_maps(model, rgb, size=size)
+    depth, normals, boundary = predict_maps(model, rgb, size=size, run_size=run_size)
     work = depth.shape
     meta = new_meta(Path(image_path).name)
     meta["model"] = {"name": model.name, "sha256": model.sha256, "file": model.path.name}

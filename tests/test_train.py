@@ -140,6 +140,23 @@ def test_export_parity_and_predict(tiny_run, tmp_path):
     fit = run_popup("fit", input=seg.stdout, check=0)
     run_popup("mesh", "-", "-o", tmp_path / "room.glb", "--level", "4", input=fit.stdout,
               check=0)
+    # the network at a smaller size, its maps resampled to the working size
+    small = run_popup("predict", tmp_path / "pano.png", "--model", model, "--size", "64x128",
+                      "--run-size", "32x64", check=0)
+    bs = bundle_from_bytes(small.stdout)
+    from popup_cli.predict import predict_maps
+    rgb = np.ascontiguousarray(cv2.imread(str(tmp_path / "pano.png"))[..., ::-1])
+    want = predict_maps(m, rgb, size=(64, 128), run_size=(32, 64))[0]
+    assert bs.shape == (64, 128)
+    np.testing.assert_allclose(bs["depth"], want, rtol=1e-5)
+    bad = run_popup("predict", tmp_path / "pano.png", "--model", model, "--run-size", "30x60")
+    assert bad.returncode == 2 and bad.stderr.strip() == (
+        "popup predict: error: the network runs at HxW with W = 2H and H divisible by 4, "
+        "got 30x60")
+    tiny = run_popup("predict", tmp_path / "pano.png", "--model", model, "--run-size", "16x32")
+    assert tiny.returncode == 2 and tiny.stderr.startswith(
+        "popup predict: error: the model cannot run at 16x32 (") and len(
+        tiny.stderr.strip().splitlines()) == 1
 
 
 def test_predict_on_a_terminal_writes_beside_the_input(tiny_run, tmp_path):

@@ -41,7 +41,8 @@ class RunOptions:
     """What ``popup run`` passes to every stage (and records in result.json).
 
     model : ONNX model path or None (the shipped one); size : (H, W) working
-    size or None (the model's); threads : ONNX Runtime threads per worker or
+    size or None (the model's); run_size : (H, W) the network runs at or None
+    (``size``); threads : ONNX Runtime threads per worker or
     None (cores / workers); level : icosphere level or None; camera_height :
     metres or None; min_area : fraction of the sphere; ply : also write
     room.ply; preview : write preview.png; photo : put the photograph in the
@@ -50,6 +51,7 @@ class RunOptions:
 
     model: str | None = None
     size: tuple | None = None
+    run_size: tuple | None = None
     threads: int | None = None
     level: int | None = None
     camera_height: float | None = None
@@ -141,10 +143,11 @@ def _build(path, tmp, opts):
 
     threads = opts.threads or _worker_threads()
     model = load_model(opts.model, threads)
-    bundle = predict_bundle(path, model=model, size=opts.size)
+    bundle = predict_bundle(path, model=model, size=opts.size, run_size=opts.run_size)
     bundle.meta["source"] = Path(path).name
     bundle.add_stage("predict", {"model": model.name, "sha256": model.sha256,
-                                 "size": list(bundle.shape)})
+                                 "size": list(bundle.shape),
+                                 "run_size": list(opts.run_size) if opts.run_size else None})
     segment_bundle(bundle, min_area=opts.min_area)
     fit_bundle(bundle, min_area=opts.min_area, camera_height=opts.camera_height,
                seed=opts.seed)

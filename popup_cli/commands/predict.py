@@ -19,6 +19,10 @@ def predict(
     size: Annotated[Optional[str], typer.Option(
         "--size", help="Working size HxW of the bundle (default: the model's training size).",
         show_default=False)] = None,
+    run_size: Annotated[Optional[str], typer.Option(
+        "--run-size", help="Size HxW the network runs at (default: --size); e.g. the "
+                           "model's training size, its maps then resampled to --size.",
+        show_default=False)] = None,
     threads: Annotated[Optional[int], typer.Option(
         "--threads", help="ONNX Runtime threads (default: all cores).", show_default=False)]
     = None,
@@ -43,9 +47,10 @@ def predict(
         if is_stream(output) and sys.stdout.isatty():
             target = str(Path(pano).with_suffix("")) + ".popup.npz"
         m = load_model(model, threads)
-        bundle = predict_bundle(pano, model=m, size=parse_size(size) if size else None)
+        bundle = predict_bundle(pano, model=m, size=parse_size(size) if size else None,
+                                run_size=parse_size(run_size) if run_size else None)
         bundle.add_stage("predict", {"model": m.name, "sha256": m.sha256,
-                                     "size": list(bundle.shape)})
+                                     "size": list(bundle.shape), "run_size": run_size})
         write_bundle(bundle, target)
         h, w = bundle.shape
         say("predict", f"{Path(pano).name} → {target or 'stdout'} ({h}x{w}, model {m.name})")

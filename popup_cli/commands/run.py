@@ -78,6 +78,9 @@ def run(
     size: Annotated[Optional[str], typer.Option(
         "--size", help="Working size HxW (default: the model's training size).",
         show_default=False)] = None,
+    run_size: Annotated[Optional[str], typer.Option(
+        "--run-size", help="Size HxW the network runs at (default: --size).",
+        show_default=False)] = None,
     level: Annotated[Optional[int], typer.Option(
         "--level", help="Icosphere level of the mesh (default: matches the working size).",
         show_default=False)] = None,
@@ -118,6 +121,7 @@ def run(
         from popup_cli.maps import parse_size
 
         opts = RunOptions(model=model, size=parse_size(size) if size else None,
+                          run_size=parse_size(run_size) if run_size else None,
                           threads=threads, level=level, camera_height=camera_height,
                           min_area=min_area, ply=ply, preview=not no_preview,
                           photo=not no_photo, seed=seed, overwrite=overwrite)
