@@ -62,7 +62,7 @@ def run_stage(stage, h, folder, repeat):
         model = Model(Path(__file__).resolve().parents[1] / "models" / "popup-small.onnx")
 
         def fn():  # the network at the working size, from the bundle's RGB
-            return predict_maps(model, b["rgb"], size=(h, 2 * h))
+            return predict_maps(model, b["rgb"], size=(h, 2 * h), run_size=(h, 2 * h))
     elif stage == "import":
         from popup_cli.exchange import import_maps
 

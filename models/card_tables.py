@@ -30,7 +30,11 @@ def main():
            "| normals | mean | median | <7.5° | <15° | <30° | <45° |",
            "|---|---|---|---|---|---|---|",
            normal_row("predicted", s["normals"]),
-           normal_row("derived from the predicted depth", s["normals_derived"]), ""]
+           normal_row("derived from the predicted depth (`popup eval --derived`)",
+                      s["normals_derived"])]
+    if "normals_used" in s:
+        out.append(normal_row("used by segment \\| fit (`--normals auto`)", s["normals_used"]))
+    out.append("")
     p = s["planes"]
     rp, rx = p["recall_plane"], p["recall_pixel"]
     out.append(f"Planes after `segment | fit` (mean per image): RI {p['ri']:.3f}, VOI "

@@ -3,8 +3,9 @@
 For each run: export its last checkpoint to ONNX, score it on the 200 held-out
 scenes with models/evaluate_model.py at the training size (64x128, maps upsampled
 to the bundles' 128x256), and print one markdown table: depth (network), normals
-(predicted, and derived from the predicted depth), and plane metrics after
-segment | fit.
+(predicted, and derived from the predicted depth at 64x128), and plane metrics
+after segment | fit with the derived normals for every run (the baseline trains
+no normals, so the planes compare the depth alone).
 
     python models/comparison_table.py RUNS_DIR DATA_DIR [--out RUNS_DIR/table.md]
 """
@@ -18,6 +19,7 @@ from pathlib import Path
 RUNS = [("plane-aware_latlon", "plane-aware (eqs. 1–6)", "RGB + lat + lon"),
         ("baseline_latlon", "OmniDepth baseline (L2 + smoothness)", "RGB + lat + lon"),
         ("plane-aware_rgb", "plane-aware (eqs. 1–6)", "RGB only"),
+        ("baseline_rgb", "OmniDepth baseline (L2 + smoothness)", "RGB only"),
         ("plane-aware_lat", "plane-aware (eqs. 1–6)", "RGB + lat")]
 
 
@@ -30,7 +32,8 @@ def score(run, data):
     if not scores.exists():
         subprocess.run([sys.executable, str(Path(__file__).with_name("evaluate_model.py")),
                         str(onnx), str(data), "--out", str(run / "eval"),
-                        "--run-size", "64x128"], check=True, stdout=subprocess.DEVNULL)
+                        "--run-size", "64x128", "--normals", "depth"], check=True,
+                       stdout=subprocess.DEVNULL)
     return json.loads(scores.read_text())
 
 
@@ -52,7 +55,7 @@ def main():
         s = score(run, args.data)
         hist = json.loads((run / "history.json").read_text())
         d, n = s["depth"]["depth"], s["depth"].get("normals", {})
-        dn = s["depth"].get("normals_derived", {})
+        dn = s["depth"].get("normals_used", {})
         pl = s["depth"].get("planes", {})
         pred_n = "n/a (not trained)" if name.startswith("baseline") else \
             f"{n.get('mean_deg', float('nan')):.1f}"

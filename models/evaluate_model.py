@@ -16,7 +16,7 @@ from pathlib import Path
 from popup_cli.bundle import Bundle, new_meta, read_bundle, write_bundle
 from popup_cli.evaluate import evaluate
 from popup_cli.fit import fit_planes
-from popup_cli.predict import Model, predict_maps
+from popup_cli.predict import Model, normals_source, predict_maps
 from popup_cli.segment import segment_planes
 
 
@@ -27,28 +27,38 @@ def main():
     ap.add_argument("--count", type=int, default=200, help="the last COUNT bundles (held out)")
     ap.add_argument("--out", type=Path, default=Path("runs/eval"))
     ap.add_argument("--run-size", default=None, help="HxW the network runs at")
+    ap.add_argument("--normals", default="auto", help="normals segment | fit uses: auto, "
+                    "network or depth (the scored 'predicted' normals are the network's)")
     args = ap.parse_args()
     model = Model(args.model)
     run_size = tuple(int(v) for v in args.run_size.split("x")) if args.run_size else None
     files = sorted(Path(args.data).glob("*.npz"))[-args.count:]
     pred_dir = args.out / "pred"
     pred_dir.mkdir(parents=True, exist_ok=True)
-    pairs = []
+    pairs, used = [], []
     for f in files:
         gt = read_bundle(f)
         depth, normals, boundary = predict_maps(model, gt["rgb"], size=gt.shape,
                                                 run_size=run_size)
+        fit_normals = normals
+        if normals_source(model, args.normals) == "depth":  # what popup predict gives
+            fit_normals = predict_maps(model, gt["rgb"], size=gt.shape, run_size=run_size,
+                                       normals="depth")[1]
         labels, _ = segment_planes(boundary, valid=depth > 0)
-        res = fit_planes(depth, normals, labels)
+        res = fit_planes(depth, fit_normals, labels)
         b = Bundle({"rgb": gt["rgb"], "depth": depth, "normals": normals, "boundary": boundary,
                     "labels": res.labels, "planes": res.planes,
                     "plane_depth": res.plane_depth}, new_meta(f.name))
         write_bundle(b, pred_dir / f.name)
         pairs.append((f.name, b, gt))
+        used.append((f.name, Bundle({"depth": depth, "normals": fit_normals},
+                                    new_meta(f.name)), gt))
     out = {}
     for use in ("depth", "plane_depth"):
         r = evaluate(pairs, use=use, derived=(use == "depth"))
         out[use] = {k: v for k, v in r.items() if k != "per_image"}
+    # the normals segment | fit used (the network's, or derived as popup predict does)
+    out["depth"]["normals_used"] = evaluate(used)["normals"]
     (args.out / "scores.json").write_text(json.dumps(out, indent=1) + "\n")
     print(json.dumps(out, indent=1))
 

@@ -19,4 +19,5 @@ run() {  # NAME ARGS...
 run plane-aware_latlon --loss plane-aware --channels latlon
 run baseline_latlon    --loss baseline    --channels latlon
 run plane-aware_rgb    --loss plane-aware --channels none
+run baseline_rgb       --loss baseline    --channels none
 run plane-aware_lat    --loss plane-aware --channels lat

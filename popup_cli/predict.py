@@ -18,7 +18,9 @@ import numpy as np
 
 from popup_cli.errors import InputError, MissingDependencyError
 
-__all__ = ["Model", "load_model", "predict_maps", "default_model_path", "predict_bundle"]
+__all__ = ["Model", "load_model", "predict_maps", "default_sizes", "normals_source",
+           "default_model_path",
+           "predict_bundle"]
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 DEFAULT_MODEL = "popup-small.onnx"
@@ -111,37 +113,82 @@ def load_model(path=None, threads=None):
     return Model(path or default_model_path(), threads)
 
 
-def predict_maps(model, rgb, *, size=None, run_size=None):
-    """depth, normals, boundary at ``size`` (H, W; default the model's training
-    size) from an (H, W, 3) uint8 panorama of any 2:1 size. The network runs at
-    ``run_size`` (default ``size``; H divisible by the model's stride, W = 2H)
-    and its maps are resampled to ``size``."""
+MIN_WORKING_H = 256  # the geometry stages and meshes work at ≥ 256×512 by default
+
+
+def default_sizes(model):
+    """(working size, run size) when none is given: the network runs at its
+    training size (a network run at another scale is much worse: held-out AbsRel
+    0.40 at 2× against 0.11 at its own size, MODEL_CARD.md), and its maps are
+    resampled to a working size of at least 256×512."""
+    th, tw = model.contract.get("train_size", (MIN_WORKING_H, 2 * MIN_WORKING_H))
+    h = max(int(th), MIN_WORKING_H)
+    return (h, 2 * h), (int(th), int(tw))
+
+
+NORMAL_SOURCES = ("auto", "network", "depth")
+
+
+def normals_source(model, normals="auto"):
+    """``"network"`` or ``"depth"``: where a bundle's normals come from.
+
+    ``auto`` takes the network's own normals when the model sees longitude, and
+    normals derived from its depth otherwise: a network without a longitude input
+    is equivariant to yaw, so it cannot put a wall's normal in the camera frame
+    (held-out: walls wrong, mean 28.7° against 22.8° derived; plane pixel recall
+    at 0.3 m 0.60 against 0.74 with derived normals, MODEL_CARD.md).
+    """
+    if normals not in NORMAL_SOURCES:
+        raise InputError(f"normals must be one of {', '.join(NORMAL_SOURCES)}, got {normals!r}")
+    if normals == "auto":
+        return "network" if "lon" in model.contract.get("channels", []) else "depth"
+    return normals
+
+
+def predict_maps(model, rgb, *, size=None, run_size=None, normals="network"):
+    """depth, normals, boundary at ``size`` (H, W) from an (H, W, 3) uint8
+    panorama of any 2:1 size. The network runs at ``run_size`` (H divisible by
+    the model's stride, W = 2H) and its maps are resampled to ``size``; the
+    defaults are :func:`default_sizes` (run at the model's training size).
+    normals : ``"network"`` (the network's), ``"depth"`` (derived from its depth
+    at ``run_size`` by :func:`popup_cli.derive.derive`, then resampled) or ``"auto"``
+    (:func:`normals_source`)."""
     from popup_cli.maps import orient_normals, resize_map
+    source = normals_source(model, normals)
     stride = int(model.contract.get("stride", 1))
-    size = tuple(size or model.contract.get("train_size", rgb.shape[:2]))
-    run_size = tuple(run_size or size)
+    work0, run0 = default_sizes(model)
+    size = tuple(size or work0)
+    run_size = tuple(run_size or run0)
     if run_size[0] % stride or run_size[1] != 2 * run_size[0]:
         raise InputError(f"the network runs at HxW with W = 2H and H divisible by {stride}, "
                          f"got {run_size[0]}x{run_size[1]}")
     img = resize_map(rgb, run_size, kind="linear")
     depth, normals, boundary = model.run(img)
-    depth = resize_map(np.maximum(depth, 1e-3).astype(np.float32), size, kind="linear")
+    depth = np.maximum(depth, 1e-3).astype(np.float32)
+    if source == "depth":  # derived at the network's own size, then resampled: smoother
+        from popup_cli.derive import derive  # than deriving from the upsampled depth
+        normals = derive(depth).normals
+    depth = resize_map(depth, size, kind="linear")
     normals = resize_map(normals.astype(np.float32), size, kind="normals")
     normals, _ = orient_normals(normals)
     boundary = np.maximum(resize_map(boundary.astype(np.float32), size, kind="linear"), 0)
     return depth, normals, boundary
 
 
-def predict_bundle(image_path, *, model=None, size=None, run_size=None):
+def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals="auto"):
     """A scene bundle (rgb, depth, normals, boundary) predicted from an image file."""
     from popup_cli.bundle import Bundle, new_meta
     from popup_cli.maps import read_image_rgb, resize_map
 
     model = model or load_model()
     rgb = read_image_rgb(image_path)
-    depth, normals, boundary = predict_maps(model, rgb, size=size, run_size=run_size)
+    source = normals_source(model, normals)
+    depth, nrm, boundary = predict_maps(model, rgb, size=size, run_size=run_size,
+                                        normals=source)
     work = depth.shape
     meta = new_meta(Path(image_path).name)
-    meta["model"] = {"name": model.name, "sha256": model.sha256, "file": model.path.name}
+    run = tuple(run_size or default_sizes(model)[1])
+    meta["model"] = {"name": model.name, "sha256": model.sha256, "file": model.path.name,
+                     "run_size": list(run), "normals": source}
     return Bundle({"rgb": resize_map(rgb, work, kind="linear"), "depth": depth,
-                   "normals": normals, "boundary": boundary}, meta).validated()
+                   "normals": nrm, "boundary": boundary}, meta).validated()

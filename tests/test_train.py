@@ -149,6 +149,21 @@ def test_export_parity_and_predict(tiny_run, tmp_path):
     want = predict_maps(m, rgb, size=(64, 128), run_size=(32, 64))[0]
     assert bs.shape == (64, 128)
     np.testing.assert_allclose(bs["depth"], want, rtol=1e-5)
+    # normals derived from the predicted depth (auto picks them for models without lon)
+    dn = run_popup("predict", tmp_path / "pano.png", "--model", model, "--size", "64x128",
+                   "--run-size", "32x64", "--normals", "depth", check=0)
+    bd = bundle_from_bytes(dn.stdout)
+    from popup_cli.derive import derive
+    from popup_cli.maps import orient_normals, resize_map
+    raw = m.run(resize_map(rgb, (32, 64), kind="linear"))[0]
+    want_n = resize_map(derive(np.maximum(raw, 1e-3).astype(np.float32)).normals, (64, 128),
+                        kind="normals")
+    np.testing.assert_allclose(bd["normals"], orient_normals(want_n)[0], atol=1e-5)
+    assert bd.meta["model"]["normals"] == "depth" and bs.meta["model"]["normals"] == "network"
+    from popup_cli.predict import normals_source
+    assert normals_source(m) == "network"
+    m.contract = {**m.contract, "channels": ["R", "G", "B", "lat"]}
+    assert normals_source(m) == "depth" and normals_source(m, "network") == "network"
     bad = run_popup("predict", tmp_path / "pano.png", "--model", model, "--run-size", "30x60")
     assert bad.returncode == 2 and bad.stderr.strip() == (
         "popup predict: error: the network runs at HxW with W = 2H and H divisible by 4, "

@@ -42,7 +42,8 @@ class RunOptions:
 
     model : ONNX model path or None (the shipped one); size : (H, W) working
     size or None (the model's); run_size : (H, W) the network runs at or None
-    (``size``); threads : ONNX Runtime threads per worker or
+    (the model's training size); normals : auto, network or depth
+    (:func:`popup_cli.predict.normals_source`); threads : ONNX Runtime threads per worker or
     None (cores / workers); level : icosphere level or None; camera_height :
     metres or None; min_area : fraction of the sphere; ply : also write
     room.ply; preview : write preview.png; photo : put the photograph in the
@@ -52,6 +53,7 @@ class RunOptions:
     model: str | None = None
     size: tuple | None = None
     run_size: tuple | None = None
+    normals: str = "auto"
     threads: int | None = None
     level: int | None = None
     camera_height: float | None = None
@@ -143,11 +145,13 @@ def _build(path, tmp, opts):
 
     threads = opts.threads or _worker_threads()
     model = load_model(opts.model, threads)
-    bundle = predict_bundle(path, model=model, size=opts.size, run_size=opts.run_size)
+    bundle = predict_bundle(path, model=model, size=opts.size, run_size=opts.run_size,
+                            normals=opts.normals)
     bundle.meta["source"] = Path(path).name
     bundle.add_stage("predict", {"model": model.name, "sha256": model.sha256,
                                  "size": list(bundle.shape),
-                                 "run_size": list(opts.run_size) if opts.run_size else None})
+                                 "run_size": bundle.meta["model"]["run_size"],
+                                 "normals": bundle.meta["model"]["normals"]})
     segment_bundle(bundle, min_area=opts.min_area)
     fit_bundle(bundle, min_area=opts.min_area, camera_height=opts.camera_height,
                seed=opts.seed)

@@ -17,12 +17,17 @@ def predict(
         "--model", help="ONNX model with a popup contract (default: the shipped one, or "
                         "$POPUP_MODEL).", show_default=False)] = None,
     size: Annotated[Optional[str], typer.Option(
-        "--size", help="Working size HxW of the bundle (default: the model's training size).",
+        "--size", help="Working size HxW of the bundle (default: the model's training "
+                       "size, at least 256x512).",
         show_default=False)] = None,
     run_size: Annotated[Optional[str], typer.Option(
-        "--run-size", help="Size HxW the network runs at (default: --size); e.g. the "
-                           "model's training size, its maps then resampled to --size.",
+        "--run-size", help="Size HxW the network runs at (default: the model's training "
+                           "size); its maps are resampled to --size.",
         show_default=False)] = None,
+    normals: Annotated[str, typer.Option(
+        "--normals", help="network (the network's normals), depth (derived from its "
+                          "depth) or auto: network when the model sees longitude, else "
+                          "depth.")] = "auto",
     threads: Annotated[Optional[int], typer.Option(
         "--threads", help="ONNX Runtime threads (default: all cores).", show_default=False)]
     = None,
@@ -48,9 +53,12 @@ def predict(
             target = str(Path(pano).with_suffix("")) + ".popup.npz"
         m = load_model(model, threads)
         bundle = predict_bundle(pano, model=m, size=parse_size(size) if size else None,
-                                run_size=parse_size(run_size) if run_size else None)
+                                run_size=parse_size(run_size) if run_size else None,
+                                normals=normals)
         bundle.add_stage("predict", {"model": m.name, "sha256": m.sha256,
-                                     "size": list(bundle.shape), "run_size": run_size})
+                                     "size": list(bundle.shape),
+                                     "run_size": bundle.meta["model"]["run_size"],
+                                     "normals": bundle.meta["model"]["normals"]})
         write_bundle(bundle, target)
         h, w = bundle.shape
         say("predict", f"{Path(pano).name} → {target or 'stdout'} ({h}x{w}, model {m.name})")

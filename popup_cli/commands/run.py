@@ -76,11 +76,16 @@ def run(
         "--model", help="ONNX model (default: the shipped one, or $POPUP_MODEL).",
         show_default=False)] = None,
     size: Annotated[Optional[str], typer.Option(
-        "--size", help="Working size HxW (default: the model's training size).",
+        "--size", help="Working size HxW (default: the model's training size, at least "
+                       "256x512).",
         show_default=False)] = None,
     run_size: Annotated[Optional[str], typer.Option(
-        "--run-size", help="Size HxW the network runs at (default: --size).",
+        "--run-size", help="Size HxW the network runs at (default: the model's training "
+                           "size).",
         show_default=False)] = None,
+    normals: Annotated[str, typer.Option(
+        "--normals", help="network, depth (derived from the predicted depth) or auto "
+                          "(see popup predict --help).")] = "auto",
     level: Annotated[Optional[int], typer.Option(
         "--level", help="Icosphere level of the mesh (default: matches the working size).",
         show_default=False)] = None,
@@ -122,6 +127,7 @@ def run(
 
         opts = RunOptions(model=model, size=parse_size(size) if size else None,
                           run_size=parse_size(run_size) if run_size else None,
+                          normals=normals,
                           threads=threads, level=level, camera_height=camera_height,
                           min_area=min_area, ply=ply, preview=not no_preview,
                           photo=not no_photo, seed=seed, overwrite=overwrite)
