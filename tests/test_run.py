@@ -128,12 +128,17 @@ def _wait_for(cond, timeout=60):
     return False
 
 
+def _start_run(panos, out, stderr=subprocess.DEVNULL):
+    """`popup run` on the panoramas in the background (2 jobs, 1 thread each)."""
+    cmd = [sys.executable, "-m", "popup_cli", "run", str(panos), "-o", str(out),
+           "--jobs", "2", "--threads", "1"]
+    return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=stderr)
+
+
 def test_killed_run_resumes_to_the_same_outputs(first_run, panos, tmp_path):
     ref, _ = first_run
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "popup_cli", "run", str(panos), "-o", str(out),
-           "--jobs", "2", "--threads", "1"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = _start_run(panos, out)
     assert _wait_for(lambda: len(list(out.rglob("result.json"))) >= 3)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
@@ -155,9 +160,7 @@ def test_killed_run_resumes_to_the_same_outputs(first_run, panos, tmp_path):
 
 def test_sigterm_stops_cleanly(panos, tmp_path):
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "popup_cli", "run", str(panos), "-o", str(out),
-           "--jobs", "2", "--threads", "1"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = _start_run(panos, out, stderr=subprocess.PIPE)
     assert _wait_for(lambda: len(list(out.rglob("result.json"))) >= 1)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)

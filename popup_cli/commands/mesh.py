@@ -6,7 +6,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from popup_cli.commands.options import Debug, Input, Output
+from popup_cli.commands.options import Debug, Input, Level, Output
 from popup_cli.commands.runner import say, stage
 from popup_cli.constants import OCCLUSION_RATIO
 
@@ -17,9 +17,7 @@ def mesh(
     format: Annotated[Optional[str], typer.Option(
         "--format", help="ply or glb; default from the -o extension.",
         show_default=False)] = None,
-    level: Annotated[Optional[int], typer.Option(
-        "--level", help="Icosphere level (10·4^L + 2 vertices); default matches the "
-                        "working resolution.", show_default=False)] = None,
+    level: Level = None,
     keep_occlusions: Annotated[bool, typer.Option(
         "--keep-occlusions", help="Keep triangles across occlusion edges.")] = False,
     color: Annotated[str, typer.Option(

@@ -6,28 +6,17 @@ from typing import Annotated, Optional
 
 import typer
 
-from popup_cli.commands.options import Debug, Output
+from popup_cli.commands.options import Debug, ModelPath, Normals, Output, RunSize, WorkSize
 from popup_cli.commands.runner import say, stage
 
 
 def predict(
     pano: Annotated[str, typer.Argument(help="Panorama (JPEG/PNG, 8/16-bit, grey or RGBA, 2:1).")],
     output: Output = None,
-    model: Annotated[Optional[str], typer.Option(
-        "--model", help="ONNX model with a popup contract (default: the shipped one, or "
-                        "$POPUP_MODEL).", show_default=False)] = None,
-    size: Annotated[Optional[str], typer.Option(
-        "--size", help="Working size HxW of the bundle (default: the model's training "
-                       "size, at least 256x512).",
-        show_default=False)] = None,
-    run_size: Annotated[Optional[str], typer.Option(
-        "--run-size", help="Size HxW the network runs at (default: the model's training "
-                           "size); its maps are resampled to --size.",
-        show_default=False)] = None,
-    normals: Annotated[str, typer.Option(
-        "--normals", help="network (the network's normals), depth (derived from its "
-                          "depth) or auto: network when the model sees longitude, else "
-                          "depth.")] = "auto",
+    model: ModelPath = None,
+    size: WorkSize = None,
+    run_size: RunSize = None,
+    normals: Normals = "auto",
     threads: Annotated[Optional[int], typer.Option(
         "--threads", help="ONNX Runtime threads (default: all cores).", show_default=False)]
     = None,

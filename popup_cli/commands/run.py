@@ -6,7 +6,8 @@ from typing import Annotated, List, Optional
 
 import typer
 
-from popup_cli.commands.options import Debug, MinArea, Seed
+from popup_cli.commands.options import (Debug, Level, MinArea, ModelPath, Normals, RunSize,
+                                        Seed, WorkSize)
 from popup_cli.commands.runner import say, stage
 from popup_cli.constants import MIN_AREA
 
@@ -72,23 +73,11 @@ def run(
     threads: Annotated[Optional[int], typer.Option(
         "--threads", help="ONNX Runtime threads per worker (default: cores / jobs).", min=1,
         show_default=False)] = None,
-    model: Annotated[Optional[str], typer.Option(
-        "--model", help="ONNX model (default: the shipped one, or $POPUP_MODEL).",
-        show_default=False)] = None,
-    size: Annotated[Optional[str], typer.Option(
-        "--size", help="Working size HxW (default: the model's training size, at least "
-                       "256x512).",
-        show_default=False)] = None,
-    run_size: Annotated[Optional[str], typer.Option(
-        "--run-size", help="Size HxW the network runs at (default: the model's training "
-                           "size).",
-        show_default=False)] = None,
-    normals: Annotated[str, typer.Option(
-        "--normals", help="network, depth (derived from the predicted depth) or auto "
-                          "(see popup predict --help).")] = "auto",
-    level: Annotated[Optional[int], typer.Option(
-        "--level", help="Icosphere level of the mesh (default: matches the working size).",
-        show_default=False)] = None,
+    model: ModelPath = None,
+    size: WorkSize = None,
+    run_size: RunSize = None,
+    normals: Normals = "auto",
+    level: Level = None,
     camera_height: Annotated[Optional[float], typer.Option(
         "--camera-height", help="Rescale each scene so the floor is this many metres below "
                                 "the camera.", show_default=False)] = None,
