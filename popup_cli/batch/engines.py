@@ -112,7 +112,7 @@ def _stop_workers(pool):
 
 def _run_local(tasks, opts, records, on_result, jobs):
     import multiprocessing as mp
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures import ProcessPoolExecutor
 
     threads = opts.threads or max(1, (os.cpu_count() or 1) // jobs)
     saved = {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
@@ -130,9 +130,9 @@ def _run_local(tasks, opts, records, on_result, jobs):
                                            initializer=_init_worker, initargs=(threads,))
             pending[pool.submit(process_item, path, folder, opts)] = index
             while len(pending) >= WINDOW * jobs:
-                _collect(pending, records, on_result, wait, FIRST_COMPLETED)
+                _collect(pending, records, on_result)
         while pending:
-            _collect(pending, records, on_result, wait, FIRST_COMPLETED)
+            _collect(pending, records, on_result)
         if pool is not None:
             pool.shutdown()
     except BaseException:
@@ -147,8 +147,10 @@ def _run_local(tasks, opts, records, on_result, jobs):
                 os.environ[k] = v
 
 
-def _collect(pending, records, on_result, wait, when):
-    done, _ = wait(list(pending), return_when=when)
+def _collect(pending, records, on_result):
+    """Hand on the records of the local tasks that finish next."""
+    from concurrent.futures import FIRST_COMPLETED, wait
+    done, _ = wait(list(pending), return_when=FIRST_COMPLETED)
     for fut in done:
         index = pending.pop(fut)
         records[index] = fut.result()
