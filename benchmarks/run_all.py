@@ -58,8 +58,8 @@ def run_stage(stage, h, folder, repeat):
         def fn():
             return None
     elif stage == "predict":
-        from popup_cli.predict import Model, predict_maps
-        model = Model(Path(__file__).resolve().parents[1] / "models" / "popup-small.onnx")
+        from popup_cli.predict import Model, default_model_path, predict_maps
+        model = Model(default_model_path())
 
         def fn():  # the network at the working size, from the bundle's RGB
             return predict_maps(model, b["rgb"], size=(h, 2 * h), run_size=(h, 2 * h))

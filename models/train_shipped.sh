@@ -12,4 +12,4 @@ resume=""
 OMP_NUM_THREADS="${THREADS:-1}" popup train --data "$data" --out "$run" --size 64x128 \
   --width 0.25 --channels none --epochs 10 --batch 8 --lr 1e-3 --lr-step 4 --val-count 200 \
   --seed 0 $resume
-popup export-onnx "$run/last.pt" -o models/popup-small.onnx --name popup-small
+popup export-onnx "$run/last.pt" -o popup_cli/models/popup-small.onnx --name popup-small

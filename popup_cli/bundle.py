@@ -167,8 +167,11 @@ def _check_values(key, arr, dtype):
     if arr.dtype.kind == "f" and not np.isfinite(arr).all():
         raise InputError(f"bundle {key!r} has NaN or Inf values")
     if key == "labels":
-        if arr.size and (arr.min() < 0 or arr.max() > np.iinfo(np.int32).max):
-            raise InputError("bundle 'labels' must be ≥ 0 (0 = no plane)")
+        # at most one segment per pixel: anything larger would make per-label
+        # tables (bincount) as large as the label, not as the image
+        if arr.size and (arr.min() < 0 or arr.max() > arr.size):
+            raise InputError(f"bundle 'labels' must be between 0 (no plane) and the number "
+                             f"of pixels ({arr.size:,}), got {int(arr.min())}..{int(arr.max())}")
         return arr.astype(np.int32, copy=False)
     arr = arr.astype(dtype, copy=False)
     if key == "boundary" and (arr < 0).any():
@@ -192,30 +195,106 @@ def _check_planes(arr):
     arr = arr.astype(np.float32, copy=False)
     if len(arr) and (np.abs(np.linalg.norm(arr[:, :3], axis=1) - 1) > 1e-3).any():
         raise InputError("bundle 'planes' rows must be [nx, ny, nz, d] with unit n")
+    if len(arr) and (arr[:, 3] <= 0).any():
+        k = int(np.flatnonzero(arr[:, 3] <= 0)[0]) + 1
+        raise InputError(f"bundle 'planes' row {k} has d = {float(arr[k - 1, 3]):g}; d is the "
+                         f"plane's distance from the camera and must be > 0")
     return arr
+
+
+_MAX_MEMBERS = 32
+_MAX_META_CHARS = 1 << 22
+
+
+def _member_limit(key, shape, limit):
+    """Whether a member's declared shape fits a panorama of ``limit`` pixels."""
+    n = int(np.prod(shape, dtype=np.float64)) if shape else 1
+    if key == "meta":
+        return shape == ()
+    if key == "planes":
+        return len(shape) == 2 and n <= 4 * limit
+    channels = _MAPS[key][2][0] if key in _MAPS and _MAPS[key][2] else 1
+    return len(shape) >= 2 and shape[0] * shape[1] <= limit and n <= channels * limit
+
+
+def _read_members(data, name):
+    """The arrays of an ``.npz``, each member's ``.npy`` header checked (shape,
+    dtype, declared size) before anything is decompressed or allocated."""
+    from popup_cli.limits import max_pixels
+
+    limit = max_pixels()
+    try:
+        zf = zipfile.ZipFile(io.BytesIO(data))
+        infos = zf.infolist()
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, EOFError, OSError) as exc:
+        raise InputError(f"{name} is not a readable bundle (.npz): {exc}") from None
+    if len(infos) > _MAX_MEMBERS:
+        raise InputError(f"{name} has {len(infos)} members; a bundle has at most {_MAX_MEMBERS}")
+    arrays = {}
+    with zf:
+        for info in infos:
+            key = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
+            if key in arrays:
+                raise InputError(f"{name}: {key!r} appears twice in the archive")
+            if key not in KNOWN_KEYS:
+                raise InputError(f"bundle has an unknown key {key!r}; known keys: "
+                                 f"{', '.join(KNOWN_KEYS)}")
+            try:
+                arrays[key] = _read_member(zf, info, key, limit, name)
+            except (zipfile.BadZipFile, EOFError, OSError, NotImplementedError,
+                    RuntimeError) as exc:
+                raise InputError(f"{name} is truncated or corrupt (reading {key!r}: {exc})") \
+                    from None
+    return arrays
+
+
+def _read_member(zf, info, key, limit, name):
+    from popup_cli.limits import check_pixels
+
+    with zf.open(info) as fh:
+        try:
+            version = np.lib.format.read_magic(fh)
+            if version == (1, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
+            elif version in ((2, 0), (3, 0)):
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
+            else:
+                raise ValueError(f"unsupported .npy version {version}")
+        except ValueError as exc:
+            raise InputError(f"{name}: {key!r} is not a readable .npy member "
+                             f"({str(exc).splitlines()[0] if str(exc) else 'bad header'})") \
+                from None
+        if dtype.hasobject or dtype.fields is not None or dtype.subdtype is not None:
+            raise InputError(f"{name}: {key!r} holds a pickled object; popup never unpickles "
+                             f"and reads plain numeric arrays only")
+        if key == "meta" and (dtype.kind != "U" or dtype.itemsize > 4 * _MAX_META_CHARS):
+            raise InputError(f"{name}: 'meta' must be a 0-d unicode array of at most "
+                             f"{_MAX_META_CHARS:,} characters holding JSON")
+        if key != "meta" and (dtype.kind not in "biuf" or dtype.itemsize > 8):
+            raise InputError(f"{name}: {key!r} has unsupported dtype {dtype.name}")
+        if not _member_limit(key, shape, limit):
+            if key in _MAPS and len(shape) >= 2:
+                check_pixels(shape[0], shape[1], f"{name}: {key!r}")
+            raise InputError(f"{name}: {key!r} has the wrong shape for a bundle: {shape}")
+        count = int(np.prod(shape, dtype=np.int64)) if shape else 1
+        nbytes = count * dtype.itemsize
+        if nbytes > info.file_size:
+            raise InputError(f"{name}: {key!r} declares {shape} {dtype.name} "
+                             f"({nbytes:,} bytes) but its member holds only "
+                             f"{info.file_size:,} bytes: truncated or corrupt")
+        buf = bytearray(nbytes)
+        got = fh.readinto(buf) if nbytes else 0
+        if got != nbytes:
+            raise InputError(f"{name}: {key!r} is truncated ({got:,} of {nbytes:,} bytes)")
+    arr = np.frombuffer(buf, dtype=dtype, count=count)
+    return arr.reshape(shape, order="F" if fortran else "C")
 
 
 def bundle_from_bytes(data, name="input"):
     """Parse and validate a bundle from the bytes of an ``.npz`` archive."""
     if not data.startswith(b"PK"):
         raise InputError(f"{name} is not a bundle (.npz): it does not start like a zip archive")
-    try:
-        npz = np.load(io.BytesIO(data), allow_pickle=False)
-    except (zipfile.BadZipFile, ValueError, EOFError, OSError) as exc:
-        raise InputError(f"{name} is not a readable bundle (.npz): {exc}") from None
-    arrays = {}
-    with npz:
-        for key in npz.files:
-            try:
-                arrays[key] = npz[key]
-            except ValueError as exc:
-                if "pickle" in str(exc):
-                    raise InputError(f"{name}: {key!r} holds a pickled object; popup never "
-                                     f"unpickles") from None
-                raise InputError(f"{name}: cannot read {key!r}: {exc}") from None
-            except (zipfile.BadZipFile, EOFError, OSError) as exc:
-                raise InputError(f"{name} is truncated or corrupt (reading {key!r}: {exc})") \
-                    from None
+    arrays = _read_members(data, name)
     if "meta" not in arrays:
         raise InputError(f"{name} has no 'meta': not a popup bundle (make one with popup import)")
     meta_arr = arrays.pop("meta")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Optional
 
 import typer
 
@@ -41,8 +41,16 @@ def _version(value: bool):
 @app.callback()
 def _main(version: Annotated[bool, typer.Option(
         "--version", callback=_version, is_eager=True, help="Show the version and exit.")]
-        = False):
+        = False,
+        max_pixels: Annotated[Optional[int], typer.Option(
+            "--max-pixels", min=4, metavar="N",
+            help="Largest panorama (H·W pixels) any stage accepts, checked from file headers "
+                 "before decoding [default: 8192x16384 = 134217728, or $POPUP_MAX_PIXELS]")]
+        = None):
     """Piecewise-planar 3D models from one indoor 360° panorama."""
+    if max_pixels:
+        from popup_cli.limits import set_max_pixels
+        set_max_pixels(max_pixels)
 
 
 app.command("predict")(predict)
@@ -61,4 +69,30 @@ app.command("run")(run)
 
 
 def main():
-    app()
+    """The console script: Typer's own usage errors become one line too (DESIGN.md §5)."""
+    import sys
+
+    try:  # Typer ≥ 0.16 carries its own copy of Click
+        from typer._click import exceptions as cex
+    except ImportError:  # pragma: no cover - older Typer on the public Click
+        from click import exceptions as cex
+
+    try:
+        rv = app(standalone_mode=False)
+    except cex.NoArgsIsHelpError as exc:  # `popup` or `popup STAGE` alone
+        print(exc.ctx.get_help() if exc.ctx else str(exc), file=sys.stderr)
+        sys.exit(2)
+    except cex.UsageError as exc:
+        ctx = exc.ctx
+        name = ctx.info_name if ctx is not None and ctx.parent is not None else None
+        prefix = f"popup {name}" if name else "popup"
+        hint = f" (see {prefix} --help)"
+        print(f"{prefix}: error: {exc.format_message()}{hint}", file=sys.stderr, flush=True)
+        sys.exit(2)
+    except cex.Abort:
+        print("popup: interrupted", file=sys.stderr, flush=True)
+        sys.exit(130)
+    except cex.ClickException as exc:
+        print(f"popup: error: {exc.format_message()}", file=sys.stderr, flush=True)
+        sys.exit(exc.exit_code)
+    sys.exit(rv if isinstance(rv, int) else 0)

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import os
+import stat
 import sys
 import tempfile
 from pathlib import Path
 
-from popup_cli.errors import InputError
+from popup_cli.errors import InputError, ProcessingError
 
 __all__ = ["atomic_write", "is_stream", "check_binary_target", "write_output", "read_input"]
 
@@ -17,14 +18,76 @@ def is_stream(target):
     return target is None or str(target) == "-"
 
 
+# Names that mean this process's standard output whatever it is connected to.
+_STDOUT_NAMES = {"/dev/stdout", "/dev/fd/1", "/proc/self/fd/1"}
+
+
+def _resolve_target(path):
+    """What writing to ``path`` means (DESIGN.md §5): ``("stdout", None)``,
+    ``("direct", path)`` for a character device, FIFO or socket (no rename), or
+    ``("atomic", real_path)`` with symlinks followed so the link itself survives."""
+    if str(path) in _STDOUT_NAMES:
+        return "stdout", None
+    try:
+        st = os.stat(path)  # follows symlinks
+    except FileNotFoundError:
+        st = None
+    except OSError as exc:
+        raise InputError(f"cannot write {path}: {exc.strerror}") from None
+    if st is not None:
+        if stat.S_ISDIR(st.st_mode):
+            raise InputError(f"output is a folder, not a file: {path}")
+        if stat.S_ISCHR(st.st_mode) or stat.S_ISFIFO(st.st_mode) or stat.S_ISSOCK(st.st_mode):
+            return "direct", path
+        if not stat.S_ISREG(st.st_mode):
+            raise InputError(f"output is not a regular file: {path}")
+    if os.path.islink(path):  # a link (possibly dangling): replace its target, keep the link
+        return "atomic", Path(os.path.realpath(path))
+    return "atomic", path
+
+
+def _write_direct(path, data):
+    try:
+        with open(path, "wb", buffering=0) as fh:
+            view = memoryview(data)
+            while view:
+                n = fh.write(view)
+                view = view[n:]
+    except OSError as exc:
+        raise ProcessingError(f"writing {path} failed: {exc.strerror or exc}") from None
+
+
 def atomic_write(path, data):
     """Write ``data`` (bytes) to ``path`` through a temporary file beside it and
-    a rename, so that the target is either absent, the old file or complete."""
+    a rename, so that the target is either absent, the old file or complete.
+
+    A character device or FIFO (``/dev/null``, a named pipe) is written directly,
+    ``/dev/stdout`` goes to standard output, a symlink's target is replaced in the
+    target's own folder (the link is kept) and a folder is refused."""
     path = Path(path)
+    how, resolved = _resolve_target(path)
+    if how == "stdout":
+        if sys.stdout.isatty():
+            raise InputError(f"refusing to write binary data to a terminal ({path})")
+        try:
+            sys.stdout.buffer.write(data)
+            sys.stdout.buffer.flush()
+        except BrokenPipeError:
+            raise
+        except OSError as exc:
+            raise ProcessingError(f"writing to standard output failed: {exc.strerror}") from None
+        return
+    if how == "direct":
+        _write_direct(resolved, data)
+        return
+    path = resolved
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise InputError(f"output folder does not exist: {parent}")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent)
+    except OSError as exc:
+        raise InputError(f"cannot write in {parent}: {exc.strerror}") from None
     try:
         os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; honour the umask instead
         with os.fdopen(fd, "wb") as fh:
@@ -32,6 +95,12 @@ def atomic_write(path, data):
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+    except OSError as exc:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise ProcessingError(f"writing {path} failed: {exc.strerror or exc}") from None
     except BaseException:
         try:
             os.unlink(tmp)

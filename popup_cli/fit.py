@@ -290,6 +290,8 @@ def fit_planes(depth, normals, labels, *, method="ransac", threshold=RANSAC_THRE
                          f"{depth.shape}, {normals.shape}, {labels.shape}")
     if method not in METHODS:
         raise InputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    if not 0 <= min_area < 1:
+        raise InputError(f"min_area must be a fraction of the sphere in [0, 1), got {min_area}")
     if not 0 < threshold < 1:
         raise InputError(f"threshold must be in (0, 1), got {threshold}")
     rng = np.random.default_rng(seed if rng is None else rng)

@@ -14,6 +14,10 @@ import os
 from pathlib import Path
 
 os.environ.setdefault("OPENCV_IO_ENABLE_OPENEXR", "1")
+# OpenCV's own decoder limit, for the formats whose header popup does not parse
+from popup_cli.limits import check_pixels, image_header_size, max_pixels  # noqa: E402
+
+os.environ.setdefault("OPENCV_IO_MAX_IMAGE_PIXELS", str(max_pixels()))
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
@@ -39,6 +43,7 @@ def parse_size(text):
     except ValueError:
         raise InputError(f"size must be HxW, e.g. 512x1024, got {text!r}") from None
     check_equirect_shape((h, w), "size")
+    check_pixels(h, w, "size")
     return h, w
 
 
@@ -51,23 +56,46 @@ def read_array(path):
     path = Path(path)
     if not path.exists():
         raise InputError(f"no such file: {path}")
+    if path.is_dir():
+        raise InputError(f"expected a file, got a folder: {path}")
     ext = path.suffix.lower()
     if ext not in IMAGE_EXTS:
         raise InputError(f"{path}: unsupported file type {ext!r}; use one of "
                          f"{', '.join(IMAGE_EXTS)}")
     if ext == ".npy":
-        try:
-            arr = np.load(path, allow_pickle=False)
-        except ValueError as exc:
-            raise InputError(f"{path}: cannot read .npy ({exc})") from None
+        try:  # the header alone first: its shape is bounded before anything is read
+            arr = np.load(path, mmap_mode="r", allow_pickle=False)
+        except (ValueError, OSError, EOFError) as exc:
+            reason = "it holds pickled objects; popup never unpickles" \
+                if "pickle" in str(exc) else str(exc).splitlines()[0] if str(exc) else "corrupt"
+            raise InputError(f"{path}: cannot read .npy ({reason})") from None
         if arr.dtype.kind not in "uif" or arr.ndim not in (2, 3):
             raise InputError(f"{path}: expected a numeric (H, W[, C]) array, got "
                              f"{arr.dtype.name} {arr.shape}")
-        return arr
-    data = np.frombuffer(path.read_bytes(), np.uint8)
-    arr = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+        check_pixels(arr.shape[0], arr.shape[1], str(path))
+        if arr.ndim == 3 and arr.shape[2] > 4:
+            raise InputError(f"{path}: expected at most 4 channels, got {arr.shape[2]}")
+        return np.array(arr)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise InputError(f"cannot read {path}: {exc.strerror}") from None
+    try:
+        hw = image_header_size(raw)
+    except InputError as exc:
+        raise InputError(f"{path}: {exc}") from None
+    if hw is not None:
+        if hw[0] == 0 or hw[1] == 0:
+            raise InputError(f"{path}: not a readable image (its header says {hw[0]}x{hw[1]})")
+        check_pixels(hw[0], hw[1], str(path))
+    data = np.frombuffer(raw, np.uint8)
+    try:
+        arr = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    except cv2.error:
+        arr = None
     if arr is None:
         raise InputError(f"{path}: not a readable image (corrupt or truncated?)")
+    check_pixels(arr.shape[0], arr.shape[1], str(path))
     if arr.ndim == 3:
         arr = arr[..., [2, 1, 0] + list(range(3, arr.shape[2]))] if arr.shape[2] >= 3 else arr
     return arr

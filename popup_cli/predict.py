@@ -22,14 +22,18 @@ __all__ = ["Model", "load_model", "predict_maps", "default_sizes", "normals_sour
            "default_model_path",
            "predict_bundle"]
 
-MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 DEFAULT_MODEL = "popup-small.onnx"
 
 
 def default_model_path():
-    """The shipped model: $POPUP_MODEL, else models/popup-small.onnx."""
+    """The model ``predict`` runs by default: ``$POPUP_MODEL``, else the one shipped
+    inside the package (``popup_cli/models/popup-small.onnx``, package data)."""
     env = os.environ.get("POPUP_MODEL")
-    return Path(env) if env else MODELS_DIR / DEFAULT_MODEL
+    if env:
+        return Path(env)
+    from importlib.resources import files
+
+    return Path(str(files("popup_cli") / "models" / DEFAULT_MODEL))
 
 
 class Model:

@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 import typer
 
 from popup_cli.commands.options import Debug, Input, Output
-from popup_cli.commands.runner import say, stage
+from popup_cli.commands.runner import check_option, say, stage
 
 
 def derive(
@@ -37,6 +37,8 @@ def derive(
     from popup_cli.fileio import check_binary_target
 
     with stage("derive", debug):
+        check_option("--window", window, low=3, high=255, odd=True)
+        check_option("--smooth", smooth, low=1, high=255, odd=True)
         check_binary_target(output)
         bundle = read_bundle(input)
         (depth,) = bundle.require("depth", stage="derive")

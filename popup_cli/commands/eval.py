@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 import typer
 
 from popup_cli.commands.options import Debug
-from popup_cli.commands.runner import stage
+from popup_cli.commands.runner import check_option, stage
 
 
 def _table(res):
@@ -86,6 +86,7 @@ def eval_(
     from popup_cli.fileio import atomic_write
 
     with stage("eval", debug):
+        check_option("--max-depth", max_depth, low=0, low_open=True)
         res = evaluate(pair_bundles(pred, gt), max_depth=max_depth,
                        median_scaling=not no_median_scaling, use=use, derived=derived)
         tty = sys.stdout.isatty()

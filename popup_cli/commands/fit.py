@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 import typer
 
 from popup_cli.commands.options import Debug, Input, MinArea, Output, Seed
-from popup_cli.commands.runner import say, stage
+from popup_cli.commands.runner import check_option, say, stage
 from popup_cli.constants import MIN_AREA, MIN_INLIER_FRACTION, RANSAC_THRESHOLD
 
 
@@ -49,6 +49,9 @@ def fit(
     from popup_cli.fit import fit_bundle
 
     with stage("fit", debug):
+        check_option("--threshold", threshold, low=0, high=1, low_open=True, high_open=True)
+        check_option("--min-inlier-fraction", min_inlier_fraction, low=0, high=1)
+        check_option("--camera-height", camera_height, low=0, low_open=True, high=1000)
         check_binary_target(output)
         bundle = read_bundle(input)
         res = fit_bundle(bundle, method=method, threshold=threshold, iterations=iterations,

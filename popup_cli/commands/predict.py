@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 import typer
 
 from popup_cli.commands.options import Debug, ModelPath, Normals, Output, RunSize, WorkSize
-from popup_cli.commands.runner import say, stage
+from popup_cli.commands.runner import check_option, say, stage
 
 
 def predict(
@@ -32,6 +32,7 @@ def predict(
     from pathlib import Path
 
     with stage("predict", debug):
+        check_option("--threads", threads, low=1, high=1024)
         from popup_cli.bundle import write_bundle
         from popup_cli.fileio import is_stream
         from popup_cli.maps import parse_size

@@ -7,7 +7,7 @@ from typing import Annotated
 import typer
 
 from popup_cli.commands.options import Debug, Input, Output
-from popup_cli.commands.runner import say, stage
+from popup_cli.commands.runner import check_option, say, stage
 
 
 def preview(
@@ -27,6 +27,7 @@ def preview(
     Example: popup preview fitted.npz -o preview.png
     """
     with stage("preview", debug):
+        check_option("--width", width, low=64, high=4096)
         from popup_cli.bundle import read_bundle
         from popup_cli.fileio import check_binary_target, write_output
         from popup_cli.preview import preview_png

@@ -50,3 +50,24 @@ def stage(name, debug=False):
         raise typer.Exit(1) from None
     finally:
         warnings.showwarning = old
+
+
+def check_option(option, value, *, low=None, high=None, low_open=False, high_open=False,
+                 odd=False):
+    """Refuse an out-of-range or NaN option value in one line naming the option
+    (exit 2). ``None`` (the option's default of "automatic") passes."""
+    import math
+
+    from popup_cli.errors import InputError
+
+    if value is None:
+        return value
+    if isinstance(value, float) and not math.isfinite(value):
+        raise InputError(f"{option} must be a finite number, got {value}")
+    if low is not None and (value <= low if low_open else value < low):
+        raise InputError(f"{option} must be {'>' if low_open else '≥'} {low}, got {value}")
+    if high is not None and (value >= high if high_open else value > high):
+        raise InputError(f"{option} must be {'<' if high_open else '≤'} {high}, got {value}")
+    if odd and int(value) % 2 == 0:
+        raise InputError(f"{option} must be odd, got {value}")
+    return value

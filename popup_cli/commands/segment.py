@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 import typer
 
 from popup_cli.commands.options import Debug, Input, MinArea, Output
-from popup_cli.commands.runner import say, stage
+from popup_cli.commands.runner import check_option, say, stage
 from popup_cli.constants import MIN_AREA
 
 
@@ -34,6 +34,7 @@ def segment(
     from popup_cli.segment import segment_bundle
 
     with stage("segment", debug):
+        check_option("--threshold", threshold, low=0, low_open=True)
         check_binary_target(output)
         bundle = read_bundle(input)
         info = segment_bundle(bundle, min_area=min_area, fill=not no_fill, threshold=threshold)

@@ -58,9 +58,20 @@ def load_checkpoint(path):
     """A checkpoint dict (``model``, ``config``, ...) from ``path``."""
     torch = _torch()
     try:
-        return torch.load(path, map_location="cpu", weights_only=False)
+        # weights_only: tensors, containers and plain values only -- a pickle that
+        # names any other callable is refused before anything from it runs.
+        state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many kinds for a bad file
-        raise InputError(f"{path}: not a readable popup checkpoint ({exc})") from None
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        if "weights_only" in str(exc) or "Unsupported global" in str(exc):
+            reason = "it holds objects other than tensors and plain values, refused unread"
+        raise InputError(f"{path}: not a readable popup checkpoint ({reason[:200]})") from None
+    if not isinstance(state, dict) or state.get("format") != "popup-checkpoint-v1":
+        raise InputError(f"{path}: not a popup checkpoint (no 'format': 'popup-checkpoint-v1')")
+    missing = [k for k in ("model", "config") if k not in state]
+    if missing:
+        raise InputError(f"{path}: popup checkpoint lacks {', '.join(missing)}")
+    return state
 
 
 def _targets(batch, device):
