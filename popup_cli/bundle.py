@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import io
 import json
+import struct
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -202,6 +204,10 @@ def _check_planes(arr):
     return arr
 
 
+# what the zip and zlib modules raise for damaged archives (InputError is re-raised first)
+_CORRUPT = (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, OSError, NotImplementedError,
+            RuntimeError, ValueError, struct.error, zlib.error, OverflowError, KeyError,
+            UnicodeDecodeError, IndexError)
 _MAX_MEMBERS = 32
 _MAX_META_CHARS = 1 << 22
 
@@ -226,7 +232,7 @@ def _read_members(data, name):
     try:
         zf = zipfile.ZipFile(io.BytesIO(data))
         infos = zf.infolist()
-    except (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, EOFError, OSError) as exc:
+    except _CORRUPT as exc:
         raise InputError(f"{name} is not a readable bundle (.npz): {exc}") from None
     if len(infos) > _MAX_MEMBERS:
         raise InputError(f"{name} has {len(infos)} members; a bundle has at most {_MAX_MEMBERS}")
@@ -241,8 +247,9 @@ def _read_members(data, name):
                                  f"{', '.join(KNOWN_KEYS)}")
             try:
                 arrays[key] = _read_member(zf, info, key, limit, name)
-            except (zipfile.BadZipFile, EOFError, OSError, NotImplementedError,
-                    RuntimeError) as exc:
+            except InputError:
+                raise
+            except _CORRUPT as exc:
                 raise InputError(f"{name} is truncated or corrupt (reading {key!r}: {exc})") \
                     from None
     return arrays
@@ -282,8 +289,18 @@ def _read_member(zf, info, key, limit, name):
             raise InputError(f"{name}: {key!r} declares {shape} {dtype.name} "
                              f"({nbytes:,} bytes) but its member holds only "
                              f"{info.file_size:,} bytes: truncated or corrupt")
-        buf = bytearray(nbytes)
-        got = fh.readinto(buf) if nbytes else 0
+        if info.compress_type == zipfile.ZIP_STORED and nbytes > info.compress_size:
+            raise InputError(f"{name}: {key!r} declares {nbytes:,} bytes in a member of "
+                             f"{info.compress_size:,}: truncated or corrupt")
+        # grown as the data really arrives: memory follows what the member holds,
+        # not what its header claims
+        buf = bytearray()
+        while len(buf) < nbytes:
+            chunk = fh.read(min(1 << 24, nbytes - len(buf)))
+            if not chunk:
+                break
+            buf += chunk
+        got = len(buf)
         if got != nbytes:
             raise InputError(f"{name}: {key!r} is truncated ({got:,} of {nbytes:,} bytes)")
     arr = np.frombuffer(buf, dtype=dtype, count=count)

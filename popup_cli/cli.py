@@ -7,6 +7,7 @@ from typing import Annotated, Optional
 import typer
 
 from popup_cli import __version__
+from popup_cli.commands.align import align
 from popup_cli.commands.derive import derive
 from popup_cli.commands.eval import eval_
 from popup_cli.commands.export import export
@@ -54,6 +55,7 @@ def _main(version: Annotated[bool, typer.Option(
 
 
 app.command("predict")(predict)
+app.command("align")(align)
 app.command("import")(import_)
 app.command("export")(export)
 app.command("segment")(segment)

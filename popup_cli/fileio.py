@@ -116,10 +116,24 @@ def _umask():
 
 
 def check_binary_target(target, what="bundle"):
-    """Refuse to write binary data to a terminal (DESIGN.md §5)."""
-    if is_stream(target) and sys.stdout.isatty():
-        raise InputError(f"refusing to write a binary {what} to a terminal: "
-                         f"use -o FILE or pipe the output into the next stage")
+    """Refuse to write binary data to a terminal (DESIGN.md §5), and refuse an
+    output that cannot be written (a folder, a missing folder) before any work."""
+    if is_stream(target):
+        if sys.stdout.isatty():
+            raise InputError(f"refusing to write a binary {what} to a terminal: "
+                             f"use -o FILE or pipe the output into the next stage")
+        return
+    check_output_path(target)
+
+
+def check_output_path(target):
+    """Raise InputError now if writing ``target`` later would fail for a reason
+    the user can see in advance (a folder, a missing parent folder)."""
+    how, resolved = _resolve_target(Path(target))
+    if how == "atomic":
+        parent = resolved.parent if str(resolved.parent) else Path(".")
+        if not parent.is_dir():
+            raise InputError(f"output folder does not exist: {parent}")
 
 
 def write_output(data, target, what="bundle"):

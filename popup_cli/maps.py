@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import io
 import os
+import threading
 from pathlib import Path
 
 os.environ.setdefault("OPENCV_IO_ENABLE_OPENEXR", "1")
@@ -33,6 +34,7 @@ from popup_cli.sphere import check_equirect_shape, equirect_rays, pad_wrap  # no
 __all__ = ["read_image_rgb", "read_array", "read_depth", "read_normals", "read_boundary",
            "resize_map", "encode_png", "encode_exr", "orient_normals", "parse_size"]
 
+_DECODE_LOCK = threading.Lock()
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".exr", ".npy", ".tif", ".tiff")
 
 
@@ -63,19 +65,7 @@ def read_array(path):
         raise InputError(f"{path}: unsupported file type {ext!r}; use one of "
                          f"{', '.join(IMAGE_EXTS)}")
     if ext == ".npy":
-        try:  # the header alone first: its shape is bounded before anything is read
-            arr = np.load(path, mmap_mode="r", allow_pickle=False)
-        except (ValueError, OSError, EOFError) as exc:
-            reason = "it holds pickled objects; popup never unpickles" \
-                if "pickle" in str(exc) else str(exc).splitlines()[0] if str(exc) else "corrupt"
-            raise InputError(f"{path}: cannot read .npy ({reason})") from None
-        if arr.dtype.kind not in "uif" or arr.ndim not in (2, 3):
-            raise InputError(f"{path}: expected a numeric (H, W[, C]) array, got "
-                             f"{arr.dtype.name} {arr.shape}")
-        check_pixels(arr.shape[0], arr.shape[1], str(path))
-        if arr.ndim == 3 and arr.shape[2] > 4:
-            raise InputError(f"{path}: expected at most 4 channels, got {arr.shape[2]}")
-        return np.array(arr)
+        return _read_npy(path)
     try:
         raw = path.read_bytes()
     except OSError as exc:
@@ -89,16 +79,61 @@ def read_array(path):
             raise InputError(f"{path}: not a readable image (its header says {hw[0]}x{hw[1]})")
         check_pixels(hw[0], hw[1], str(path))
     data = np.frombuffer(raw, np.uint8)
-    try:
-        arr = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
-    except cv2.error:
-        arr = None
+    arr = _decode_quietly(data) if data.size else None
     if arr is None:
         raise InputError(f"{path}: not a readable image (corrupt or truncated?)")
     check_pixels(arr.shape[0], arr.shape[1], str(path))
     if arr.ndim == 3:
         arr = arr[..., [2, 1, 0] + list(range(3, arr.shape[2]))] if arr.shape[2] >= 3 else arr
     return arr
+
+
+def _read_npy(path):
+    """A numeric .npy, its header checked (dtype, shape, limit, file size) first."""
+    try:
+        with open(path, "rb") as fh:
+            version = np.lib.format.read_magic(fh)
+            read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                           else np.lib.format.read_array_header_2_0)
+            shape, fortran, dtype = read_header(fh)
+            offset = fh.tell()
+    except (ValueError, OSError, EOFError) as exc:
+        raise InputError(f"{path}: cannot read .npy "
+                         f"({str(exc).splitlines()[0] if str(exc) else 'bad header'})") from None
+    if dtype.hasobject:
+        raise InputError(f"{path}: the .npy holds pickled objects; popup never unpickles")
+    if dtype.kind not in "uif" or len(shape) not in (2, 3):
+        raise InputError(f"{path}: expected a numeric (H, W[, C]) array, got "
+                         f"{dtype.name} {shape}")
+    check_pixels(shape[0], shape[1], str(path))
+    if len(shape) == 3 and shape[2] > 4:
+        raise InputError(f"{path}: expected at most 4 channels, got {shape[2]}")
+    need = int(np.prod(shape)) * dtype.itemsize
+    if path.stat().st_size - offset < need:
+        raise InputError(f"{path}: truncated .npy (its header declares {shape} {dtype.name})")
+    return np.load(path, allow_pickle=False)
+
+
+def _decode_quietly(data):
+    """cv2.imdecode with libpng/libjpeg's own complaints kept off stderr (popup
+    reports a bad file in its one line)."""
+    with _DECODE_LOCK:
+        try:
+            saved = os.dup(2)
+        except OSError:
+            saved = None
+        try:
+            if saved is not None:
+                devnull = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(devnull, 2)
+                os.close(devnull)
+            return cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+        except cv2.error:
+            return None
+        finally:
+            if saved is not None:
+                os.dup2(saved, 2)
+                os.close(saved)
 
 
 def read_image_rgb(path):

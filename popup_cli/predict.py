@@ -179,13 +179,26 @@ def predict_maps(model, rgb, *, size=None, run_size=None, normals="network"):
     return depth, normals, boundary
 
 
-def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals="auto"):
-    """A scene bundle (rgb, depth, normals, boundary) predicted from an image file."""
+def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals="auto",
+                   align=True, warn=None):
+    """A scene bundle (rgb, depth, normals, boundary) predicted from an image file.
+
+    align : level the panorama first (:func:`popup_cli.align.align_panorama`, at
+        the image's full resolution) so the network sees it upright; the bundle
+        is then in the aligned frame with ``meta["align"]`` (DESIGN.md §7).
+    warn : callable taking one line, told when the alignment was not possible.
+    """
     from popup_cli.bundle import Bundle, new_meta
     from popup_cli.maps import read_image_rgb, resize_map
 
     model = model or load_model()
     rgb = read_image_rgb(image_path)
+    info = None
+    if align:
+        from popup_cli.align import align_panorama
+        rgb, _, info = align_panorama(rgb)
+        if not info.aligned and warn is not None:
+            warn(f"{Path(image_path).name}: not aligned ({info.reason}); left as it is")
     source = normals_source(model, normals)
     depth, nrm, boundary = predict_maps(model, rgb, size=size, run_size=run_size,
                                         normals=source)
@@ -194,5 +207,7 @@ def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals=
     run = tuple(run_size or default_sizes(model)[1])
     meta["model"] = {"name": model.name, "sha256": model.sha256, "file": model.path.name,
                      "run_size": list(run), "normals": source}
+    if info is not None and info.aligned:
+        meta["align"] = info.meta()
     return Bundle({"rgb": resize_map(rgb, work, kind="linear"), "depth": depth,
                    "normals": nrm, "boundary": boundary}, meta).validated()

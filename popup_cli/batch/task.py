@@ -63,6 +63,7 @@ class RunOptions:
     photo: bool = True
     seed: int = 0
     overwrite: bool = False
+    align: bool = True  # level the panorama before the network (DESIGN.md §7)
 
 
 def _input_stamp(path):
@@ -127,7 +128,7 @@ def _planes_json(bundle):
                      "n_pixels": st.get("n_pixels"), "rms_m": st.get("rms_m")})
     return {"source": bundle.meta.get("source"), "model": bundle.meta.get("model"),
             "frame": bundle.meta.get("frame"), "scale": bundle.meta.get("scale"),
-            "planes": rows}
+            "align": bundle.meta.get("align"), "planes": rows}
 
 
 def _write(folder, name, data):
@@ -146,12 +147,13 @@ def _build(path, tmp, opts):
     threads = opts.threads or _worker_threads()
     model = load_model(opts.model, threads)
     bundle = predict_bundle(path, model=model, size=opts.size, run_size=opts.run_size,
-                            normals=opts.normals)
+                            normals=opts.normals, align=opts.align)
     bundle.meta["source"] = Path(path).name
     bundle.add_stage("predict", {"model": model.name, "sha256": model.sha256,
                                  "size": list(bundle.shape),
                                  "run_size": bundle.meta["model"]["run_size"],
-                                 "normals": bundle.meta["model"]["normals"]})
+                                 "normals": bundle.meta["model"]["normals"],
+                                 "align": opts.align})
     segment_bundle(bundle, min_area=opts.min_area)
     fit_bundle(bundle, min_area=opts.min_area, camera_height=opts.camera_height,
                seed=opts.seed)

@@ -87,6 +87,10 @@ def eval_(
 
     with stage("eval", debug):
         check_option("--max-depth", max_depth, low=0, low_open=True)
+        from popup_cli.fileio import check_output_path
+        for target in (json_out, csv_out):
+            if target:
+                check_output_path(target)
         res = evaluate(pair_bundles(pred, gt), max_depth=max_depth,
                        median_scaling=not no_median_scaling, use=use, derived=derived)
         tty = sys.stdout.isatty()

@@ -35,7 +35,33 @@ def export(
         folder = Path(out_dir)
         if folder.exists() and not folder.is_dir():
             raise InputError(f"output must be a folder, got a file: {folder}")
-        folder.mkdir(parents=True, exist_ok=True)
-        for name, data in files.items():
-            atomic_write(folder / name, data)
+        for name in files:
+            if (folder / name).is_dir():
+                raise InputError(f"{folder / name} is a folder; export would replace it")
+        write_folder_files(folder, files, atomic_write)
         say("export", f"{len(files)} files → {folder}/: {', '.join(files)}")
+
+
+def write_folder_files(folder, files, atomic_write):
+    """Write every file or none: all are made in a hidden folder beside ``folder``
+    and then renamed into it (one rename each, after all were written)."""
+    import os
+    import shutil
+    import tempfile
+    from pathlib import Path
+
+    folder = Path(folder)
+    parent = folder.parent if str(folder.parent) else Path(".")
+    if not parent.is_dir():
+        from popup_cli.errors import InputError
+        raise InputError(f"output folder's parent does not exist: {parent}")
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".tmp", dir=parent))
+    try:
+        for name, data in files.items():
+            atomic_write(tmp / name, data)
+        folder.mkdir(exist_ok=True)
+        for name in files:
+            os.replace(tmp / name, folder / name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+

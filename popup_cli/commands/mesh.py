@@ -42,13 +42,14 @@ def mesh(
     from popup_cli.mesh import EXPORTERS, build_mesh
 
     with stage("mesh", debug):
+        if not is_stream(output) and Path(output).is_dir():
+            raise InputError(f"output is a folder, not a file: {output}")
         fmt = format or ("" if is_stream(output) else Path(output).suffix.lower().lstrip("."))
         if fmt not in EXPORTERS:
             raise InputError(f"cannot tell the mesh format from {output or 'stdout'!r}: use "
                              f"-o FILE.ply, -o FILE.glb or --format ply|glb")
-        if is_stream(output):
-            from popup_cli.fileio import check_binary_target
-            check_binary_target(output, "mesh")
+        from popup_cli.fileio import check_binary_target
+        check_binary_target(output, "mesh")
         bundle = read_bundle(input)
         if "plane_depth" in bundle:
             pd = bundle["plane_depth"]

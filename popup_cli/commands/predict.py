@@ -20,6 +20,9 @@ def predict(
     threads: Annotated[Optional[int], typer.Option(
         "--threads", help="ONNX Runtime threads (default: all cores).", show_default=False)]
     = None,
+    no_align: Annotated[bool, typer.Option(
+        "--no-align", help="Do not level the panorama first (popup align); the bundle "
+                           "stays in the camera's own frame.")] = False,
     debug: Debug = False,
 ):
     """Predict depth, surface normals and the plane-boundary map with the
@@ -44,11 +47,13 @@ def predict(
         m = load_model(model, threads)
         bundle = predict_bundle(pano, model=m, size=parse_size(size) if size else None,
                                 run_size=parse_size(run_size) if run_size else None,
-                                normals=normals)
+                                normals=normals, align=not no_align,
+                                warn=lambda line: say("predict", f"warning: {line}"))
         bundle.add_stage("predict", {"model": m.name, "sha256": m.sha256,
                                      "size": list(bundle.shape),
                                      "run_size": bundle.meta["model"]["run_size"],
-                                     "normals": bundle.meta["model"]["normals"]})
+                                     "normals": bundle.meta["model"]["normals"],
+                                     "align": not no_align})
         write_bundle(bundle, target)
         h, w = bundle.shape
         say("predict", f"{Path(pano).name} → {target or 'stdout'} ({h}x{w}, model {m.name})")

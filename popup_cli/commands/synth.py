@@ -34,6 +34,11 @@ def synth(
 
     with stage("synth", debug):
         h, w = parse_size(size)
+        from pathlib import Path
+
+        from popup_cli.errors import InputError
+        if Path(out_dir).exists() and not Path(out_dir).is_dir():
+            raise InputError(f"output must be a folder, got a file: {out_dir}")
         done = [0]
         t0 = time.perf_counter()
 

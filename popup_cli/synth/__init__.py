@@ -18,10 +18,14 @@ __all__ = ["synth_scene", "synth_many", "scene_preview"]
 MAX_TRIES = 20
 
 
-def synth_scene(seed, index=0, *, size=(256, 512)):
+def synth_scene(seed, index=0, *, size=(256, 512), rotation=None):
     """Scene ``index`` of the set made with ``seed``: a validated Bundle with
     rgb, depth, normals, boundary, labels (plane ids; 0 on curved surfaces) and
-    planes (K, 4). The same (seed, index, size) always gives the same arrays."""
+    planes (K, 4). The same (seed, index, size) always gives the same arrays.
+
+    rotation : optional (3, 3) R of DESIGN.md §7: the scene as a tilted camera
+        sees it (rendered so, not resampled); normals and planes in that camera's
+        frame, ``meta["synth"]["rotation"]`` records R (aligned = R · camera)."""
     from popup_cli.derive import derive
     from popup_cli.synth.layout import random_scene
     from popup_cli.synth.render import OpenSceneError, cast_scene, shade
@@ -31,7 +35,7 @@ def synth_scene(seed, index=0, *, size=(256, 512)):
         rng = np.random.default_rng([int(seed), int(index), attempt])
         scene = random_scene(rng)
         try:
-            geo = cast_scene(scene, h, w)
+            geo = cast_scene(scene, h, w, rotation)
         except OpenSceneError:
             continue
         break
@@ -50,11 +54,18 @@ def synth_scene(seed, index=0, *, size=(256, 512)):
             n, d = -n, -d
         planes.append(np.r_[n, d])
     planes = np.array(planes, np.float32).reshape(-1, 4)
+    normals = geo["normals"]
+    if rotation is not None:  # scene frame -> the tilted camera's frame: Rᵀ n
+        rot = np.asarray(rotation, np.float64)
+        normals = (normals.astype(np.float64) @ rot).astype(np.float32)
+        planes[:, :3] = (planes[:, :3].astype(np.float64) @ rot).astype(np.float32)
     der = derive(geo["depth"])
     meta = new_meta(f"synth(seed={seed}, index={index})")
     meta["synth"] = {"seed": int(seed), "index": int(index), "attempt": attempt,
                      "derive": der.params, **scene.meta}
-    return Bundle({"rgb": rgb, "depth": geo["depth"], "normals": geo["normals"],
+    if rotation is not None:
+        meta["synth"]["rotation"] = np.asarray(rotation, float).round(10).tolist()
+    return Bundle({"rgb": rgb, "depth": geo["depth"], "normals": normals,
                    "boundary": der.boundary, "labels": labels, "planes": planes},
                   meta).validated()
 

@@ -34,8 +34,12 @@ def _cast(o3d_scene, origins, dirs):
     return o3d_scene.cast_rays(o3d.core.Tensor(rays))
 
 
-def cast_scene(scene, h, w):
+def cast_scene(scene, h, w, rotation=None):
     """Exact geometry of ``scene`` seen from the origin.
+
+    rotation : optional (3, 3), DESIGN.md §7's R of a tilted camera: the camera's
+        pixel with ray b looks along R·b in the scene (level) frame. Points and
+        normals are returned in the scene frame.
 
     Returns dict: depth (H, W) float32 range in metres, normals (H, W, 3)
     float32 facing the camera, surface (H, W) int64 index into
@@ -44,6 +48,8 @@ def cast_scene(scene, h, w):
     tris, owner = scene.arrays()
     o3d_scene = _o3d_scene(tris)
     rays = equirect_rays(h, w, np.float64)
+    if rotation is not None:
+        rays = rays @ np.asarray(rotation, np.float64).T
     hit = _cast(o3d_scene, np.zeros_like(rays), rays)
     t = hit["t_hit"].numpy().astype(np.float64)
     prim = hit["primitive_ids"].numpy().astype(np.int64)

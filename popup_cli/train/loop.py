@@ -60,7 +60,10 @@ def load_checkpoint(path):
     try:
         # weights_only: tensors, containers and plain values only -- a pickle that
         # names any other callable is refused before anything from it runs.
-        state = torch.load(path, map_location="cpu", weights_only=True)
+        import warnings
+        with warnings.catch_warnings():  # torch's own remarks on the pickle protocol
+            warnings.simplefilter("ignore")
+            state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many kinds for a bad file
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         if "weights_only" in str(exc) or "Unsupported global" in str(exc):
@@ -116,7 +119,6 @@ def train(cfg, *, resume=False, log=print):
     from popup_cli.train.net import CHANNEL_MODES, STRIDE, PlaneAwareNet
 
     out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
     ckpt_path = out / "last.pt"
     state = None
     if resume:
@@ -127,6 +129,12 @@ def train(cfg, *, resume=False, log=print):
         saved["out"], saved["data"] = cfg.out, cfg.data
         cfg = TrainConfig(**{**saved, "epochs": max(cfg.epochs, saved["epochs"]),
                              "max_steps": cfg.max_steps})
+    if not Path(cfg.data).is_dir():
+        raise InputError(f"no such folder of training bundles: {cfg.data} "
+                         f"(make one with popup synth)")
+    if not any(Path(cfg.data).glob("*.npz")):
+        raise InputError(f"no bundles (*.npz) in {cfg.data} (make some with popup synth)")
+    out.mkdir(parents=True, exist_ok=True)
     h, w = cfg.size
     if h % STRIDE or w != 2 * h:
         raise InputError(f"training size must be HxW with W = 2H and H divisible by {STRIDE}, "
