@@ -21,6 +21,7 @@ left as it is and :class:`AlignInfo` says why: never a confident wrong rotation.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -31,8 +32,14 @@ __all__ = ["AlignInfo", "find_alignment", "align_panorama", "align_bundle", "rot
            "line_normals", "ALIGN_WIDTH"]
 
 ALIGN_WIDTH = 1024  # the panorama is searched at this width (any input size)
+MIN_HEIGHT = 128  # smaller panoramas are not aligned (too few lines to trust)
 MIN_LINES = 20  # fewer segments than this: no alignment
-MIN_VERTICAL_SUPPORT = 8  # segments voting for the vertical
+MIN_VERTICAL_SUPPORT = 8
+# Evidence against chance (see _chance_ratio): measured on real rooms 5.5-11 for the
+# vertical, on popup synth rooms 3.6-13.5 (with a horizontal direction at 4.7-17);
+# on white and blurred noise at 256x512 and up at most 4.4, horizontals at most 2.5.
+MIN_VERTICAL_RATIO = 7.0  # the vertical alone
+MIN_PAIRED_RATIO = 3.5  # the vertical and the strongest horizontal direction both  # segments voting for the vertical
 MIN_HORIZONTAL_SUPPORT = 6
 VERTICAL_CAP_DEG = 50.0  # the vertical is looked for this close to +y
 MANHATTAN_PARTNER = 0.2  # the 90° partner needs this share of the strongest's support
@@ -143,22 +150,27 @@ def line_normals(image, *, width=ALIGN_WIDTH, min_length_deg=1.5):
 
 # -- vanishing directions --------------------------------------------------------------
 
+@lru_cache(maxsize=8)
 def _fibonacci_cap(n, cap_deg):
-    """About n near-uniform unit directions within cap_deg of +y."""
-    total = int(n / ((1 - np.cos(np.radians(cap_deg))) / 2))
-    k = np.arange(total) + 0.5
+    """n near-uniform unit directions within cap_deg of +y (a Fibonacci lattice
+    on the whole sphere, cut to the cap: only its first n points are made)."""
+    total = n / ((1 - np.cos(np.radians(cap_deg))) / 2)
+    k = np.arange(n) + 0.5
     y = 1 - 2 * k / total
-    keep = y >= np.cos(np.radians(cap_deg))
-    y, k = y[keep], k[keep]
-    r = np.sqrt(1 - y ** 2)
+    r = np.sqrt(np.maximum(0, 1 - y ** 2))
     phi = k * np.pi * (3 - np.sqrt(5))
-    return np.stack([r * np.cos(phi), y, r * np.sin(phi)], 1)
+    out = np.stack([r * np.cos(phi), y, r * np.sin(phi)], 1)
+    out.setflags(write=False)
+    return out
 
 
 def _votes(normals, weights, dirs, sigma):
-    """Σ w·exp(−(n·v)²/2σ²) for each candidate direction v (rows of dirs)."""
-    dots = dirs @ normals.T
-    return (np.exp(-0.5 * (dots / sigma) ** 2) * weights).sum(1)
+    """Σ w·K(n·v) for each candidate direction v (rows of dirs)."""
+    # a compact kernel (1 − t²)² on |t| < 1 with t = n·v / 2σ: as sharp as a
+    # Gaussian of width σ, without exp, and as a matrix product
+    t = (dirs @ normals.T) * (0.5 / sigma)
+    k = np.maximum(0.0, 1.0 - t * t)
+    return (k * k) @ weights
 
 
 def _peaks(dirs, votes, *, count, sep_deg):
@@ -176,7 +188,7 @@ def _peaks(dirs, votes, *, count, sep_deg):
 
 def _fine_peak(normals, weights, v, sigma):
     """The best of ~2000 directions within 2.5° of v."""
-    local = _fibonacci_cap(2000, 2.5)
+    local = _fibonacci_cap(600, 2.5)
     e1 = np.cross(v, [1.0, 0, 0]) if abs(v[0]) < 0.9 else np.cross(v, [0, 0, 1.0])
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(e1, v)
@@ -211,6 +223,13 @@ def _horizontal_scores(normals, weights, up, sigma, step_deg=0.1):
 
 def _support(normals, v, band_deg=1.5):
     return np.abs(normals @ v) < np.sin(np.radians(band_deg))
+
+
+def _chance_ratio(normals, weights, v, band_deg=1.5):
+    """The share of line length on great circles through v, over the share a
+    random direction gets (sin band): real vanishing points 5-11, noise ≤ 3.5."""
+    s = _support(normals, v, band_deg)
+    return float(weights[s].sum() / (weights.sum() * np.sin(np.radians(band_deg))))
 
 
 def _skew(v):
@@ -271,6 +290,9 @@ def find_alignment(image, *, width=ALIGN_WIDTH):
     Returns :class:`AlignInfo`; ``info.aligned`` is False (and the rotation the
     identity) when the lines do not give a consistent vertical.
     """
+    if np.shape(image)[0] < MIN_HEIGHT:
+        return AlignInfo(reason=f"image too small to align ({np.shape(image)[0]} rows, need "
+                                f"{MIN_HEIGHT})")
     normals, weights, _ = line_normals(image, width=width)
     n = len(normals)
     if n < MIN_LINES:
@@ -282,8 +304,24 @@ def find_alignment(image, *, width=ALIGN_WIDTH):
     # strongest few peaks, keep the one whose orthogonal circle holds the best
     # pair of horizontal directions 90° apart (or the best single one)
     best = None
-    for v in _peaks(cand, votes, count=5, sep_deg=5.0):
-        v = _refine_direction(normals, weights, _fine_peak(normals, weights, v, sigma))
+    candidates = [_refine_direction(normals, weights, _fine_peak(normals, weights, v, sigma))
+                  for v in _peaks(cand, votes, count=5, sep_deg=5.0)]
+    # and the cross products of orthogonal pairs of strong directions anywhere (two
+    # horizontal vanishing points, e.g. of floor tiles, fix the vertical even when
+    # few vertical edges are seen)
+    sphere = _fibonacci_cap(12000, 180.0)
+    strong = [_refine_direction(normals, weights, _fine_peak(normals, weights, v, sigma))
+              for v in _peaks(sphere, _votes(normals, weights, sphere, sigma), count=8,
+                              sep_deg=5.0)]
+    for i in range(len(strong)):
+        for j in range(i + 1, len(strong)):
+            if abs(strong[i] @ strong[j]) < np.sin(np.radians(3.0)):
+                c = np.cross(strong[i], strong[j])
+                c /= np.linalg.norm(c)
+                c = c if c[1] >= 0 else -c
+                if c[1] >= np.cos(np.radians(VERTICAL_CAP_DEG)):
+                    candidates.append(_refine_direction(normals, weights, c))
+    for v in candidates:
         rest = ~_support(normals, v)
         _, _, hv, _ = _horizontal_scores(normals[rest], weights[rest], v, sigma, step_deg=0.5)
         k = len(hv) // 2
@@ -295,6 +333,13 @@ def find_alignment(image, *, width=ALIGN_WIDTH):
     if up[1] < 0:
         up = -up
     vsup = _support(normals, up)
+    # a great circle of random direction passes within 1.5° of a given point with
+    # probability sin 1.5°: the vertical's share of the line length must stand
+    # well above that chance level (real rooms: 5.5-11×; noise and texture: ≤ 3.5×)
+    ratio = _chance_ratio(normals, weights, up)
+    if ratio < MIN_PAIRED_RATIO:
+        return AlignInfo(lines=n, reason=f"no consistent vertical (its lines are {ratio:.1f}× "
+                                         f"the chance share, need {MIN_PAIRED_RATIO})")
     if vsup.sum() < MIN_VERTICAL_SUPPORT:
         return AlignInfo(lines=n, reason=f"no consistent vertical ({int(vsup.sum())} "
                                          f"segments vote for the best, need "
@@ -330,6 +375,13 @@ def find_alignment(image, *, width=ALIGN_WIDTH):
         rot = _frame(rot[1], rot[[a for a in axes if a != 1][0]])
     if len(axes) == 1:  # gravity only: the smallest rotation taking up to +y
         rot = _min_rotation(rot[1])
+    rv = _chance_ratio(normals, weights, rot[1])
+    rh = max([_chance_ratio(normals, weights, rot[a]) for a in axes if a != 1], default=0.0)
+    if rv < MIN_VERTICAL_RATIO and not (rv >= MIN_PAIRED_RATIO and rh >= MIN_PAIRED_RATIO):
+        return AlignInfo(lines=n, reason=f"no consistent vertical (its lines are "
+                                         f"{rv:.1f}× the chance share, need "
+                                         f"{MIN_VERTICAL_RATIO}, or {MIN_PAIRED_RATIO} with a "
+                                         f"horizontal direction as strong)")
     vps = [rot[1]] + [rot[a] for a in axes[1:]]
     if manhattan:
         vps = [rot[1], rot[0], rot[2]]

@@ -390,7 +390,95 @@ def camera_height_scale(planes, stats, height):
     return float(height / planes[k, 3]), k + 1
 
 
-def fit_bundle(bundle, *, camera_height=None, **kwargs):
+PRIORS = ("none", "gravity", "atlanta", "manhattan")
+# Snap tolerances: a network's normals are often 10° off, a sloped ceiling or a
+# skewed wall is usually more than 15° from level or from the room's axes.
+PRIOR_TOLERANCE_DEG = 15.0  # level / vertical snaps
+DIRECTION_TOLERANCE_DEG = {"atlanta": 10.0, "manhattan": 15.0}  # wall-direction snaps
+DEFAULT_PRIOR = "gravity"  # measured best (benchmarks/bench_priors.py, README)
+
+
+def snap_planes(planes, labels, depth, prior, *, tol_deg=PRIOR_TOLERANCE_DEG, areas=None):
+    """Plane priors in the aligned frame (DESIGN.md §7): normals within ``tol_deg``
+    of ±y become exactly horizontal planes, within ``tol_deg`` of horizontal exactly
+    vertical ones; ``atlanta`` then snaps the vertical planes to a few shared
+    horizontal directions clustered from the scene (area-weighted, modulo 180°),
+    ``manhattan`` to the x and z axes. A plane far from every allowed direction
+    keeps its own normal. Each snapped plane's d is re-fitted by least squares on
+    its pixels (``d = −mean(n·X)`` over those within 5 % of the plane).
+
+    Returns (planes (K, 4) float32, number of planes snapped).
+    """
+    if prior not in PRIORS:
+        raise InputError(f"prior must be one of {', '.join(PRIORS)}, got {prior!r}")
+    planes = np.asarray(planes, np.float64).copy()
+    if prior == "none" or len(planes) == 0:
+        return planes.astype(np.float32), 0
+    sin_tol = np.sin(np.radians(tol_deg))
+    n = planes[:, :3]
+    snapped = np.zeros(len(planes), bool)
+    horiz = np.abs(n[:, 1]) >= np.cos(np.radians(tol_deg))
+    vert = np.abs(n[:, 1]) <= sin_tol
+    n[horiz] = np.c_[np.zeros(horiz.sum()), np.sign(n[horiz, 1]), np.zeros(horiz.sum())]
+    n[vert, 1] = 0
+    n[vert] /= np.linalg.norm(n[vert], axis=1, keepdims=True)
+    snapped |= horiz | vert
+    if prior in ("atlanta", "manhattan") and vert.any():
+        ang = np.degrees(np.arctan2(n[vert, 2], n[vert, 0])) % 180  # wall directions
+        wts = np.ones(vert.sum()) if areas is None else np.asarray(areas, float)[vert]
+        if prior == "manhattan":
+            centres = np.array([0.0, 90.0])
+            period = 90.0
+        else:
+            centres = _cluster_angles(ang, wts, DIRECTION_TOLERANCE_DEG[prior])
+            period = 180.0
+        for i, a in zip(np.flatnonzero(vert), ang):
+            diff = (a - centres + period / 2) % period - period / 2
+            j = int(np.argmin(np.abs(diff)))
+            if abs(diff[j]) <= min(tol_deg, DIRECTION_TOLERANCE_DEG[prior]):
+                t = np.radians(a - diff[j])
+                cand = np.array([np.cos(t), 0.0, np.sin(t)])
+                n[i] = cand if cand @ n[i] >= 0 else -cand
+    h, w = depth.shape
+    rays = equirect_rays(h, w)
+    for k in np.flatnonzero(snapped):
+        m = (labels == k + 1) & (depth > 0)
+        if m.sum() < 3:
+            continue
+        pts = depth[m, None] * rays[m]
+        proj = pts @ n[k]
+        d = -np.median(proj)
+        inl = np.abs(proj + d) <= 0.05 * max(d, 1e-9)
+        if inl.sum() >= 3:
+            d = -proj[inl].mean()
+        if d > 0:
+            planes[k, :3], planes[k, 3] = n[k], d
+    return planes.astype(np.float32), int(snapped.sum())
+
+
+def _cluster_angles(ang, wts, tol_deg):
+    """Area-weighted modes of wall directions (degrees modulo 180)."""
+    centres = []
+    left = np.ones(len(ang), bool)
+    while left.any():
+        grid = np.arange(0, 180, 0.5)
+        diff = np.abs((ang[left, None] - grid + 90) % 180 - 90)
+        score = (wts[left, None] * (diff <= tol_deg)).sum(0)
+        c = grid[int(np.argmax(score))]
+        near = np.abs((ang - c + 90) % 180 - 90) <= tol_deg
+        member = left & near
+        if not member.any():
+            break
+        # the weighted circular mean of the members (period 180)
+        t = np.radians(2 * ang[member])
+        c = np.degrees(np.arctan2((wts[member] * np.sin(t)).sum(),
+                                  (wts[member] * np.cos(t)).sum())) / 2 % 180
+        centres.append(c)
+        left &= ~near
+    return np.array(centres)
+
+
+def fit_bundle(bundle, *, camera_height=None, prior=DEFAULT_PRIOR, **kwargs):
     """``popup fit`` on a :class:`popup_cli.bundle.Bundle`, in place.
 
     Needs 'depth', 'normals' and 'labels'; writes 'planes', 'plane_depth' and the
@@ -401,6 +489,12 @@ def fit_bundle(bundle, *, camera_height=None, **kwargs):
     """
     depth, normals, labels = bundle.require("depth", "normals", "labels", stage="fit")
     res = fit_planes(depth, normals, labels, **kwargs)
+    if prior != "none":
+        areas = [st["area"] for st in res.stats]
+        planes, n_snapped = snap_planes(res.planes, res.labels, depth, prior, areas=areas)
+        plane_depth, proj = project_to_planes(depth, res.labels, planes)
+        res = FitResult(planes, res.labels, plane_depth, res.stats,
+                        {**res.info, **proj, "prior": prior, "n_snapped": n_snapped})
     bundle["planes"], bundle["labels"], bundle["plane_depth"] = \
         res.planes.copy(), res.labels, res.plane_depth
     stats = [dict(st) for st in res.stats]
@@ -418,6 +512,6 @@ def fit_bundle(bundle, *, camera_height=None, **kwargs):
         ("method", "ransac"), ("threshold", RANSAC_THRESHOLD), ("iterations", 200),
         ("min_inlier_fraction", MIN_INLIER_FRACTION), ("split", True), ("min_area", MIN_AREA),
         ("refine_normal", False))}
-    bundle.add_stage("fit", {**params, "camera_height": camera_height,
+    bundle.add_stage("fit", {**params, "camera_height": camera_height, "prior": prior,
                              "seed": kwargs.get("seed", 0), **res.info})
     return res

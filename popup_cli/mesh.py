@@ -20,7 +20,7 @@ from popup_cli.constants import GRAZING_COS, OCCLUSION_RATIO, VERTEX_SNAP_RATIO
 from popup_cli.errors import InputError
 from popup_cli.icosphere import icosphere, level_for_width, sample_at_vertices
 
-__all__ = ["Mesh", "build_mesh", "export_ply", "export_glb", "EXPORTERS", "COLORINGS",
+__all__ = ["Mesh", "build_mesh", "export_ply", "export_glb", "EXPORTERS", "COLORINGS", "to_input_frame",
            "plane_palette"]
 
 COLORINGS = ("rgb", "planes")
@@ -176,3 +176,17 @@ def export_glb(mesh):
 
 
 EXPORTERS = {"ply": export_ply, "glb": export_glb}
+
+
+def to_input_frame(mesh, rotation):
+    """The mesh rotated from the aligned frame back into the camera's own frame
+    (DESIGN.md §7: input = Rᵀ · aligned); faces keep their orientation."""
+    import dataclasses
+
+    from popup_cli.align import check_rotation
+
+    rot = check_rotation(rotation)
+    verts = (mesh.vertices.astype(np.float64) @ rot).astype(np.float32)  # rows: Rᵀ v
+    return dataclasses.replace(mesh, vertices=verts,
+                               info={**mesh.info, "frame": "input"})
+

@@ -149,6 +149,19 @@ def normals_source(model, normals="auto"):
     return normals
 
 
+def check_sizes(model, size=None, run_size=None):
+    """The working and network sizes ((H, W), (H, W)) for ``model``, defaults
+    filled in; InputError when the network cannot run at ``run_size``."""
+    stride = int(model.contract.get("stride", 1))
+    work0, run0 = default_sizes(model)
+    size = tuple(size or work0)
+    run_size = tuple(run_size or run0)
+    if run_size[0] % stride or run_size[1] != 2 * run_size[0]:
+        raise InputError(f"the network runs at HxW with W = 2H and H divisible by {stride}, "
+                         f"got {run_size[0]}x{run_size[1]}")
+    return size, run_size
+
+
 def predict_maps(model, rgb, *, size=None, run_size=None, normals="network"):
     """depth, normals, boundary at ``size`` (H, W) from an (H, W, 3) uint8
     panorama of any 2:1 size. The network runs at ``run_size`` (H divisible by
@@ -159,13 +172,7 @@ def predict_maps(model, rgb, *, size=None, run_size=None, normals="network"):
     (:func:`normals_source`)."""
     from popup_cli.maps import orient_normals, resize_map
     source = normals_source(model, normals)
-    stride = int(model.contract.get("stride", 1))
-    work0, run0 = default_sizes(model)
-    size = tuple(size or work0)
-    run_size = tuple(run_size or run0)
-    if run_size[0] % stride or run_size[1] != 2 * run_size[0]:
-        raise InputError(f"the network runs at HxW with W = 2H and H divisible by {stride}, "
-                         f"got {run_size[0]}x{run_size[1]}")
+    size, run_size = check_sizes(model, size, run_size)
     img = resize_map(rgb, run_size, kind="linear")
     depth, normals, boundary = model.run(img)
     depth = np.maximum(depth, 1e-3).astype(np.float32)
@@ -192,12 +199,14 @@ def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals=
     from popup_cli.maps import read_image_rgb, resize_map
 
     model = model or load_model()
+    check_sizes(model, size, run_size)  # bad usage is said before any work
     rgb = read_image_rgb(image_path)
     info = None
     if align:
-        from popup_cli.align import align_panorama
+        from popup_cli.align import MIN_HEIGHT, align_panorama
         rgb, _, info = align_panorama(rgb)
-        if not info.aligned and warn is not None:
+        # a thumbnail too small to align is not worth a warning; a real photo is
+        if not info.aligned and warn is not None and rgb.shape[0] >= MIN_HEIGHT:
             warn(f"{Path(image_path).name}: not aligned ({info.reason}); left as it is")
     source = normals_source(model, normals)
     depth, nrm, boundary = predict_maps(model, rgb, size=size, run_size=run_size,

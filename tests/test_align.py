@@ -132,3 +132,24 @@ def test_cli_image_needs_an_image_output(tmp_path):
     proc = run_popup("align", tmp_path / "p.png", "-o", tmp_path / "p.npz")
     assert proc.returncode == 2
     assert "cannot tell the image format" in proc.stderr
+
+
+def test_mesh_back_in_the_input_frame(tmp_path):
+    """mesh --frame input: the aligned mesh rotated by Rᵀ, vertex for vertex."""
+    import trimesh
+
+    from popup_cli.bundle import write_bundle
+    room = analytic_room(64, seed=5)
+    rot = _rodrigues(np.array([0.15, 0.5, 0.0]))
+    align_bundle(room, rotation=rot)
+    write_bundle(room, tmp_path / "a.npz")
+    run_popup("mesh", tmp_path / "a.npz", "-o", tmp_path / "aligned.ply", "--level", "4",
+              check=0)
+    run_popup("mesh", tmp_path / "a.npz", "-o", tmp_path / "input.ply", "--level", "4",
+              "--frame", "input", check=0)
+    a = trimesh.load(tmp_path / "aligned.ply", process=False)
+    b = trimesh.load(tmp_path / "input.ply", process=False)
+    np.testing.assert_allclose(b.vertices, a.vertices @ rot, atol=1e-5)
+    assert np.array_equal(a.faces, b.faces)
+    proc = run_popup("mesh", tmp_path / "a.npz", "-o", tmp_path / "x.ply", "--frame", "cam")
+    assert proc.returncode == 2 and "--frame must be aligned or input" in proc.stderr

@@ -1,6 +1,6 @@
 """Hostile and careless input across every subcommand (DESIGN.md §5).
 
-Each case runs the real ``popup`` under a 2 GiB address-space limit and a 60 s
+Each case runs the real ``popup`` under a 2 GiB address-space limit and a 30 s
 timeout, and asserts: the exit code, exactly one line on stderr starting with
 ``popup STAGE: error:`` and matching the case's pattern, no traceback, no
 temporary file left behind, and a pre-existing output file untouched.
@@ -38,7 +38,7 @@ def _limit():
 
 def popup(*args, stdin=None, cwd=None, env=None):
     return subprocess.run([sys.executable, "-m", "popup_cli", *map(str, args)],
-                          stdin=stdin, capture_output=True, timeout=60, preexec_fn=_limit,
+                          stdin=stdin, capture_output=True, timeout=30, preexec_fn=_limit,
                           cwd=cwd or ROOT, env={**os.environ, **(env or {})})
 
 
@@ -142,6 +142,7 @@ def d(tmp_path_factory):
     _npz(d / "unknown_key.npz", {"meta": meta_array(), "depth": base["depth"],
                                  "weights": np.zeros(3)})
     _npz(d / "no_meta.npz", {"depth": base["depth"]})
+    _npz(d / "no_rgb.npz", {"meta": meta_array(), "depth": base["depth"]})
     _npz(d / "meta_not_json.npz", {"meta": np.array("{nope"), "depth": base["depth"]})
     _npz(d / "shape_mismatch.npz", {"meta": meta_array(), "depth": base["depth"],
                                     "boundary": np.zeros((8, 16), np.float32)})
@@ -346,6 +347,23 @@ CASES = [
      2, r"--threads must be ≥ 1"),
     ("eval --max-depth -1", ["eval", "{d}/fitted.npz", "--gt", "{d}/fitted.npz",
                              "--max-depth", "-1"], 2, r"--max-depth must be > 0"),
+    ("fit --iterations 10^8", ["fit", "{d}/fitted.npz", "--iterations", "100000000", "-o",
+                               "{out}"], 2, r"--iterations must be ≤ 100000"),
+    ("import --depth-scale nan", ["import", "--depth", "{d}/room.npz", "--depth-scale", "nan",
+                                  "-o", "{out}"], 2, r"--depth-scale must be a finite number"),
+    ("train --lr nan", ["train", "--data", "{d}/data_empty", "--out", "{d}/run_new", "--lr",
+                        "nan"], 2, r"--lr must be a finite number"),
+    ("train --width 0", ["train", "--data", "{d}/data_empty", "--out", "{d}/run_new",
+                         "--width", "0"], 2, r"--width must be > 0"),
+    ("mesh --level 15", ["mesh", "{d}/fitted.npz", "--level", "15", "-o", "{out}"], 2,
+     r"level must be in 0..10"),
+    ("fit --prior cube", ["fit", "{d}/fitted.npz", "--prior", "cube", "-o", "{out}"], 2,
+     r"prior must be one of"),
+    ("align image to .npz", ["align", "{d}/square.png", "-o", "{out}"], 2,
+     r"cannot tell the image format"),
+    ("align huge PNG", ["align", "{d}/huge.png", "-o", "{d}/x.png"], 2, r"over the limit"),
+    ("align bundle without rgb", ["align", "{d}/no_rgb.npz", "-o", "{out}"], 2,
+     r"bundle has no 'rgb' \(needed by align\)"),
     # Typer's own usage errors, one line too
     ("mesh --level abc", ["mesh", "{d}/fitted.npz", "--level", "abc", "-o", "{out}"], 2,
      r"Invalid value for '--level'"),

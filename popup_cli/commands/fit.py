@@ -34,6 +34,11 @@ def fit(
     camera_height: Annotated[Optional[float], typer.Option(
         "--camera-height", help="Rescale the scene so the floor is this many metres "
                                 "below the camera.", show_default=False)] = None,
+    prior: Annotated[str, typer.Option(
+        "--prior", help="Plane priors in the aligned frame: none (as fitted), gravity "
+                        "(near-level planes level, near-vertical vertical), atlanta (walls "
+                        "also share a few directions), manhattan (walls along x or z).")]
+    = "gravity",
     seed: Seed = 0,
     debug: Debug = False,
 ):
@@ -51,13 +56,14 @@ def fit(
     with stage("fit", debug):
         check_option("--threshold", threshold, low=0, high=1, low_open=True, high_open=True)
         check_option("--min-inlier-fraction", min_inlier_fraction, low=0, high=1)
+        check_option("--iterations", iterations, low=1, high=100000)
         check_option("--camera-height", camera_height, low=0, low_open=True, high=1000)
         check_binary_target(output)
         bundle = read_bundle(input)
         res = fit_bundle(bundle, method=method, threshold=threshold, iterations=iterations,
                          min_inlier_fraction=min_inlier_fraction, split=not no_split,
                          min_area=min_area, refine_normal=refine_normal,
-                         camera_height=camera_height, seed=seed)
+                         camera_height=camera_height, seed=seed, prior=prior)
         scale_note = ""
         if camera_height is not None:
             scale_note = (f", scaled ×{bundle.meta['scale']['factor']:.3f} to a "

@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 import typer
 
 from popup_cli.commands.options import Debug, Output
-from popup_cli.commands.runner import say, stage
+from popup_cli.commands.runner import check_option, say, stage
 
 MapPath = Optional[str]
 
@@ -44,6 +44,7 @@ def import_(
 
     with stage("import", debug):
         check_binary_target(output)
+        check_option("--depth-scale", depth_scale, low=0, low_open=True)
         work = parse_size(size) if size else None
         bundle = import_maps(rgb=rgb, depth=depth, normals=normals, boundary=boundary,
                              size=work, depth_scale=depth_scale)

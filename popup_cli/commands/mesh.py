@@ -25,6 +25,9 @@ def mesh(
     occlusion_ratio: Annotated[float, typer.Option(
         "--occlusion-ratio", help="Depth ratio across a triangle that marks an "
                                   "occlusion edge.")] = OCCLUSION_RATIO,
+    frame: Annotated[str, typer.Option(
+        "--frame", help="aligned (the bundle's frame: +y up after popup align) or input "
+                        "(rotated back into the camera's own frame).")] = "aligned",
     debug: Debug = False,
 ):
     """Mesh the popped-up depth: icosphere vertices at their planes' exact
@@ -55,9 +58,14 @@ def mesh(
             pd = bundle["plane_depth"]
         else:
             (pd,) = bundle.require("depth", stage="mesh")
+        if frame not in ("aligned", "input"):
+            raise InputError(f"--frame must be aligned or input, got {frame!r}")
         m = build_mesh(pd, labels=bundle.get("labels"), planes=bundle.get("planes"),
                        rgb=bundle.get("rgb"), level=level, keep_occlusions=keep_occlusions,
                        color=color, occlusion_ratio=occlusion_ratio)
+        if frame == "input" and "align" in bundle.meta:
+            from popup_cli.mesh import to_input_frame
+            m = to_input_frame(m, bundle.meta["align"]["rotation"])
         write_output(EXPORTERS[fmt](m), output, "mesh")
         say("mesh", f"{m.info['n_vertices']} vertices, {m.info['n_faces']} faces (level "
                     f"{m.info['level']}, {m.info['n_faces_occlusion']} occlusion faces cut) "

@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 import typer
 
 from popup_cli.commands.options import Debug, Seed
-from popup_cli.commands.runner import say, stage
+from popup_cli.commands.runner import check_option, say, stage
 
 
 def train(
@@ -55,6 +55,11 @@ def train(
         if loss not in ("plane-aware", "baseline"):
             from popup_cli.errors import InputError
             raise InputError(f"--loss must be plane-aware or baseline, got {loss!r}")
+        check_option("--width", width, low=0, high=8, low_open=True)
+        check_option("--lr", lr, low=0, high=1, low_open=True)
+        check_option("--lr-step", lr_step, low=1)
+        check_option("--val-count", val_count, low=0)
+        check_option("--max-steps", max_steps, low=0)
         cfg = TrainConfig(data=data, out=out, size=parse_size(size), width=width,
                           channels=channels, epochs=epochs, batch=batch, lr=lr,
                           lr_step=lr_step, val_count=val_count, seed=seed, max_steps=max_steps,
