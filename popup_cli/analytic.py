@@ -199,7 +199,11 @@ def analytic_room(h=256, *, seed=0, n_walls=None, n_boxes=2, blur_px=1.5):
     boundary = ndimage.gaussian_filter(pad_wrap(edges, pad, pad), blur_px)[pad:-pad, pad:-pad]
     boundary *= 5.0 / max(boundary.max(), 1e-12)
     meta = new_meta(f"analytic_room(h={h}, seed={seed})")
-    meta["analytic"] = {"seed": seed, "n_surfaces": len(surfaces), "n_planes": len(planes)}
+    n_walls = next(i for i, s in enumerate(surfaces) if s.get("corners") is None)
+    plan = [[float(s["corners"][0][0]), float(s["corners"][0][2])] for s in surfaces[:n_walls]]
+    meta["analytic"] = {"seed": seed, "n_surfaces": len(surfaces), "n_planes": len(planes),
+                        "floor_plan": plan, "camera_height": float(surfaces[n_walls]["d"]),
+                        "ceiling_y": float(surfaces[n_walls + 1]["d"])}
     return Bundle({"rgb": _texture(h, w, labels, normals, rng),
                    "depth": depth.astype(np.float32),
                    "normals": normals.astype(np.float32),

@@ -39,6 +39,7 @@ _MAPS = {
     "boundary": ("f", np.float32, ()),
     "labels": ("iu", np.int32, ()),
     "plane_depth": ("f", np.float32, ()),
+    "layout_depth": ("f", np.float32, ()),
 }
 KNOWN_KEYS = tuple(_MAPS) + ("planes", "meta")
 

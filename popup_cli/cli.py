@@ -12,6 +12,7 @@ from popup_cli.commands.derive import derive
 from popup_cli.commands.eval import eval_
 from popup_cli.commands.export import export
 from popup_cli.commands.fit import fit
+from popup_cli.commands.layout import layout
 from popup_cli.commands.import_ import import_
 from popup_cli.commands.mesh import mesh
 from popup_cli.commands.predict import predict
@@ -60,6 +61,7 @@ app.command("import")(import_)
 app.command("export")(export)
 app.command("segment")(segment)
 app.command("fit")(fit)
+app.command("layout")(layout)
 app.command("mesh")(mesh)
 app.command("derive")(derive)
 app.command("synth")(synth)

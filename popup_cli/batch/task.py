@@ -12,6 +12,9 @@ Files of a finished folder:
     bundle.npz    the scene bundle after predict | segment | fit
     room.glb      the popped-up mesh (room.ply too with ``ply=True``)
     planes.json   the planes: normal, distance, area, pixels, fit residual
+    layout.json   the room shell of popup layout (DESIGN.md §8), plan.svg its floor
+                  plan (both absent, with ``layout_error`` in result.json, when the
+                  walls do not close a room)
     preview.png   the contact sheet of :mod:`popup_cli.preview`
     result.json   status, input, seconds, number of planes, popup version
 """
@@ -157,6 +160,14 @@ def _build(path, tmp, opts):
     segment_bundle(bundle, min_area=opts.min_area)
     fit_bundle(bundle, min_area=opts.min_area, camera_height=opts.camera_height,
                seed=opts.seed)
+    from popup_cli.errors import PopupError
+    from popup_cli.layout import layout_bundle, plan_svg
+    try:
+        lay = layout_bundle(bundle, camera_height=None)
+        bundle.meta.pop("layout_error", None)
+    except PopupError as exc:  # no room shell is not a failed panorama
+        lay = None
+        bundle.meta["layout_error"] = str(exc)
     mesh = build_mesh(bundle["plane_depth"], labels=bundle["labels"], planes=bundle["planes"],
                       rgb=bundle["rgb"], level=opts.level)
     bundle.add_stage("mesh", {"level": mesh.info["level"], "n_vertices": mesh.info["n_vertices"],
@@ -166,11 +177,14 @@ def _build(path, tmp, opts):
     if opts.ply:
         _write(tmp, "room.ply", export_ply(mesh))
     _write(tmp, "planes.json", (json.dumps(_planes_json(bundle), indent=1) + "\n").encode())
+    if lay is not None:
+        _write(tmp, "layout.json", (json.dumps(lay, indent=1) + "\n").encode())
+        _write(tmp, "plan.svg", plan_svg(lay, bundle.meta.get("source") or "").encode())
     if opts.preview:
         from popup_cli.preview import preview_png
         _write(tmp, "preview.png", preview_png(bundle, mesh=mesh, photo=opts.photo,
                                                   threads=threads))
-    return len(bundle["planes"]), model
+    return len(bundle["planes"]), model, bundle.meta.get("layout_error")
 
 
 def _swap_in(tmp, final):
@@ -217,9 +231,10 @@ def process_item(path, folder, opts):
         stamp = _input_stamp(path)
         tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-", dir=final.parent))
         _IN_PROGRESS.add(tmp)
-        n_planes, model = _build(path, tmp, opts)
+        n_planes, model, layout_error = _build(path, tmp, opts)
         seconds = round(time.perf_counter() - t0, 3)
         result = {"status": "ok", "input": str(path), **stamp, "n_planes": n_planes,
+                  "layout_error": layout_error,
                   "seconds": seconds, "model": model.name, "model_sha256": model.sha256,
                   "popup_version": __version__, "options": asdict(opts)}
         _write(tmp, RESULT_NAME, (json.dumps(result, indent=1) + "\n").encode())

@@ -25,6 +25,9 @@ def mesh(
     occlusion_ratio: Annotated[float, typer.Option(
         "--occlusion-ratio", help="Depth ratio across a triangle that marks an "
                                   "occlusion edge.")] = OCCLUSION_RATIO,
+    shell: Annotated[bool, typer.Option(
+        "--shell", help="The closed low-poly room of popup layout (floor, ceiling, walls) "
+                        "instead of the full popped-up mesh; in the layout's units.")] = False,
     frame: Annotated[str, typer.Option(
         "--frame", help="aligned (the bundle's frame: +y up after popup align) or input "
                         "(rotated back into the camera's own frame).")] = "aligned",
@@ -60,13 +63,22 @@ def mesh(
             (pd,) = bundle.require("depth", stage="mesh")
         if frame not in ("aligned", "input"):
             raise InputError(f"--frame must be aligned or input, got {frame!r}")
-        m = build_mesh(pd, labels=bundle.get("labels"), planes=bundle.get("planes"),
-                       rgb=bundle.get("rgb"), level=level, keep_occlusions=keep_occlusions,
-                       color=color, occlusion_ratio=occlusion_ratio)
+        if shell:
+            from popup_cli.layout import shell_mesh
+            if "layout" not in bundle.meta:
+                raise InputError("bundle has no layout (needed by mesh --shell): run popup "
+                                 "layout first")
+            m = shell_mesh(bundle.meta["layout"], bundle.get("rgb"))
+        else:
+            m = build_mesh(pd, labels=bundle.get("labels"), planes=bundle.get("planes"),
+                           rgb=bundle.get("rgb"), level=level,
+                           keep_occlusions=keep_occlusions, color=color,
+                           occlusion_ratio=occlusion_ratio)
         if frame == "input" and "align" in bundle.meta:
             from popup_cli.mesh import to_input_frame
             m = to_input_frame(m, bundle.meta["align"]["rotation"])
         write_output(EXPORTERS[fmt](m), output, "mesh")
-        say("mesh", f"{m.info['n_vertices']} vertices, {m.info['n_faces']} faces (level "
-                    f"{m.info['level']}, {m.info['n_faces_occlusion']} occlusion faces cut) "
+        detail = "the room shell" if shell else \
+            f"level {m.info['level']}, {m.info['n_faces_occlusion']} occlusion faces cut"
+        say("mesh", f"{m.info['n_vertices']} vertices, {m.info['n_faces']} faces ({detail}) "
                     f"→ {output or 'stdout'}")

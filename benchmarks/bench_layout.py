@@ -1,0 +1,96 @@
+"""popup layout: speed at 512x1024 and agreement with HorizonNet on its own demo.
+
+    python benchmarks/bench_layout.py [--real ../shared/real-panos]
+
+1. Median of 5 runs of layout_bundle on a fitted analytic room at 512x1024
+   (2 % depth and 5° normal noise, 12 boundary gaps), with its 2D IoU.
+2. When the real-panos folder is there: the shipped model's chain (predict,
+   aligned; segment; fit; layout, auto and --manhattan) on demo_aligned_rgb.png,
+   2D IoU of popup's polygon against HorizonNet's layout of the same image, both at
+   camera height 1; and the EVL room from camera B at 1.535 m against the tape.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def horizonnet_polygon(path):
+    d = json.loads(Path(path).read_text())
+    uv = np.array(d["uv"], float)
+    floor = uv[1::2]  # (ceiling, floor) pairs: the floor corner is the second
+    lon = (floor[:, 0] - 0.5) * 2 * np.pi
+    lat = (0.5 - floor[:, 1]) * np.pi
+    r = 1.0 / np.tan(-lat)  # camera height 1
+    return np.c_[r * np.sin(lon), -r * np.cos(lon)]
+
+
+def chain(image, camera_height=None):
+    from popup_cli.fit import fit_bundle
+    from popup_cli.predict import predict_bundle
+    from popup_cli.segment import segment_bundle
+    b = predict_bundle(image)
+    segment_bundle(b)
+    fit_bundle(b, camera_height=camera_height, seed=0)
+    return b
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--real", default=str(Path(__file__).resolve().parents[2] / "shared"
+                                          / "real-panos"))
+    args = ap.parse_args()
+    from popup_cli.analytic import add_noise, analytic_room
+    from popup_cli.fit import fit_bundle
+    from popup_cli.layout import layout_bundle, polygon_iou
+    from popup_cli.segment import segment_bundle
+
+    truth = analytic_room(512, seed=0)
+    b = add_noise(analytic_room(512, seed=0), seed=0, gaps=12)
+    for key in ("labels", "planes"):
+        b.arrays.pop(key)
+    segment_bundle(b)
+    fit_bundle(b, seed=0)
+    times = []
+    for _ in range(5):
+        c = type(b)(dict(b.arrays), json.loads(json.dumps(b.meta)))
+        t = time.perf_counter()
+        lay = layout_bundle(c, camera_height=truth.meta["analytic"]["camera_height"])
+        times.append(time.perf_counter() - t)
+    iou = polygon_iou(lay["polygon"], truth.meta["analytic"]["floor_plan"])
+    print("| input | layout (s) | 2D IoU vs truth |")
+    print("|---|---|---|")
+    print(f"| analytic room 512x1024, noisy, fitted | {statistics.median(times):.3f} | "
+          f"{iou:.4f} |")
+    real = Path(args.real)
+    if not (real / "demo_aligned_rgb.png").exists():
+        return
+    hz = horizonnet_polygon(real / "horizonnet_demo_aligned_rgb.layout.json")
+    print()
+    print("| photo | mode | corners | 2D IoU vs HorizonNet (camera height 1) |")
+    print("|---|---|---|---|")
+    for mode in ("auto", "manhattan"):
+        b = chain(real / "demo_aligned_rgb.png")
+        lay = layout_bundle(b, mode=mode)
+        print(f"| demo_aligned_rgb | {mode} | {len(lay['polygon'])} | "
+              f"{polygon_iou(lay['polygon'], hz):.3f} |")
+    print()
+    print("| EVL camera B (1.535 m) | mode | TV wall (tape 2.03 m) | whiteboard wall (tape 0.71 m) |")
+    print("|---|---|---|---|")
+    for mode in ("auto", "manhattan"):
+        b = chain(real / "EVL_360_B.jpg")
+        lay = layout_bundle(b, camera_height=1.535, mode=mode)
+        def longest(axis):  # the longest wall facing the camera along +axis
+            ws = [w for w in lay["walls"] if w["normal"][axis] > 0.9]
+            return max(ws, key=lambda w: w["length"])["d"] if ws else float("nan")
+        print(f"| EVL_360_B | {mode} | {longest(2):.2f} m | {longest(0):.2f} m |")
+
+
+if __name__ == "__main__":
+    main()

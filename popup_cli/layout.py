@@ -1,0 +1,662 @@
+"""The room shell (DESIGN.md §8): floor, ceiling and one closed wall polygon.
+
+:func:`room_layout` works on a fitted bundle in the aligned frame (``popup
+predict`` aligns by default; ``popup fit`` makes the planes). The evidence, per
+image column:
+
+1. The floor and the ceiling are the largest horizontal planes below and above
+   the camera (or, when no plane was fitted there, the median height of the
+   pixels looking steeply down or up).
+2. In each column the wall that meets the ceiling is the vertical plane just
+   below the ceiling's lower edge: furniture rarely reaches the ceiling and a
+   doorway has a lintel above it, so walls are found behind clutter and openings
+   do not cut the polygon. Where the ceiling is not seen, the wall meeting the
+   floor is used, then the farthest vertical plane in the column.
+3. The columns' walls form runs around the camera; runs narrower than a few
+   columns are absorbed by their neighbours and runs of one wall line merged.
+   Consecutive walls meet at the intersection of their lines; two parallel ones
+   (a wall hidden behind a nearer corner) are joined along the ray between them.
+4. ``manhattan``: every wall along x or z; ``atlanta``: walls keep their own
+   directions; ``auto``: walls within 10° of x or z snap when the alignment
+   found a Manhattan frame. Snapped walls' distances are re-fitted on their
+   pixels (median).
+
+Lengths come out in metres when the camera height is known, else in units of
+the camera height (``"metric": false``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from popup_cli.errors import InputError, ProcessingError
+from popup_cli.sphere import check_equirect_shape, equirect_lonlat, equirect_rays
+
+__all__ = ["room_layout", "layout_bundle", "layout_depth", "plan_svg", "plan_png",
+           "shell_mesh", "polygon_iou", "MODES"]
+
+MODES = ("auto", "manhattan", "atlanta")
+LEVEL_COS = math.cos(math.radians(15))  # a horizontal plane's |n_y| at least
+WALL_SIN = math.sin(math.radians(15))  # a vertical plane's |n_y| at most
+SNAP_DEG = 10.0
+MIN_RUN = 0.01  # narrowest wall run, as a share of the columns
+
+
+def _planes_by_kind(planes, areas):
+    up = np.flatnonzero(planes[:, 1] >= LEVEL_COS)
+    down = np.flatnonzero(planes[:, 1] <= -LEVEL_COS)
+    walls = np.flatnonzero(np.abs(planes[:, 1]) <= WALL_SIN)
+    floor = int(up[np.argmax(areas[up])]) if len(up) else None
+    ceiling = int(down[np.argmax(areas[down])]) if len(down) else None
+    return floor, ceiling, walls, up, down
+
+
+def _height_from_pixels(depth, lat, sign):
+    """Median |y| of the pixels looking more than 50° down (sign −1) or up (+1)."""
+    m = (depth > 0) & (sign * lat > math.radians(50))
+    if m.sum() < 10:
+        return None
+    return float(np.median(np.abs(depth[m] * np.sin(lat[m]))))
+
+
+def _wall_line(planes, k):
+    n = planes[k, [0, 2]].astype(np.float64)
+    norm = np.linalg.norm(n)
+    return n / norm, float(planes[k, 3]) / norm
+
+
+def _column_walls(labels, is_ceiling, is_floor, is_wall, depth, lat):
+    """Per column the wall plane id (0-based) meeting the ceiling, else the floor,
+    else the farthest wall pixel; −1 where none."""
+    h, w = labels.shape
+    lab = labels - 1
+    out = np.full(w, -1, np.int64)
+    ceil_px = is_ceiling[np.maximum(lab, 0)] & (labels > 0)
+    floor_px = is_floor[np.maximum(lab, 0)] & (labels > 0)
+    wall_px = is_wall[np.maximum(lab, 0)] & (labels > 0)
+    rows = np.arange(h)[:, None]
+    # the first non-ceiling row below the top run of ceiling pixels
+    top_run = np.cumprod(ceil_px | ((rows < 1) & ~wall_px & ~floor_px), axis=0).astype(bool)
+    below_c = top_run.sum(0)  # index of the first row after the run
+    rev = (floor_px[::-1] | ((rows < 1) & ~wall_px[::-1] & ~ceil_px[::-1]))
+    above_f = h - 1 - np.cumprod(rev, axis=0).astype(bool).sum(0)
+    cols = np.arange(w)
+    for source in ("ceiling", "floor"):
+        idx = below_c if source == "ceiling" else above_f
+        ok = (idx >= 0) & (idx < h) & (out < 0)
+        seen = ceil_px.any(0) if source == "ceiling" else floor_px.any(0)
+        ok &= seen
+        ii = np.clip(idx, 0, h - 1)
+        hit = wall_px[ii, cols] & ok
+        # allow a row or two of label noise at the edge
+        for step in (1, 2):
+            jj = np.clip(ii + (step if source == "ceiling" else -step), 0, h - 1)
+            more = ~hit & ok & wall_px[jj, cols]
+            out[more] = lab[jj, cols][more]
+            hit |= more
+        out[hit & (out < 0)] = lab[ii, cols][hit & (out < 0)]
+    # last resort: the farthest wall pixel of the column
+    far = np.where(wall_px, depth * np.cos(lat), -1.0)
+    best = far.argmax(0)
+    free = (out < 0) & (far.max(0) > 0)
+    out[free] = lab[best, cols][free]
+    return out
+
+
+def _runs(ids):
+    """Circular runs of equal ids: list of [id, start, length]."""
+    w = len(ids)
+    change = np.flatnonzero(ids != np.roll(ids, 1))
+    if len(change) == 0:
+        return [[int(ids[0]), 0, w]]
+    runs = []
+    for a, b in zip(change, np.r_[change[1:], change[0] + w]):
+        runs.append([int(ids[a]), int(a), int(b - a)])
+    return runs
+
+
+def _clean_runs(runs, w, lines, same_tol):
+    """Drop unknown and narrow runs (their columns go to the neighbours) and merge
+    neighbours on one line."""
+    min_len = max(2, int(MIN_RUN * w))
+    changed = True
+    while changed and len(runs) > 1:
+        changed = False
+        for i, r in enumerate(runs):
+            if r[0] < 0 or r[2] < min_len:
+                j = (i - 1) % len(runs) if runs[(i - 1) % len(runs)][2] >= \
+                    runs[(i + 1) % len(runs)][2] else (i + 1) % len(runs)
+                if j == (i - 1) % len(runs):
+                    runs[j][2] += r[2]
+                else:
+                    runs[j][1] = r[1]
+                    runs[j][2] += r[2]
+                del runs[i]
+                changed = True
+                break
+        if changed:
+            continue
+        for i in range(len(runs)):
+            a, b = runs[i], runs[(i + 1) % len(runs)]
+            if a is b:
+                break
+            if a[0] == b[0] or same_tol(lines[a[0]], lines[b[0]]):
+                # keep the longer run's line
+                if b[2] > a[2]:
+                    a[0] = b[0]
+                a[2] += b[2]
+                runs.remove(b)
+                changed = True
+                break
+    return runs
+
+
+def _intersect(l1, l2):
+    (n1, d1), (n2, d2) = l1, l2
+    m = np.array([n1, n2])
+    if abs(np.linalg.det(m)) < math.sin(math.radians(8)):
+        return None
+    return np.linalg.solve(m, -np.array([d1, d2]))
+
+
+def _ray_point(line, lon):
+    """Where the horizontal ray at longitude lon meets the line (None if not ahead)."""
+    n, d = line
+    u = np.array([math.sin(lon), -math.cos(lon)])
+    nu = n @ u
+    if nu > -1e-9:
+        return None
+    return u * (-d / nu)
+
+
+def _snap(lines, mode, manhattan_frame):
+    out = []
+    for n, d in lines:
+        ang = math.degrees(math.atan2(n[1], n[0]))
+        near = round(ang / 90.0) * 90.0
+        if mode == "manhattan" or (mode == "auto" and manhattan_frame
+                                   and abs(ang - near) <= SNAP_DEG):
+            t = math.radians(near)
+            out.append((np.array([math.cos(t), math.sin(t)]), None))
+        else:
+            out.append((n, d))
+    return out
+
+
+def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_frame=False,
+                scale=1.0, metric=False):
+    """The room shell of a fitted panorama.
+
+    depth : (H, W) range; labels : (H, W) plane ids; planes : (K, 4) in the aligned
+    frame (``n·X + d = 0``, n facing the camera); areas : (K,) plane areas
+    (default: pixel counts); mode : auto, manhattan or atlanta; scale : output
+    units per depth unit (metres per unit, or 1/camera height).
+
+    Returns the DESIGN.md §8 dict (without ``frame`` and ``rotation``) plus
+    ``"unit_scale"`` (= scale).
+    """
+    if mode not in MODES:
+        raise InputError(f"layout mode must be one of {', '.join(MODES)}, got {mode!r}")
+    h, w = check_equirect_shape(depth.shape, "depth")
+    planes = np.asarray(planes, np.float64).reshape(-1, 4)
+    if len(planes) == 0:
+        raise ProcessingError("no planes: run popup fit first")
+    if areas is None:
+        areas = np.bincount(labels.ravel(), minlength=len(planes) + 1)[1:].astype(float)
+    areas = np.asarray(areas, float)
+    lon, lat = equirect_lonlat(h, w)
+    floor, ceiling, walls, ups, downs = _planes_by_kind(planes, areas)
+    if len(walls) == 0:
+        raise ProcessingError("no vertical planes (walls) were fitted: cannot make a layout")
+    fy = planes[floor, 3] if floor is not None else _height_from_pixels(depth, lat, -1)
+    cy = planes[ceiling, 3] if ceiling is not None else _height_from_pixels(depth, lat, 1)
+    if fy is None:
+        raise ProcessingError("no floor in sight: cannot make a layout")
+    if cy is None:
+        cy = 1.6 * fy  # no ceiling seen at all: a typical room, said in the result
+    k = len(planes)
+    is_c, is_f, is_w = np.zeros(k, bool), np.zeros(k, bool), np.zeros(k, bool)
+    is_c[downs], is_f[ups], is_w[walls] = True, True, True
+    cols = _column_walls(labels, is_c, is_f, is_w, depth, lat)
+    lines = {int(i): _wall_line(planes, i) for i in walls}
+
+    def same(l1, l2):
+        return abs(l1[0] @ l2[0]) > math.cos(math.radians(5)) and l1[0] @ l2[0] > 0 and \
+            abs(l1[1] - l2[1]) < 0.05 * max(l1[1], l2[1])
+
+    runs = _clean_runs(_runs(cols), w, lines, same)
+    runs = [r for r in runs if r[0] >= 0]
+    if len(runs) < 2:
+        return _column_polygon(depth, labels, is_w, lat, fy, cy, scale, metric, mode,
+                               manhattan_frame, ceiling is not None)
+    # the walls' lines in output order; snapped ones re-fitted on their pixels
+    seq = [lines[r[0]] for r in runs]
+    snapped = _snap(seq, mode, manhattan_frame)
+    rays = equirect_rays(h, w, np.float64)
+    final = []
+    for r, (n, d) in zip(runs, snapped):
+        if d is None:
+            m = (labels == r[0] + 1) & (depth > 0)
+            pts = (depth[m, None] * rays[m])[:, [0, 2]]
+            d = float(-np.median(pts @ n)) if len(pts) else lines[r[0]][1]
+            if d <= 0:
+                n, d = lines[r[0]]
+        final.append((n, d))
+    # corners: consecutive lines meet; parallel ones are joined along the ray
+    corners = []
+    col_lon = lon[0]
+    for i in range(len(runs)):
+        a, b = final[i], final[(i + 1) % len(final)]
+        p = _intersect(a, b)
+        edge_col = (runs[(i + 1) % len(runs)][1]) % w
+        ray_lon = col_lon[edge_col] - math.pi / w
+        if p is None or np.linalg.norm(p) > 50 * max(fy, 1e-6):
+            pa, pb = _ray_point(a, ray_lon), _ray_point(b, ray_lon)
+            if pa is None or pb is None:
+                continue
+            corners.extend([pa, pb])
+        else:
+            corners.append(p)
+    poly = _drop_duplicates(np.array(corners), 1e-6 * fy) if len(corners) >= 3 else None
+    if poly is None or len(poly) < 3 or _area(poly) <= 0 or not _inside(poly, np.zeros(2)) \
+            or not _star_shaped(poly):
+        # the fitted walls do not close a room (typical of a network's rough planes):
+        # the polygon of the columns' wall distances instead
+        return _column_polygon(depth, labels, is_w, lat, fy, cy, scale, metric, mode,
+                               manhattan_frame, ceiling is not None)
+    return _result(poly, fy, cy, scale, metric, mode, manhattan_frame,
+                   ceiling is not None)
+
+
+def _star_shaped(poly):
+    """Every corner visible from the camera in order: the angles keep turning one way."""
+    ang = np.unwrap(np.arctan2(poly[:, 0], -poly[:, 1]))
+    steps = np.diff(np.r_[ang, ang[0] + 2 * np.pi * np.sign(ang[-1] - ang[0] or 1)])
+    return bool((steps > 0).all() or (steps < 0).all())
+
+
+def _column_polygon(depth, labels, is_w, lat, fy, cy, scale, metric, mode, manhattan_frame,
+                    ceiling_seen):
+    """Fallback: per column the horizontal distance of its wall pixels between the
+    floor and ceiling edges (their upper quartile, so furniture in front counts
+    little), smoothed, traced as a star-shaped polygon and simplified."""
+    import cv2
+
+    h, w = depth.shape
+    wall = is_w[np.maximum(labels - 1, 0)] & (labels > 0) & (depth > 0)
+    band = (np.abs(lat) < np.radians(35)) & (depth > 0)
+    r = np.where(wall | band, depth * np.cos(lat), np.nan)
+    with np.errstate(all="ignore"):
+        dist = np.nanpercentile(r, 75, axis=0)
+    if np.isnan(dist).all():
+        raise ProcessingError("no walls in sight: cannot make a layout")
+    good = ~np.isnan(dist)
+    cols = np.arange(w)
+    dist = np.interp(cols, cols[good], dist[good], period=w)
+    k = max(3, w // 64) | 1
+    dist = np.median(np.stack([np.roll(dist, s) for s in range(-(k // 2), k // 2 + 1)]), 0)
+    lon = (cols + 0.5) / w * 2 * np.pi - np.pi
+    pts = np.c_[dist * np.sin(lon), -dist * np.cos(lon)]
+    eps = 0.03 * float(np.median(dist))
+    scale_px = 1000.0 / float(dist.max())
+    approx = cv2.approxPolyDP((pts * scale_px).astype(np.float32).reshape(-1, 1, 2),
+                              eps * scale_px, True).reshape(-1, 2) / scale_px
+    poly = approx.astype(np.float64)
+    if mode == "manhattan" or (mode == "auto" and manhattan_frame):
+        poly = _manhattanise(poly)
+    if len(poly) < 3 or not _inside(poly, np.zeros(2)):
+        raise ProcessingError("the walls do not close a polygon around the camera")
+    out = _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen)
+    out["evidence"] = "columns"
+    return out
+
+
+def _manhattanise(poly):
+    """Edges snapped to x or z: each edge takes the axis nearest its direction
+    and its median coordinate; consecutive edges on one axis are merged; corners
+    are the intersections (an L step is inserted between parallel edges)."""
+    n = len(poly)
+    edges = []
+    for i in range(n):
+        a, b = poly[i], poly[(i + 1) % n]
+        t = b - a
+        axis = 0 if abs(t[0]) >= abs(t[1]) else 1  # 0: along x (z const), 1: along z
+        coord = (a[1] + b[1]) / 2 if axis == 0 else (a[0] + b[0]) / 2
+        length = float(np.linalg.norm(t))
+        if edges and edges[-1][0] == axis:
+            pa, pc, pl = edges[-1]
+            edges[-1] = (axis, (pc * pl + coord * length) / max(pl + length, 1e-12),
+                         pl + length)
+        else:
+            edges.append((axis, coord, length))
+    if len(edges) > 1 and edges[0][0] == edges[-1][0]:
+        a0, c0, l0 = edges[0]
+        a1, c1, l1 = edges.pop()
+        edges[0] = (a0, (c0 * l0 + c1 * l1) / max(l0 + l1, 1e-12), l0 + l1)
+    if len(edges) < 4:
+        return poly
+    corners = []
+    for i in range(len(edges)):
+        (ax1, c1, _), (ax2, c2, _) = edges[i], edges[(i + 1) % len(edges)]
+        corners.append((c2, c1) if ax1 == 0 else (c1, c2))
+    return np.array(corners, float)
+
+
+def _drop_duplicates(poly, tol):
+    keep = [0]
+    for i in range(1, len(poly)):
+        if np.linalg.norm(poly[i] - poly[keep[-1]]) > tol:
+            keep.append(i)
+    if len(keep) > 1 and np.linalg.norm(poly[keep[-1]] - poly[keep[0]]) <= tol:
+        keep.pop()
+    return poly[keep]
+
+
+def _area(poly):
+    x, z = poly[:, 0], poly[:, 1]
+    return abs(0.5 * float(np.dot(x, np.roll(z, -1)) - np.dot(z, np.roll(x, -1))))
+
+
+def _inside(poly, p):
+    inside = False
+    for (x0, z0), (x1, z1) in zip(poly, np.roll(poly, -1, axis=0)):
+        if (z0 > p[1]) != (z1 > p[1]):
+            xc = x0 + (p[1] - z0) * (x1 - x0) / (z1 - z0)
+            if xc > p[0]:
+                inside = not inside
+    return inside
+
+
+def _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen):
+    p = poly * scale
+    walls = []
+    for a, b in zip(p, np.roll(p, -1, axis=0)):
+        t = b - a
+        length = float(np.linalg.norm(t))
+        n = np.array([-t[1], t[0]]) / max(length, 1e-12)
+        d = -float(n @ a)
+        if d < 0:
+            n, d = -n, -d
+        walls.append({"normal": [round(float(n[0]), 6), 0.0, round(float(n[1]), 6)],
+                      "d": round(d, 6), "from": [round(float(v), 6) for v in a],
+                      "to": [round(float(v), 6) for v in b], "length": round(length, 6)})
+    right = all(abs(w1["normal"][0] * w2["normal"][0] + w1["normal"][2] * w2["normal"][2])
+                < math.sin(math.radians(1)) for w1, w2 in zip(walls, walls[1:] + walls[:1]))
+    return {"metric": bool(metric), "camera_height": round(float(fy * scale), 6),
+            "floor_y": round(-float(fy * scale), 6), "ceiling_y": round(float(cy * scale), 6),
+            "polygon": [[round(float(x), 6), round(float(z), 6)] for x, z in p],
+            "walls": walls, "manhattan": bool(right),
+            "area": round(_area(p), 6),
+            "perimeter": round(float(sum(w_["length"] for w_ in walls)), 6),
+            "mode": mode, "ceiling_seen": bool(ceiling_seen),
+            "unit_scale": float(scale)}
+
+
+def layout_depth(layout, h, w):
+    """Range to the shell along every ray, in the layout's own units (H, W)."""
+    poly = np.asarray(layout["polygon"], np.float64)
+    fy, cy = -layout["floor_y"], layout["ceiling_y"]
+    lon, lat = equirect_lonlat(h, w)
+    col_lon = lon[0]
+    u = np.stack([np.sin(col_lon), -np.cos(col_lon)], 1)  # (W, 2)
+    a = poly
+    e = np.roll(poly, -1, axis=0) - poly  # (E, 2)
+    # solve a + s e = t u for every column and edge
+    cross = u[:, None, 0] * e[None, :, 1] - u[:, None, 1] * e[None, :, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (a[None, :, 0] * e[None, :, 1] - a[None, :, 1] * e[None, :, 0]) / cross
+        s = (a[None, :, 0] * u[:, None, 1] - a[None, :, 1] * u[:, None, 0]) / cross
+    ok = (t > 0) & (s >= -1e-9) & (s <= 1 + 1e-9) & np.isfinite(t)
+    reach = np.where(ok, t, np.inf).min(1)  # horizontal distance per column
+    cl = np.cos(lat)
+    sl = np.sin(lat)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_wall = reach[None, :] / cl
+        t_flat = np.where(sl < 0, fy / -sl, np.where(sl > 0, cy / sl, np.inf))
+    out = np.minimum(t_wall, t_flat)
+    return np.where(np.isfinite(out), out, 0).astype(np.float32)
+
+
+def layout_bundle(bundle, *, camera_height=None, mode="auto"):
+    """``popup layout`` on a fitted bundle, in place: ``meta["layout"]`` (DESIGN.md
+    §8) and ``layout_depth`` (range in the bundle's depth units). Returns the dict."""
+    depth, labels, planes = bundle.require("depth", "labels", "planes", stage="layout")
+    stats = bundle.meta.get("planes") or []
+    areas = np.array([s.get("area", 0.0) for s in stats], float) \
+        if len(stats) == len(planes) else None
+    align = bundle.meta.get("align") or {}
+    floor, *_ = _planes_by_kind(np.asarray(planes, float),
+                                areas if areas is not None else
+                                np.bincount(labels.ravel(), minlength=len(planes) + 1)[1:])
+    if camera_height is not None:
+        if not camera_height > 0:
+            raise InputError(f"camera height must be > 0 metres, got {camera_height}")
+        if floor is None:
+            raise ProcessingError("no floor plane found: cannot scale to the camera height")
+        scale, metric = camera_height / float(planes[floor, 3]), True
+    elif bundle.meta.get("scale"):
+        scale, metric = 1.0, True  # fit --camera-height already made it metric
+    else:
+        fy = float(planes[floor, 3]) if floor is not None else None
+        if fy is None:
+            lon, lat = equirect_lonlat(*depth.shape)
+            fy = _height_from_pixels(depth, lat, -1)
+        if not fy:
+            raise ProcessingError("no floor in sight: cannot make a layout")
+        scale, metric = 1.0 / fy, False
+    lay = room_layout(depth, labels, planes, areas=areas, mode=mode,
+                      manhattan_frame=bool(align.get("manhattan")), scale=scale, metric=metric)
+    rot = align.get("rotation") or np.eye(3).tolist()
+    lay = {"frame": bundle.meta.get("frame"), "rotation": rot, **lay}
+    bundle["layout_depth"] = layout_depth(lay, *depth.shape) / np.float32(lay["unit_scale"])
+    bundle.meta["layout"] = lay
+    bundle.add_stage("layout", {"mode": mode, "camera_height": camera_height})
+    return lay
+
+
+# -- the floor plan ------------------------------------------------------------------
+
+def _nice_step(span):
+    raw = span / 4
+    for step in (0.1, 0.2, 0.25, 0.5, 1, 2, 2.5, 5, 10, 20, 50):
+        if step >= raw:
+            return step
+    return 100.0
+
+
+def _plan_geometry(layout, size=800, margin=90):
+    """Primitives of the plan in pixels: north (−z) up, x to the right."""
+    poly = np.asarray(layout["polygon"], float)
+    lo, hi = poly.min(0), poly.max(0)
+    span = float(max(hi - lo))
+    k = (size - 2 * margin) / max(span, 1e-9)
+    centre = (lo + hi) / 2
+
+    def px(p):  # plan (x, z) -> image (u, v); −z (the image centre's direction) is up
+        return (size / 2 + (p[0] - centre[0]) * k, size / 2 + (p[1] - centre[1]) * k)
+
+    return poly, px, k, span
+
+
+def plan_svg(layout, title=""):
+    """The floor plan as an SVG document (text)."""
+    poly, px, k, span = _plan_geometry(layout)
+    unit = "m" if layout["metric"] else "camera heights"
+    ushort = "m" if layout["metric"] else "h"
+    size = 800
+    pts = " ".join(f"{u:.1f},{v:.1f}" for u, v in (px(p) for p in poly))
+    out = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{size}" height="{size + 120}" '
+           f'viewBox="0 0 {size} {size + 120}" font-family="Helvetica, Arial, sans-serif">',
+           f'<rect width="100%" height="100%" fill="white"/>',
+           f'<polygon points="{pts}" fill="#f3efe6" stroke="#222" stroke-width="6" '
+           f'stroke-linejoin="miter"/>']
+    for wall in layout["walls"]:
+        a, b = np.array(wall["from"]), np.array(wall["to"])
+        mid = (a + b) / 2
+        t = b - a
+        n = np.array([-t[1], t[0]]) / max(np.linalg.norm(t), 1e-12)
+        inward = n if n @ (-mid) > 0 else -n
+        u, v = px(mid + inward * 18 / k)
+        ang = math.degrees(math.atan2(t[1], t[0]))
+        if ang > 90 or ang < -90:
+            ang += 180
+        out.append(f'<text x="{u:.1f}" y="{v:.1f}" font-size="18" text-anchor="middle" '
+                   f'dominant-baseline="middle" transform="rotate({ang:.1f} {u:.1f} {v:.1f})"'
+                   f'>{wall["length"]:.2f} {ushort}</text>')
+    cu, cv = px(np.zeros(2))
+    out.append(f'<circle cx="{cu:.1f}" cy="{cv:.1f}" r="7" fill="#c0392b"/>')
+    out.append(f'<text x="{cu + 12:.1f}" y="{cv - 10:.1f}" font-size="14" fill="#c0392b">'
+               f'camera</text>')
+    # north arrow: the image centre's direction (−z)
+    out.append('<path d="M 60 30 L 70 60 L 60 54 L 50 60 Z" fill="#222"/>'
+               '<text x="60" y="80" font-size="14" text-anchor="middle">N</text>')
+    step = _nice_step(span)
+    bar = step * k
+    y0 = size + 20
+    out.append(f'<rect x="40" y="{y0}" width="{bar:.1f}" height="8" fill="#222"/>')
+    out.append(f'<text x="40" y="{y0 + 28}" font-size="14">0</text>'
+               f'<text x="{40 + bar:.1f}" y="{y0 + 28}" font-size="14" text-anchor="middle">'
+               f'{step:g} {ushort}</text>')
+    legend = (f'area {layout["area"]:.2f} {ushort}², ceiling '
+              f'{layout["ceiling_y"] - layout["floor_y"]:.2f} {ushort} high, camera '
+              f'{layout["camera_height"]:.2f} {ushort} above the floor'
+              f'{"" if layout["metric"] else " (lengths in camera heights)"}')
+    out.append(f'<text x="{size - 30}" y="{y0 + 8}" font-size="16" text-anchor="end">'
+               f'{_xml(title)}</text>')
+    out.append(f'<text x="{size - 30}" y="{y0 + 34}" font-size="16" text-anchor="end">'
+               f'{legend}</text>')
+    out.append(f'<text x="{size - 30}" y="{y0 + 58}" font-size="13" text-anchor="end" '
+               f'fill="#666">{len(layout["walls"])} walls, '
+               f'{"right angles" if layout["manhattan"] else "general angles"}; unit: {unit}'
+               f'</text>')
+    out.append("</svg>")
+    return "\n".join(out) + "\n"
+
+
+def _xml(text):
+    return str(text).replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+
+
+def plan_png(layout, title=""):
+    """The floor plan as PNG bytes (the same drawing as :func:`plan_svg`)."""
+    import cv2
+
+    poly, px, k, span = _plan_geometry(layout)
+    size = 800
+    ushort = "m" if layout["metric"] else "h"
+    img = np.full((size + 120, size, 3), 255, np.uint8)
+    pts = np.array([px(p) for p in poly], np.float64)
+    cv2.fillPoly(img, [np.round(pts * 16).astype(np.int32)], (230, 239, 243), cv2.LINE_AA,
+                 shift=4)
+    cv2.polylines(img, [np.round(pts * 16).astype(np.int32)], True, (34, 34, 34), 6,
+                  cv2.LINE_AA, shift=4)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    for wall in layout["walls"]:
+        a, b = np.array(wall["from"]), np.array(wall["to"])
+        mid = (a + b) / 2
+        t = b - a
+        n = np.array([-t[1], t[0]]) / max(np.linalg.norm(t), 1e-12)
+        inward = n if n @ (-mid) > 0 else -n
+        text = f'{wall["length"]:.2f} {ushort}'
+        (tw, th), _ = cv2.getTextSize(text, font, 0.5, 1)
+        # clear of the wall line: half the label's extent across the wall, plus a gap
+        across = abs(inward[0]) * tw / 2 + abs(inward[1]) * th / 2 + 12
+        u, v = px(mid + inward * across / k)
+        cv2.putText(img, text, (int(u - tw / 2), int(v + th / 2)), font, 0.5, (0, 0, 0), 1,
+                    cv2.LINE_AA)
+    cu, cv = px(np.zeros(2))
+    cv2.circle(img, (int(cu), int(cv)), 7, (43, 57, 192), -1, cv2.LINE_AA)
+    cv2.fillPoly(img, [np.array([[60, 30], [70, 60], [60, 54], [50, 60]], np.int32)],
+                 (34, 34, 34), cv2.LINE_AA)
+    cv2.putText(img, "N", (54, 80), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    step = _nice_step(span)
+    bar = int(step * k)
+    y0 = size + 20
+    cv2.rectangle(img, (40, y0), (40 + bar, y0 + 8), (34, 34, 34), -1)
+    cv2.putText(img, f"0      {step:g} {ushort}", (36, y0 + 28), font, 0.45, (0, 0, 0), 1,
+                cv2.LINE_AA)
+    legend = (f'area {layout["area"]:.2f} {ushort}^2, ceiling '
+              f'{layout["ceiling_y"] - layout["floor_y"]:.2f} {ushort}, camera '
+              f'{layout["camera_height"]:.2f} {ushort}')
+    for row, text in enumerate((title, legend)):
+        (tw, _), _ = cv2.getTextSize(text, font, 0.5, 1)
+        cv2.putText(img, text, (size - 30 - tw, y0 + 10 + 24 * row), font, 0.5, (0, 0, 0), 1,
+                    cv2.LINE_AA)
+    ok, buf = cv2.imencode(".png", img)
+    return buf.tobytes()
+
+
+# -- the shell mesh --------------------------------------------------------------------
+
+def shell_mesh(layout, rgb=None):
+    """The closed room: floor and ceiling fans and one quad per wall, sharing
+    their corner vertices (watertight), faces towards the inside, coloured from
+    the panorama by each vertex's direction. Returns a popup Mesh in the
+    layout's units."""
+    from popup_cli.mesh import Mesh
+
+    poly = np.asarray(layout["polygon"], np.float64)
+    n = len(poly)
+    fy, cy = layout["floor_y"], layout["ceiling_y"]
+    lower = np.c_[poly[:, 0], np.full(n, fy), poly[:, 1]]
+    upper = np.c_[poly[:, 0], np.full(n, cy), poly[:, 1]]
+    verts = np.vstack([lower, upper, [[0, fy, 0]], [[0, cy, 0]]])
+    fc, cc = 2 * n, 2 * n + 1
+    faces = []
+    sign = 1.0 if _signed_area(poly) > 0 else -1.0
+    for i in range(n):
+        j = (i + 1) % n
+        # walls: (lower i, lower j, upper j), (lower i, upper j, upper i)
+        faces += [[i, j, n + j], [i, n + j, n + i]]
+        faces += [[fc, j, i], [cc, n + i, n + j]]
+    faces = np.array(faces, np.int64)
+    if sign < 0:
+        faces = faces[:, ::-1]
+    faces = _face_inwards(verts, faces)
+    if rgb is not None:
+        from popup_cli.sphere import ray2lonlat, sample_equirect
+        v = verts.copy()
+        v[2 * n:] += [[0, -1e-3 * abs(fy), 0], [0, 1e-3 * abs(cy), 0]]
+        lon, lat = ray2lonlat(v / np.linalg.norm(v, axis=1, keepdims=True))
+        colors = np.clip(sample_equirect(rgb, lon, lat) + 0.5, 0, 255).astype(np.uint8)
+    else:
+        colors = np.full((len(verts), 3), 200, np.uint8)
+    labels = np.zeros(len(verts), np.int32)
+    return Mesh(verts.astype(np.float32), faces.astype(np.int32), colors, labels,
+                {"kind": "shell", "n_vertices": int(len(verts)), "n_faces": int(len(faces)),
+                 "level": None})
+
+
+def _signed_area(poly):
+    x, z = poly[:, 0], poly[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(z, -1)) - np.dot(z, np.roll(x, -1)))
+
+
+def _face_inwards(verts, faces):
+    """Orient every triangle so its normal points to the camera (the origin)."""
+    a, b, c = verts[faces[:, 0]], verts[faces[:, 1]], verts[faces[:, 2]]
+    nrm = np.cross(b - a, c - a)
+    centre = (a + b + c) / 3
+    flip = np.einsum("ij,ij->i", nrm, -centre) < 0
+    faces = faces.copy()
+    faces[flip] = faces[flip][:, ::-1]
+    return faces
+
+
+def polygon_iou(p1, p2, res=2048):
+    """2D IoU of two polygons (x, z), rasterised on a res×res grid over both."""
+    import cv2
+
+    p1, p2 = np.asarray(p1, float), np.asarray(p2, float)
+    lo = np.minimum(p1.min(0), p2.min(0))
+    hi = np.maximum(p1.max(0), p2.max(0))
+    k = (res - 4) / float(max(hi - lo))
+    masks = []
+    for p in (p1, p2):
+        m = np.zeros((res, res), np.uint8)
+        cv2.fillPoly(m, [np.round(((p - lo) * k + 2) * 16).astype(np.int32)], 1, shift=4)
+        masks.append(m.astype(bool))
+    inter = (masks[0] & masks[1]).sum()
+    return float(inter / max((masks[0] | masks[1]).sum(), 1))

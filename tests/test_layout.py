@@ -1,0 +1,152 @@
+"""popup layout (DESIGN.md §8): the room shell, the floor plan, the shell mesh."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from conftest import run_popup
+from popup_cli.analytic import add_noise, analytic_room
+from popup_cli.bundle import bundle_to_bytes
+from popup_cli.fit import fit_bundle
+from popup_cli.layout import layout_bundle, plan_png, plan_svg, polygon_iou, shell_mesh
+from popup_cli.segment import segment_bundle
+
+
+def _iou3d(lay, truth):
+    a = truth.meta["analytic"]
+    inter2 = polygon_iou(lay["polygon"], a["floor_plan"])
+    area_t = _area(np.array(a["floor_plan"]))
+    area_l = lay["area"]
+    i_area = inter2 * (area_t + area_l) / (1 + inter2)  # from IoU = I / (A + B − I)
+    ht = a["ceiling_y"] + a["camera_height"]
+    hl = lay["ceiling_y"] - lay["floor_y"]
+    hi = min(a["ceiling_y"], lay["ceiling_y"]) - max(-a["camera_height"], lay["floor_y"])
+    inter = i_area * hi
+    return inter / (area_t * ht + area_l * hl - inter)
+
+
+def _area(p):
+    x, z = p[:, 0], p[:, 1]
+    return abs(0.5 * (np.dot(x, np.roll(z, -1)) - np.dot(z, np.roll(x, -1))))
+
+
+def _corner_error(lay, truth):
+    """Largest distance from a true corner to the nearest layout corner (m)."""
+    t = np.array(truth.meta["analytic"]["floor_plan"])
+    p = np.array(lay["polygon"])
+    return float(np.linalg.norm(t[:, None] - p[None], axis=-1).min(1).max())
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_exact_maps(seed):
+    truth = analytic_room(256, seed=seed)
+    lay = layout_bundle(analytic_room(256, seed=seed),
+                        camera_height=truth.meta["analytic"]["camera_height"])
+    assert polygon_iou(lay["polygon"], truth.meta["analytic"]["floor_plan"]) >= 0.97
+    assert _iou3d(lay, truth) >= 0.95
+    assert _corner_error(lay, truth) <= 0.05
+    true_area = _area(np.array(truth.meta["analytic"]["floor_plan"]))
+    assert abs(lay["area"] / true_area - 1) <= 0.03
+    assert lay["metric"] and len(lay["walls"]) == len(truth.meta["analytic"]["floor_plan"])
+    assert abs(lay["ceiling_y"] - truth.meta["analytic"]["ceiling_y"]) < 1e-3
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_noisy_maps_through_segment_and_fit(seed):
+    truth = analytic_room(256, seed=seed)
+    b = add_noise(analytic_room(256, seed=seed), seed=seed, gaps=12)
+    for key in ("labels", "planes"):
+        b.arrays.pop(key)
+    segment_bundle(b)
+    fit_bundle(b, seed=0)
+    lay = layout_bundle(b, camera_height=truth.meta["analytic"]["camera_height"])
+    assert polygon_iou(lay["polygon"], truth.meta["analytic"]["floor_plan"]) >= 0.97
+    assert _corner_error(lay, truth) <= 0.05
+    true_area = _area(np.array(truth.meta["analytic"]["floor_plan"]))
+    assert abs(lay["area"] / true_area - 1) <= 0.03
+
+
+def test_units_of_camera_height_without_scale():
+    truth = analytic_room(128, seed=2)
+    lay = layout_bundle(analytic_room(128, seed=2))
+    h = truth.meta["analytic"]["camera_height"]
+    assert not lay["metric"] and lay["camera_height"] == 1.0 and lay["floor_y"] == -1.0
+    np.testing.assert_allclose(lay["area"] * h * h,
+                               _area(np.array(truth.meta["analytic"]["floor_plan"])),
+                               rtol=0.01)
+
+
+def test_layout_depth_matches_the_room():
+    """Where the exact depth sees the room's own shell (walls, floor, ceiling, no
+    furniture), layout_depth equals it."""
+    truth = analytic_room(128, seed=1, n_boxes=0)
+    b = analytic_room(128, seed=1, n_boxes=0)
+    layout_bundle(b)
+    rel = np.abs(b["layout_depth"] / truth["depth"] - 1)
+    assert np.median(rel) < 1e-3 and (rel < 0.01).mean() > 0.97
+
+
+def test_shell_mesh_is_closed():
+    b = analytic_room(128, seed=3)
+    lay = layout_bundle(b)
+    m = shell_mesh(lay, b["rgb"])
+    import trimesh
+    tm = trimesh.Trimesh(m.vertices, m.faces, process=False)
+    assert tm.is_watertight and tm.is_winding_consistent
+    assert 10 <= len(m.faces) <= 500
+    # every face looks towards the camera (inside the room)
+    tri = m.vertices[m.faces]
+    nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    assert (np.einsum("ij,ij->i", nrm, -tri.mean(1)) > 0).all()
+    np.testing.assert_allclose(abs(tm.volume),
+                               lay["area"] * (lay["ceiling_y"] - lay["floor_y"]), rtol=1e-4)
+
+
+def test_manhattan_forces_right_angles():
+    b = analytic_room(128, seed=0)  # chamfered corners
+    lay = layout_bundle(b, mode="manhattan")
+    n = np.array([w["normal"] for w in lay["walls"]])
+    assert np.all(np.isclose(np.abs(n[:, [0, 2]]).max(1), 1, atol=1e-6))
+    assert lay["manhattan"]
+
+
+def test_plans_render(tmp_path):
+    lay = layout_bundle(analytic_room(64, seed=1))
+    svg = plan_svg(lay, "room & co")
+    assert svg.startswith("<svg") and "room &amp; co" in svg
+    assert svg.count("<text") >= len(lay["walls"]) + 3
+    img = cv2.imdecode(np.frombuffer(plan_png(lay), np.uint8), cv2.IMREAD_COLOR)
+    assert img.shape == (920, 800, 3) and (img < 100).any()
+
+
+def test_cli_chain(tmp_path):
+    truth = analytic_room(128, seed=4)
+    src = bundle_to_bytes(add_noise(truth, seed=4))
+    seg = run_popup("segment", input=src, check=0)
+    fit = run_popup("fit", input=seg.stdout, check=0)
+    proc = run_popup("layout", "--camera-height", "1.5", "--json", tmp_path / "l.json",
+                     "--plan", tmp_path / "p.svg", "-o", tmp_path / "l.npz", input=fit.stdout)
+    assert proc.returncode == 0, proc.stderr
+    lay = json.loads((tmp_path / "l.json").read_text())
+    from popup_cli.bundle import read_bundle
+    b = read_bundle(tmp_path / "l.npz")
+    assert b.meta["layout"] == lay and lay["camera_height"] == 1.5 and lay["floor_y"] == -1.5
+    assert b["layout_depth"].shape == (128, 256)
+    assert (tmp_path / "p.svg").read_text().startswith("<svg")
+    proc = run_popup("mesh", tmp_path / "l.npz", "--shell", "-o", tmp_path / "s.ply")
+    assert proc.returncode == 0, proc.stderr
+    import trimesh
+    assert trimesh.load(tmp_path / "s.ply", process=False).is_watertight
+    # no layout yet: one line
+    proc = run_popup("mesh", "-", "--shell", "-o", tmp_path / "x.ply", input=fit.stdout)
+    assert proc.returncode == 2 and "run popup layout first" in proc.stderr
+    proc = run_popup("layout", "--manhattan", "--atlanta", input=fit.stdout)
+    assert proc.returncode == 2 and "exclude each other" in proc.stderr
+    proc = run_popup("layout", "--plan", tmp_path / "p.pdf", input=fit.stdout)
+    assert proc.returncode == 2 and "--plan must end in .svg or .png" in proc.stderr
+    proc = run_popup("layout", input=seg.stdout)
+    assert proc.returncode == 2 and "bundle has no 'planes' (needed by layout)" in proc.stderr
