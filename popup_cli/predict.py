@@ -108,7 +108,11 @@ class Model:
             msg = str(exc).splitlines()[0].split("Status Message:")[-1].strip()[:160]
             raise InputError(f"the model cannot run at {h}x{w} ({msg}); try a larger "
                              f"--run-size") from None
-        return depth[0, 0], normals[0].transpose(1, 2, 0), boundary[0, 0]
+        normals = normals[0].transpose(1, 2, 0)
+        if self.contract.get("normals_frame", "camera") == "local":  # DESIGN §4
+            from popup_cli.sphere import normals_from_local
+            normals = normals_from_local(normals, lon).astype(np.float32)
+        return depth[0, 0], normals, boundary[0, 0]
 
 
 @lru_cache(maxsize=2)
@@ -136,8 +140,10 @@ NORMAL_SOURCES = ("auto", "network", "depth")
 def normals_source(model, normals="auto"):
     """``"network"`` or ``"depth"``: where a bundle's normals come from.
 
-    ``auto`` takes the network's own normals when the model sees longitude, and
-    normals derived from its depth otherwise: a network without a longitude input
+    ``auto`` takes the network's own normals when the model sees longitude or
+    gives its normals in each pixel's local frame (contract ``normals_frame``
+    ``local``), and normals derived from its depth otherwise: a network without a
+    longitude input and with camera-frame normals
     is equivariant to yaw, so it cannot put a wall's normal in the camera frame
     (held-out: walls wrong, mean 28.7° against 22.8° derived; plane pixel recall
     at 0.3 m 0.60 against 0.74 with derived normals, MODEL_CARD.md).
@@ -145,7 +151,8 @@ def normals_source(model, normals="auto"):
     if normals not in NORMAL_SOURCES:
         raise InputError(f"normals must be one of {', '.join(NORMAL_SOURCES)}, got {normals!r}")
     if normals == "auto":
-        return "network" if "lon" in model.contract.get("channels", []) else "depth"
+        local = model.contract.get("normals_frame", "camera") == "local"
+        return "network" if local or "lon" in model.contract.get("channels", []) else "depth"
     return normals
 
 

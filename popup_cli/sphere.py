@@ -180,3 +180,24 @@ def sample_equirect(image, lon, lat, *, mode="bilinear", valid=None):
         return acc
     safe = np.where(wsum > 0, wsum, 1.0)
     return acc / (safe[..., None] if image.ndim == 3 else safe)
+
+
+def normals_to_local(normals, lon):
+    """Camera-frame vectors (..., 3) → each pixel's local frame (DESIGN.md §4): the
+    camera frame turned by the pixel's longitude about y, so that a wall facing
+    the camera has the same local normal (0, 0, 1) at every longitude.
+    ``n_local = Ry(lon) · n`` with ``Ry(a) = [[cos a, 0, sin a], [0, 1, 0],
+    [−sin a, 0, cos a]]``; lon broadcasts against ``normals[..., 0]``."""
+    n = np.asarray(normals)
+    c, s = np.cos(lon), np.sin(lon)
+    out = np.empty(n.shape, np.result_type(n.dtype, np.float32))
+    out[..., 0] = c * n[..., 0] + s * n[..., 2]
+    out[..., 1] = n[..., 1]
+    out[..., 2] = -s * n[..., 0] + c * n[..., 2]
+    return out
+
+
+def normals_from_local(normals, lon):
+    """The inverse of :func:`normals_to_local`: ``n = Ry(−lon) · n_local``."""
+    return normals_to_local(normals, -np.asarray(lon))
+

@@ -227,3 +227,40 @@ def test_predict_errors(case, tmp_path, tiny_run):
     assert proc.returncode == 2, proc.stderr
     assert msg in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "out.npz").exists()
+
+
+def test_local_frame_targets_give_the_same_loss():
+    """Normals in each pixel's own frame (DESIGN §4): with targets and rays turned
+    into that frame, a perfect prediction has the same loss terms as in the camera
+    frame, and a yaw-rolled scene has the same local normals column for column."""
+    torch = pytest.importorskip("torch")
+    from popup_cli.analytic import analytic_room
+    from popup_cli.sphere import equirect_lonlat, normals_from_local, normals_to_local
+    from popup_cli.train.loss import LossConfig, rays_like, scale_terms
+    from popup_cli.train.loop import _targets
+
+    room = analytic_room(32, seed=1)
+    batch = {"depth": room["depth"][None], "normals": room["normals"][None],
+             "boundary": room["boundary"][None]}
+    got = {}
+    for frame in ("camera", "local"):
+        gt = _targets(batch, "cpu", frame)
+        valid = gt["depth"] > 0
+        got[frame] = [t.item() for t in scale_terms(gt, gt, valid,
+                                                    rays_like(gt["depth"], frame),
+                                                    LossConfig(normals_frame=frame))]
+        assert got[frame][3] < 1e-8  # L_D: the true plane distance in either frame
+    np.testing.assert_allclose(got["local"], got["camera"], atol=1e-6)
+    lon = equirect_lonlat(32, 64)[0]
+    local = normals_to_local(room["normals"], lon)
+    np.testing.assert_allclose(normals_from_local(local, lon), room["normals"], atol=1e-6)
+    # a yaw of k columns turns camera normals but leaves local ones as they were
+    k = 16
+    delta = 2 * np.pi * k / 64
+    c, s = np.cos(delta), np.sin(delta)
+    n = np.roll(room["normals"], k, axis=1).astype(np.float64)
+    yawed = n.copy()
+    yawed[..., 0], yawed[..., 2] = n[..., 0] * c - n[..., 2] * s, n[..., 0] * s + n[..., 2] * c
+    np.testing.assert_allclose(normals_to_local(yawed, lon), np.roll(local, k, axis=1),
+                               atol=1e-5)
+    del torch

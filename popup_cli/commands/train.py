@@ -36,6 +36,10 @@ def train(
         "--no-curvature-weight", help="Ablation: no plane-aware weight P(x).")] = False,
     no_plane_loss: Annotated[bool, typer.Option(
         "--no-plane-loss", help="Ablation: no plane-distance term L_D.")] = False,
+    normals_frame: Annotated[str, typer.Option(
+        "--normals-frame", help="local: the network predicts normals in each pixel's own "
+                                "frame (yaw-equivariant, DESIGN §4); camera: in the camera "
+                                "frame (the paper's).")] = "local",
     max_steps: Annotated[int, typer.Option(
         "--max-steps", help="Stop after this many steps (0: none).")] = 0,
     resume: Annotated[bool, typer.Option("--resume", help="Continue from OUT/last.pt.")]
@@ -56,6 +60,9 @@ def train(
             from popup_cli.errors import InputError
             raise InputError(f"--loss must be plane-aware or baseline, got {loss!r}")
         check_option("--width", width, low=0, high=8, low_open=True)
+        if normals_frame not in ("local", "camera"):
+            from popup_cli.errors import InputError
+            raise InputError(f"--normals-frame must be local or camera, got {normals_frame!r}")
         check_option("--lr", lr, low=0, high=1, low_open=True)
         check_option("--lr-step", lr_step, low=1)
         check_option("--val-count", val_count, low=0)
@@ -65,7 +72,8 @@ def train(
                           lr_step=lr_step, val_count=val_count, seed=seed, max_steps=max_steps,
                           loss={"kind": loss.replace("-", "_"), "berhu": not no_berhu,
                                 "curvature_weight": not no_curvature_weight,
-                                "plane_loss": not no_plane_loss})
+                                "plane_loss": not no_plane_loss,
+                                "normals_frame": normals_frame})
         path = run(cfg, resume=resume, log=lambda m: say("train", m))
         say("train", f"checkpoint: {path}")
 

@@ -180,6 +180,12 @@ PALETTES = {  # linear RGB of common interior finishes, jittered per scene
 }
 
 
+WHITES = [(0.92, 0.91, 0.88), (0.9, 0.88, 0.83), (0.88, 0.85, 0.78), (0.86, 0.82, 0.74),
+          (0.93, 0.93, 0.92), (0.84, 0.84, 0.82), (0.87, 0.83, 0.77)]
+MATERIALS["trim"] = ["paint"]
+PALETTES["trim"] = [(0.9, 0.9, 0.88)]
+
+
 def _material(rng, role):
     kind = str(rng.choice(MATERIALS[role]))
     pal = PALETTES[role]
@@ -187,6 +193,12 @@ def _material(rng, role):
                    0, 1) if rng.random() < 0.85 else rng.uniform(0.25, 0.9, 3)
     if role == "ceiling":
         base = np.full(3, rng.uniform(0.75, 0.95)) * rng.uniform(0.95, 1.0, 3)
+    if role == "wall" and rng.random() < 0.7:  # most homes: white, off-white, beige paint
+        kind = "paint"
+        base = np.clip(np.array(WHITES[int(rng.integers(len(WHITES)))])
+                       * rng.uniform(0.93, 1.05), 0, 1)
+    if role == "trim":
+        kind, base = "paint", np.full(3, rng.uniform(0.85, 0.95)) * rng.uniform(0.97, 1.0, 3)
     return {"kind": kind, "base": base, "alt": np.clip(base * rng.uniform(0.5, 1.3, 3), 0, 1),
             "scale": rng.uniform(0.08, 0.6), "phase": rng.uniform(0, 100, 4)}
 
@@ -195,7 +207,7 @@ def random_scene(rng):
     """A random room around a camera at the origin, as a :class:`Scene`."""
     scene = Scene()
     poly, plan = floor_plan(rng)
-    cam_h = rng.uniform(1.0, 1.8)
+    cam_h = rng.uniform(1.2, 1.7)  # a tripod or a hand-held 360° camera
     ceil = rng.uniform(2.2, 3.5)
     # furniture footprints first (in floor-plan coordinates), then the camera
     pieces, blocked = [], []
@@ -259,6 +271,19 @@ def random_scene(rng):
             scene.quad([(x0, y0, z0), (x1, y0, z1), (x1, top, z1), (x0, top, z0)], "wall", wmat)
     scene.quad([(lo[0], y0, lo[1]), (hi[0], y0, lo[1]), (hi[0], y0, hi[1]), (lo[0], y0, hi[1])],
                "floor", fmat)
+    if rng.random() < 0.8:  # baseboards: a thin white slab along each wall at the floor
+        tmat = _material(rng, "trim")
+        bh, bd = rng.uniform(0.07, 0.15), rng.uniform(0.012, 0.022)
+        for k in range(len(poly)):
+            if k == door_wall:
+                continue
+            p0, p1 = poly[k], poly[(k + 1) % len(poly)]
+            length = float(np.linalg.norm(p1 - p0))
+            along = (p1 - p0) / length
+            inward = np.array([-along[1], along[0]])
+            mid = (p0 + p1) / 2 + inward * bd / 2
+            scene.box(np.array([mid[0], y0, mid[1]]), (length, bh, bd),
+                      -np.arctan2(along[1], along[0]), "trim", tmat)
     style = _ceiling(scene, rng, lo, hi, y0, y1)
     for kind, centre, w, dep, yaw, along, inward in pieces:
         _furniture(scene, rng, kind, np.array([centre[0] - cx, y0, centre[1] - cz]), w, dep,

@@ -148,11 +148,17 @@ def _albedo(scene, surf, pts, rng):
         cu, cv = rng.uniform(u.min(), u.max()), rng.uniform(-0.3, 0.6)
         hw, hh = rng.uniform(0.2, 0.7), rng.uniform(0.2, 0.6)
         inside = (np.abs(u - cu) < hw) & (np.abs(v - (cv + np.median(v))) < hh)
-        if rng.random() < 0.4:  # a window: bright sky with a frame
-            frame = inside & ((np.abs(u - cu) > hw - 0.05) | (np.abs(v - cv - np.median(v))
-                                                              > hh - 0.05))
+        if rng.random() < 0.55:  # a window: a white frame round a bright, often blown-out view
+            vc = cv + np.median(v)
+            frame = inside & ((np.abs(u - cu) > hw - 0.05) | (np.abs(v - vc) > hh - 0.05))
             sky = np.array([0.75, 0.85, 1.0]) * rng.uniform(1.5, 3.0)
             col = np.where(frame[:, None], 0.9, sky)
+            glass = np.zeros(m.sum(), bool)
+            glass[inside & ~frame] = True
+            scene.decals.append({"kind": "window", "surface": idx, "u": (cu, hw - 0.05),
+                                 "v": (vc, hh - 0.05), "pixels": np.flatnonzero(m)[glass],
+                                 "emission": np.array([0.85, 0.92, 1.0])
+                                 * rng.uniform(1.2, 4.0)})
         else:
             col = np.tile(rng.uniform(0, 1, 3), (len(u), 1)) * \
                 (0.7 + 0.3 * (np.sin(u * 9 + v * 7) > 0))[:, None]
@@ -160,6 +166,60 @@ def _albedo(scene, surf, pts, rng):
         cur[inside] = col[inside]
         out[m] = cur
     return out
+
+
+def _sunlight(scene, geo, start, n, rng):
+    """A directional sun through one of the windows (sometimes): every pixel whose
+    ray towards the sun leaves the room through that window's glass, unblocked,
+    gets it. Returns (H, W, 3) irradiance."""
+    h, w = geo["depth"].shape
+    windows = [d for d in scene.decals if d["kind"] == "window"]
+    if not windows or rng.random() > 0.6:
+        return np.zeros((h, w, 3))
+    win = windows[int(rng.integers(len(windows)))]
+    s = scene.surfaces[win["surface"]]
+    wn = s["n"]  # into the room
+    el = np.radians(rng.uniform(15, 55))
+    tangent = np.cross([0.0, 1.0, 0.0], wn)
+    tangent /= max(np.linalg.norm(tangent), 1e-9)
+    sun = -wn * np.cos(el) + np.array([0.0, 1.0, 0.0]) * np.sin(el) \
+        + tangent * rng.uniform(-0.6, 0.6)
+    sun /= np.linalg.norm(sun)
+    pts = geo["points"]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = -(pts @ wn + s["d"]) / (sun @ wn)
+    q = pts + t[..., None] * sun
+    rel = q - s["origin"]
+    u, v = rel @ s["u"], rel @ s["v"]
+    through = (t > 1e-3) & (np.abs(u - win["u"][0]) < win["u"][1]) & \
+        (np.abs(v - win["v"][0]) < win["v"][1])
+    out = np.zeros((h, w, 3))
+    if not through.any():
+        return out
+    hit = _cast(geo["scene"], start[through], np.broadcast_to(sun, (int(through.sum()), 3)))
+    free = hit["t_hit"].numpy() >= t[through] - 1e-2
+    lam = np.clip(n[through] @ sun, 0, None)
+    power = rng.uniform(2.0, 6.0) * np.array([1.0, 0.95, rng.uniform(0.8, 0.9)])
+    out[through] = (lam * free)[:, None] * power
+    return out
+
+
+def _emitters(scene, geo, rng):
+    """Window glass and ceiling lamp discs seen directly: (H, W, 3) radiance
+    (0 elsewhere), in units of the metered exposure (1 = a well-lit white wall)."""
+    h, w = geo["depth"].shape
+    out = np.zeros((h * w, 3))
+    for d in scene.decals:
+        if d["kind"] == "window":
+            out[d["pixels"]] = d["emission"]
+    pts = geo["points"].reshape(-1, 3)
+    roles = np.array([s["role"] for s in scene.surfaces])[geo["surface"].ravel()]
+    ceiling = roles == "ceiling"
+    for lt in scene.lights:
+        r = rng.uniform(0.08, 0.22)
+        near = ceiling & (np.hypot(pts[:, 0] - lt["pos"][0], pts[:, 2] - lt["pos"][2]) < r)
+        out[near] = lt["colour"] * rng.uniform(2.0, 6.0)
+    return out.reshape(h, w, 3)
 
 
 def shade(scene, geo, rng, *, ao_rays=2, ao_radius=0.4):
@@ -188,10 +248,19 @@ def shade(scene, geo, rng, *, ao_rays=2, ao_radius=0.4):
         occl += hit["t_hit"].numpy() < ao_radius
     occl = cv2.GaussianBlur(occl / ao_rays, (0, 0), 1.5)  # few rays: denoise the estimate
     ambient = rng.uniform(0.25, 0.5) * (1 - 0.6 * occl)
+    light += _sunlight(scene, geo, start, n, rng)
     radiance = albedo * (ambient[..., None] + light)
-    # camera: exposure, white balance, gamma, blur, sensor noise, tripod, JPEG
-    radiance *= rng.uniform(0.6, 1.1) / max(np.percentile(radiance, 97), 1e-6)
+    emissive = _emitters(scene, geo, rng)
+    glow = emissive.any(-1)
+    # camera: exposure (metered on the lit surfaces, so windows and lamps blow out),
+    # white balance, tone curve, gamma, blur, sensor noise, tripod, JPEG
+    ref = np.percentile(radiance[~glow] if (~glow).any() else radiance, 97)
+    radiance *= rng.uniform(0.6, 1.1) / max(ref, 1e-6)
+    radiance[glow] = emissive[glow]
     radiance *= rng.uniform(0.85, 1.15, 3)
+    if rng.random() < 0.5:  # a filmic shoulder instead of a hard clip
+        white = rng.uniform(1.5, 4.0)
+        radiance = radiance * (1 + radiance / white ** 2) / (1 + radiance)
     img = np.clip(radiance, 0, 1) ** (1 / 2.2)
     sigma = rng.uniform(0, 1.0)
     if sigma > 0.3:

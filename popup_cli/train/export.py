@@ -24,6 +24,8 @@ def contract(cfg, name):
             "normalisation": {"rgb": "[0,1]", "lat": "lat/(pi/2)", "lon": "lon/pi"},
             "layout": "NCHW float32", "stride": STRIDE, "train_size": list(cfg["size"]),
             "outputs": ["depth", "normals", "boundary"],
+            # "local": normals in each pixel's own frame, n = Ry(−lon)·n_local (DESIGN §4)
+            "normals_frame": cfg.get("loss", {}).get("normals_frame", "camera"),
             "units": {"depth": "metres (range)", "boundary": "1/m"},
             "frame": "equirect-yup-v1", "width": cfg["width"], "loss": cfg.get("loss", {}),
             "training_data": cfg["data"]}

@@ -77,15 +77,21 @@ def load_checkpoint(path):
     return state
 
 
-def _targets(batch, device):
+def _targets(batch, device, normals_frame="camera"):
     torch = _torch()
     t = lambda a: torch.from_numpy(np.ascontiguousarray(a)).to(device)  # noqa: E731
-    return {"depth": t(batch["depth"][:, None]), "normals": t(batch["normals"].transpose(0, 3, 1, 2)),
+    normals = batch["normals"]
+    if normals_frame == "local":  # each pixel's own frame (DESIGN §4)
+        from popup_cli.sphere import equirect_lonlat, normals_to_local
+        normals = normals_to_local(normals, equirect_lonlat(*normals.shape[1:3])[0])
+    return {"depth": t(batch["depth"][:, None]),
+            "normals": t(np.asarray(normals, np.float32).transpose(0, 3, 1, 2)),
             "boundary": t(batch["boundary"][:, None])}
 
 
-def evaluate_split(net, data, channels, device, batch=8):
-    """Depth (median-scaled) and normal figures of ``net`` on held-out arrays."""
+def evaluate_split(net, data, channels, device, batch=8, normals_frame="camera"):
+    """Depth (median-scaled) and normal figures of ``net`` on held-out arrays
+    (normals compared in the camera frame whatever frame the network uses)."""
     torch = _torch()
     from popup_cli import metrics as M
     from popup_cli.train.data import input_tensor
@@ -100,6 +106,10 @@ def evaluate_split(net, data, channels, device, batch=8):
             out = net(x)
             pd = out["depth"][:, 0].cpu().numpy()
             pn = torch.nn.functional.normalize(out["normals"], dim=1).cpu().numpy()
+            if normals_frame == "local":
+                from popup_cli.sphere import equirect_lonlat, normals_from_local
+                lon = equirect_lonlat(*pn.shape[2:])[0]
+                pn = normals_from_local(pn.transpose(0, 2, 3, 1), lon).transpose(0, 3, 1, 2)
             for j in range(len(pd)):
                 g = data["depth"][i + j]
                 mask = (g > 0) & (g <= t_depth)
@@ -196,7 +206,8 @@ def train(cfg, *, resume=False, log=print):
                 batch = augment({k: v[idx] for k, v in train_data.items()},
                                 np.random.default_rng([cfg.seed, epoch, b]))
                 x = torch.from_numpy(input_tensor(batch["rgb"], cfg.channels)).to(device)
-                loss, logs = total_loss(net(x), _targets(batch, device), loss_cfg)
+                loss, logs = total_loss(net(x), _targets(batch, device, loss_cfg.normals_frame),
+                                        loss_cfg)
                 opt.zero_grad()
                 loss.backward()
                 opt.step()
@@ -225,7 +236,8 @@ def train(cfg, *, resume=False, log=print):
             record = {"epoch": epoch, "step": step, "train_loss": float(np.mean(running)),
                       "lr": opt.param_groups[0]["lr"], "wall_s": wall}
             if val_data is not None:
-                record["held_out"] = evaluate_split(net, val_data, cfg.channels, device)
+                record["held_out"] = evaluate_split(net, val_data, cfg.channels, device,
+                                                    normals_frame=loss_cfg.normals_frame)
             history.append(record)
             save(epoch, 0)
             save(epoch, 0, out / f"epoch_{epoch:03d}.pt")

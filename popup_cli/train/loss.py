@@ -36,6 +36,9 @@ class LossConfig:
     plane_loss: bool = True
     boundary_loss: bool = True
     smooth_weight: tuple = (0.1, 0.1)
+    # "local": the network's normals are in each pixel's own frame (DESIGN §4), so
+    # the targets and the rays of L_D are turned into that frame too
+    normals_frame: str = "camera"
 
 
 def berhu(x, mask):
@@ -80,11 +83,15 @@ def scale_terms(pred, gt, valid, rays, cfg):
     return l_z, l_n, l_c, l_d
 
 
-def rays_like(depth):
-    """Unit rays (1, 3, H, W) for an (N, 1, H, W) map (DESIGN §1)."""
-    from popup_cli.sphere import equirect_rays
+def rays_like(depth, frame="camera"):
+    """Unit rays (1, 3, H, W) for an (N, 1, H, W) map (DESIGN §1), in the camera
+    frame or each pixel's local frame (there (0, sin lat, −cos lat))."""
+    from popup_cli.sphere import equirect_lonlat, equirect_rays, normals_to_local
     h, w = depth.shape[-2:]
-    return torch.from_numpy(equirect_rays(h, w).transpose(2, 0, 1).copy())[None].to(depth)
+    rays = equirect_rays(h, w)
+    if frame == "local":
+        rays = normals_to_local(rays, equirect_lonlat(h, w)[0])
+    return torch.from_numpy(rays.transpose(2, 0, 1).astype("float32").copy())[None].to(depth)
 
 
 def total_loss(out, gt, cfg=LossConfig()):
@@ -110,7 +117,8 @@ def total_loss(out, gt, cfg=LossConfig()):
             total = total + ALPHA[s] * l2 + cfg.smooth_weight[s] * smooth
             logs[f"l2_{s}"], logs[f"smooth_{s}"] = l2.item(), smooth.item()
             continue
-        l_z, l_n, l_c, l_d = scale_terms(p, g, v, rays_like(p["depth"]), cfg)
+        l_z, l_n, l_c, l_d = scale_terms(p, g, v, rays_like(p["depth"], cfg.normals_frame),
+                                         cfg)
         total = total + ALPHA[s] * l_z + BETA[s] * l_n
         if cfg.boundary_loss:
             total = total + GAMMA[s] * l_c
