@@ -17,7 +17,7 @@ from scipy import ndimage
 from popup_cli.bundle import Bundle, new_meta
 from popup_cli.sphere import equirect_rays, pad_wrap, wrap_neighbours_differ
 
-__all__ = ["analytic_room", "add_noise", "room_surfaces", "room_depth"]
+__all__ = ["analytic_room", "add_noise", "add_network_errors", "room_surfaces", "room_depth"]
 
 
 def _chamfered_rectangle(rng, n_walls):
@@ -249,3 +249,35 @@ def add_noise(bundle, *, seed=0, depth_rel=0.02, normal_deg=5.0, boundary_rel=0.
     meta["noise"] = {"seed": seed, "depth_rel": depth_rel, "normal_deg": normal_deg,
                      "boundary_rel": boundary_rel, "gaps": gaps}
     return Bundle(arrays, meta)
+
+
+def add_network_errors(bundle, *, seed=0, depth_lowfreq=0.06, normal_deg=11.0,
+                       normal_bias_deg=5.0, blur_px=1.5, gaps=6):
+    """A copy of ``bundle`` with errors like a network's, not like a sensor's:
+    :func:`add_noise` (1 % depth, ``normal_deg`` pixel noise, boundary gaps), then
+    a smooth relative depth error of RMS ``depth_lowfreq``, a smooth small rotation
+    of the normals of RMS ``normal_bias_deg`` per axis, and every map blurred by
+    ``blur_px`` (edges are soft). The blur averages most of the pixel noise away:
+    on the analytic rooms the result is 7-8° of mean normal error, mostly the
+    smooth bias, and 5 % mean relative depth error."""
+    import cv2
+
+    rng = np.random.default_rng([seed, 1])
+    h, w = bundle["depth"].shape
+
+    def smooth(shape=(4, 8)):
+        f = cv2.resize(rng.standard_normal(shape), (w, h), interpolation=cv2.INTER_CUBIC)
+        return f / max(f.std(), 1e-12)
+
+    b = add_noise(bundle, seed=seed, depth_rel=0.01, normal_deg=normal_deg, gaps=gaps)
+    tilt = np.stack([smooth((3, 6)) for _ in range(3)], -1) * np.radians(normal_bias_deg)
+    n = b["normals"].astype(np.float64)
+    n = n + np.cross(tilt, n)
+    n = cv2.GaussianBlur(n, (0, 0), blur_px)
+    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+    b["normals"] = n.astype(np.float32)
+    b["depth"] = (cv2.GaussianBlur(b["depth"], (0, 0), blur_px)
+                  * (1 + depth_lowfreq * smooth())).astype(np.float32)
+    b["boundary"] = cv2.GaussianBlur(b["boundary"], (0, 0), blur_px).astype(np.float32)
+    return b
+

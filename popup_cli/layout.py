@@ -492,19 +492,14 @@ def plan_svg(layout, title=""):
            f'<rect width="100%" height="100%" fill="white"/>',
            f'<polygon points="{pts}" fill="#f3efe6" stroke="#222" stroke-width="6" '
            f'stroke-linejoin="miter"/>']
-    for wall in layout["walls"]:
-        a, b = np.array(wall["from"]), np.array(wall["to"])
-        mid = (a + b) / 2
-        t = b - a
-        n = np.array([-t[1], t[0]]) / max(np.linalg.norm(t), 1e-12)
-        inward = n if n @ (-mid) > 0 else -n
+    for mid, t, inward, text in _wall_labels(layout, ushort):
         u, v = px(mid + inward * 18 / k)
         ang = math.degrees(math.atan2(t[1], t[0]))
         if ang > 90 or ang < -90:
             ang += 180
         out.append(f'<text x="{u:.1f}" y="{v:.1f}" font-size="18" text-anchor="middle" '
                    f'dominant-baseline="middle" transform="rotate({ang:.1f} {u:.1f} {v:.1f})"'
-                   f'>{wall["length"]:.2f} {ushort}</text>')
+                   f'>{text}</text>')
     cu, cv = px(np.zeros(2))
     out.append(f'<circle cx="{cu:.1f}" cy="{cv:.1f}" r="7" fill="#c0392b"/>')
     out.append(f'<text x="{cu + 12:.1f}" y="{cv - 10:.1f}" font-size="14" fill="#c0392b">'
@@ -535,6 +530,16 @@ def plan_svg(layout, title=""):
     return "\n".join(out) + "\n"
 
 
+def _wall_labels(layout, unit):
+    """Per wall: its midpoint, direction, unit normal towards the camera's side and
+    its length label, for both plan renderers."""
+    for wall in layout["walls"]:
+        a, b = np.array(wall["from"]), np.array(wall["to"])
+        mid, t = (a + b) / 2, b - a
+        n = np.array([-t[1], t[0]]) / max(np.linalg.norm(t), 1e-12)
+        yield mid, t, (n if n @ (-mid) > 0 else -n), f'{wall["length"]:.2f} {unit}'
+
+
 def _xml(text):
     return str(text).replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
 
@@ -553,13 +558,7 @@ def plan_png(layout, title=""):
     cv2.polylines(img, [np.round(pts * 16).astype(np.int32)], True, (34, 34, 34), 6,
                   cv2.LINE_AA, shift=4)
     font = cv2.FONT_HERSHEY_SIMPLEX
-    for wall in layout["walls"]:
-        a, b = np.array(wall["from"]), np.array(wall["to"])
-        mid = (a + b) / 2
-        t = b - a
-        n = np.array([-t[1], t[0]]) / max(np.linalg.norm(t), 1e-12)
-        inward = n if n @ (-mid) > 0 else -n
-        text = f'{wall["length"]:.2f} {ushort}'
+    for mid, _, inward, text in _wall_labels(layout, ushort):
         (tw, th), _ = cv2.getTextSize(text, font, 0.5, 1)
         # clear of the wall line: half the label's extent across the wall, plus a gap
         across = abs(inward[0]) * tw / 2 + abs(inward[1]) * th / 2 + 12

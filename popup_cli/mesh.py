@@ -36,6 +36,9 @@ class Mesh:
     colors : (V, 3) uint8.
     labels : (V,) int32, plane id per vertex (0 = none).
     info : dict (level, counts of dropped faces, ...).
+    uv : optional (V, 2) float32 texture coordinates into an equirectangular
+        texture (u = (lon + π)/2π, may exceed 1 across the ±180° seam, where the
+        texture repeats; v = (π/2 − lat)/π), set by :func:`with_texture_coords`.
     """
 
     vertices: np.ndarray
@@ -43,6 +46,7 @@ class Mesh:
     colors: np.ndarray
     labels: np.ndarray
     info: dict = field(default_factory=dict)
+    uv: np.ndarray | None = None
 
 
 def plane_palette(k):
@@ -79,7 +83,8 @@ def _vertex_depths(dirs, labels_v, planes, interp):
 
 
 def build_mesh(plane_depth, *, labels=None, planes=None, rgb=None, level=None,
-               keep_occlusions=False, color="rgb", occlusion_ratio=OCCLUSION_RATIO):
+               keep_occlusions=False, color="rgb", occlusion_ratio=OCCLUSION_RATIO,
+               fill_cracks=True):
     """Mesh the popped-up scene on the icosphere.
 
     plane_depth : (H, W) float32, metres (``depth`` for a scene without planes).
@@ -90,6 +95,10 @@ def build_mesh(plane_depth, *, labels=None, planes=None, rgb=None, level=None,
     color : ``"rgb"`` (the panorama) or ``"planes"`` (one colour per plane).
     occlusion_ratio : depth ratio (max/min over a face) above which a face whose
         vertices are not all on one plane is an occlusion edge.
+    fill_cracks : put a copy of every cut face at its farthest vertex's depth
+        (along the same rays, same colours), so that from the camera's position
+        the background shows through no crack along an object's outline; seen
+        from elsewhere it is a small patch of the surface behind.
 
     Returns a :class:`Mesh`.
     """
@@ -139,10 +148,22 @@ def build_mesh(plane_depth, *, labels=None, planes=None, rgb=None, level=None,
         colors = np.clip(sample_at_vertices(rgb, dirs) + 0.5, 0, 255).astype(np.uint8)
     else:
         colors = np.full((len(dirs), 3), 200, np.uint8)
-    info = {"level": level, "n_vertices": int(len(dirs)), "n_faces": int(keep.sum()),
+    out_faces = tri[keep]
+    n_fill = 0
+    if fill_cracks and not keep_occlusions and n_occ:
+        cut = tri[occ]
+        far = r[cut].max(axis=1)  # each cut face again, at its far vertex's depth
+        flat = cut.ravel()
+        extra = (dirs[flat] * np.repeat(far, 3)[:, None]).astype(np.float32)
+        out_faces = np.vstack([out_faces, len(verts) + np.arange(len(flat)).reshape(-1, 3)])
+        verts = np.vstack([verts, extra])
+        colors = np.vstack([colors, colors[flat]])
+        labels_v = np.concatenate([labels_v, labels_v[flat]])
+        n_fill = int(len(cut))
+    info = {"level": level, "n_vertices": int(len(verts)), "n_faces": int(len(out_faces)),
             "n_faces_unknown_depth": n_unknown, "n_faces_occlusion": n_occ,
-            "n_vertices_on_planes": int((labels_v > 0).sum())}
-    return Mesh(verts, tri[keep].astype(np.int32), colors, labels_v, info)
+            "n_faces_crack_fill": n_fill, "n_vertices_on_planes": int((labels_v > 0).sum())}
+    return Mesh(verts, out_faces.astype(np.int32), colors, labels_v, info)
 
 
 def export_ply(mesh):
@@ -165,14 +186,129 @@ def export_ply(mesh):
     return header.encode("ascii") + v.tobytes() + f.tobytes()
 
 
-def export_glb(mesh):
-    """GLB (binary glTF 2.0) bytes with positions, vertex colours and triangles."""
-    import trimesh
+def with_texture_coords(mesh):
+    """The mesh with equirectangular UVs from each vertex's direction (in the frame
+    of the panorama: call before :func:`to_input_frame`). Faces across the ±180°
+    seam get copies of their vertices at u + 1 (the texture repeats in u), and a
+    vertex at a pole takes, per face, the mean u of the face's other corners, so no
+    face stretches across the image."""
+    import dataclasses
 
-    rgba = np.concatenate([mesh.colors, np.full((len(mesh.colors), 1), 255, np.uint8)], axis=1)
-    tm = trimesh.Trimesh(vertices=mesh.vertices, faces=mesh.faces, vertex_colors=rgba,
-                         process=False, validate=False)
-    return tm.export(file_type="glb")
+    v = mesh.vertices.astype(np.float64)
+    r = np.linalg.norm(v, axis=1)
+    d = v / np.where(r > 0, r, 1.0)[:, None]
+    lon = np.arctan2(d[:, 0], -d[:, 2])
+    lat = np.arcsin(np.clip(d[:, 1], -1, 1))
+    u0 = (lon + np.pi) / (2 * np.pi)
+    v0 = (np.pi / 2 - lat) / np.pi
+    f = mesh.faces.astype(np.int64)
+    cu = u0[f]
+    seam = cu.max(1) - cu.min(1) > 0.5
+    cu = np.where(seam[:, None] & (cu < 0.5), cu + 1.0, cu)
+    pole = np.cos(lat)[f] < 1e-6
+    if pole.any():
+        others = np.where(pole, np.nan, cu)
+        mean = np.nanmean(np.where(np.isnan(others).all(1, keepdims=True), 0.5, others),
+                          axis=1)
+        cu = np.where(pole, mean[:, None], cu)
+    # one output vertex per distinct (vertex, u)
+    key = np.stack([f.ravel(), np.round(cu.ravel() * 2 ** 20).astype(np.int64)], 1)
+    uniq, inverse = np.unique(key, axis=0, return_inverse=True)
+    src = uniq[:, 0]
+    uv = np.stack([uniq[:, 1] / 2 ** 20, v0[src]], 1).astype(np.float32)
+    return dataclasses.replace(mesh, vertices=mesh.vertices[src], colors=mesh.colors[src],
+                               labels=mesh.labels[src],
+                               faces=inverse.reshape(-1, 3).astype(np.int32), uv=uv,
+                               info={**mesh.info, "n_vertices_textured": int(len(src))})
+
+
+def texture_jpeg(image, *, max_width=None, quality=92):
+    """JPEG bytes of an (H, W, 3) uint8 RGB texture, at most ``max_width`` wide."""
+    import cv2
+
+    img = np.ascontiguousarray(image[..., :3])
+    if max_width and img.shape[1] > max_width:
+        img = cv2.resize(img, (int(max_width), int(max_width) * img.shape[0] // img.shape[1]),
+                         interpolation=cv2.INTER_AREA)
+    ok, buf = cv2.imencode(".jpg", img[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    return buf.tobytes()
+
+
+def srgb_to_linear(c):
+    """sRGB-encoded values in [0, 1] → linear (glTF's COLOR_0 is linear)."""
+    c = np.asarray(c, np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def export_glb(mesh, texture=None):
+    """GLB (binary glTF 2.0) bytes written from preallocated buffers: positions,
+    triangles, and either vertex colours (converted to linear, as glTF defines
+    COLOR_0) or, with ``texture`` (JPEG bytes) and ``mesh.uv``, the photograph as
+    an sRGB base-colour texture. The material is unlit (``KHR_materials_unlit``;
+    metallic 0 and rough for viewers without it) and double-sided, so viewers show
+    the photo's own colours from inside the room and from outside."""
+    import json
+    import struct
+
+    pos = np.ascontiguousarray(mesh.vertices, np.float32)
+    idx = np.ascontiguousarray(mesh.faces, np.uint32).ravel()
+    textured = texture is not None
+    if textured and mesh.uv is None:
+        raise ValueError("a textured GLB needs texture coordinates: with_texture_coords()")
+    parts, views, accessors = [], [], []
+
+    def add(data, target=None):
+        offset = sum(len(p) for p in parts)
+        data = bytes(data)
+        parts.append(data + b"\0" * (-len(data) % 4))
+        view = {"buffer": 0, "byteOffset": offset, "byteLength": len(data)}
+        if target:
+            view["target"] = target
+        views.append(view)
+        return len(views) - 1
+
+    def accessor(view, ctype, count, kind, **extra):
+        accessors.append({"bufferView": view, "componentType": ctype, "count": count,
+                          "type": kind, **extra})
+        return len(accessors) - 1
+
+    vmin = pos.min(0).tolist() if len(pos) else [0, 0, 0]
+    vmax = pos.max(0).tolist() if len(pos) else [0, 0, 0]
+    attrs = {"POSITION": accessor(add(pos.tobytes(), 34962), 5126, len(pos), "VEC3",
+                                  min=vmin, max=vmax)}
+    if textured:
+        attrs["TEXCOORD_0"] = accessor(add(np.ascontiguousarray(mesh.uv, np.float32)
+                                           .tobytes(), 34962), 5126, len(pos), "VEC2")
+    else:
+        lin = srgb_to_linear(mesh.colors.astype(np.float64) / 255.0).astype(np.float32)
+        attrs["COLOR_0"] = accessor(add(lin.tobytes(), 34962), 5126, len(pos), "VEC3")
+    ind = accessor(add(idx.tobytes(), 34963), 5125, len(idx), "SCALAR")
+    material = {"name": "photo" if textured else "vertex colours", "doubleSided": True,
+                "pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, 1], "metallicFactor": 0.0,
+                                         "roughnessFactor": 1.0},
+                "extensions": {"KHR_materials_unlit": {}}}
+    gltf = {"asset": {"version": "2.0", "generator": f"popup {__version__}"},
+            "extensionsUsed": ["KHR_materials_unlit"],
+            "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0, "name": "room"}],
+            "meshes": [{"name": "room", "primitives": [{"attributes": attrs, "indices": ind,
+                                                        "material": 0, "mode": 4}]}],
+            "materials": [material]}
+    if textured:
+        img_view = add(texture)
+        material["pbrMetallicRoughness"]["baseColorTexture"] = {"index": 0}
+        gltf["images"] = [{"bufferView": img_view, "mimeType": "image/jpeg"}]
+        gltf["samplers"] = [{"magFilter": 9729, "minFilter": 9987, "wrapS": 10497,
+                             "wrapT": 33071}]
+        gltf["textures"] = [{"source": 0, "sampler": 0}]
+    binary = b"".join(parts)
+    gltf["buffers"] = [{"byteLength": len(binary)}]
+    gltf["bufferViews"], gltf["accessors"] = views, accessors
+    js = json.dumps(gltf, separators=(",", ":")).encode()
+    js += b" " * (-len(js) % 4)
+    total = 12 + 8 + len(js) + 8 + len(binary)
+    return b"".join([struct.pack("<4sII", b"glTF", 2, total),
+                     struct.pack("<I4s", len(js), b"JSON"), js,
+                     struct.pack("<I4s", len(binary), b"BIN\0"), binary])
 
 
 EXPORTERS = {"ply": export_ply, "glb": export_glb}

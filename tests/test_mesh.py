@@ -31,7 +31,7 @@ def mesh(room, fitted):
 def test_vertices_sit_at_the_true_depth(mesh):
     dirs, _ = icosphere(6)
     true = room_depth(dirs, seed=3)
-    r = np.linalg.norm(mesh.vertices, axis=1)
+    r = np.linalg.norm(mesh.vertices[:len(dirs)], axis=1)  # the grid (then crack fills)
     rel = np.abs(r - true) / true
     assert np.median(rel) < 1e-5  # exact plane depth, not an interpolation
     assert np.mean(rel < 1e-3) > 0.97  # all but vertices on a plane edge
@@ -50,7 +50,18 @@ def test_occlusion_edges_are_cut_unless_kept(room, fitted):
     kept = build_mesh(fitted.plane_depth, keep_occlusions=True, **kw)
     assert cut.info["n_faces_occlusion"] > 0  # the boxes occlude the walls
     assert len(kept.faces) == len(icosphere(6)[1])
-    assert len(cut.faces) == len(kept.faces) - cut.info["n_faces_occlusion"]
+    fill = cut.info["n_faces_crack_fill"]
+    assert fill == cut.info["n_faces_occlusion"]
+    assert len(cut.faces) == len(kept.faces) - cut.info["n_faces_occlusion"] + fill
+    bare = build_mesh(fitted.plane_depth, fill_cracks=False, **kw)
+    assert len(bare.faces) == len(kept.faces) - cut.info["n_faces_occlusion"]
+    # each fill is a cut face again, along the same rays, at its far vertex's depth
+    dirs, _ = icosphere(6)
+    extra = cut.faces[len(bare.faces):]
+    r = np.linalg.norm(cut.vertices[extra].astype(np.float64), axis=2)
+    assert np.allclose(r, r[:, :1], rtol=1e-5)  # all three at one depth
+    grid_r = np.linalg.norm(cut.vertices[:len(dirs)].astype(np.float64), axis=1)
+    assert (r[:, 0] >= grid_r.min()).all()
 
 
 def test_ply_reloads_in_open3d_and_trimesh(tmp_path, mesh):
@@ -60,11 +71,12 @@ def test_ply_reloads_in_open3d_and_trimesh(tmp_path, mesh):
     path = tmp_path / "room.ply"
     path.write_bytes(export_ply(mesh))
     o = o3d.io.read_triangle_mesh(str(path))
-    assert len(o.vertices) == n_vertices(6) and len(o.triangles) == len(mesh.faces)
+    n_v = n_vertices(6) + 3 * mesh.info["n_faces_crack_fill"]
+    assert len(o.vertices) == n_v and len(o.triangles) == len(mesh.faces)
     np.testing.assert_allclose(np.asarray(o.vertices), mesh.vertices, atol=1e-6)
     np.testing.assert_allclose(np.asarray(o.vertex_colors) * 255, mesh.colors, atol=0.51)
     t = trimesh.load(path, process=False)
-    assert t.vertices.shape == (n_vertices(6), 3)
+    assert t.vertices.shape == (n_v, 3)
     np.testing.assert_array_equal(t.faces, mesh.faces)
     labels = t.metadata["_ply_raw"]["vertex"]["data"]["label"]
     np.testing.assert_array_equal(labels, mesh.labels)
@@ -111,6 +123,47 @@ def test_plane_colouring(room, fitted):
 
 def test_depth_only_mesh(room):
     m = build_mesh(room["depth"], level=5)
-    r = np.linalg.norm(m.vertices, axis=1)
+    r = np.linalg.norm(m.vertices[:len(icosphere(5)[0])], axis=1)
     true = room_depth(icosphere(5)[0], seed=3)
     assert np.median(np.abs(r - true) / true) < 0.01
+
+
+def test_textured_glb_from_the_camera(tmp_path, room, fitted):
+    """The textured GLB, ray-cast from the camera's position along the six axes:
+    no background shows through (crack fills), and the texture seen there is the
+    panorama's own perspective view (mean colour within 5 grey levels; the seam
+    and the poles included)."""
+    import open3d as o3d
+    import trimesh
+
+    from popup_cli.mesh import texture_jpeg, with_texture_coords
+    from popup_cli.render import look_at_rays
+    from popup_cli.sphere import ray2lonlat, sample_equirect
+
+    m = with_texture_coords(build_mesh(fitted.plane_depth, labels=fitted.labels,
+                                       planes=fitted.planes, rgb=room["rgb"], level=7))
+    path = tmp_path / "t.glb"
+    path.write_bytes(export_glb(m, texture_jpeg(room["rgb"], quality=95)))
+    g = next(iter(trimesh.load(path).geometry.values()))
+    tex = np.asarray(g.visual.material.baseColorTexture)[..., :3].astype(np.float64)
+    uv = np.asarray(g.visual.uv, np.float64)
+    faces = np.asarray(g.faces, np.uint32)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.asarray(g.vertices, np.float32)),
+                        o3d.core.Tensor(faces))
+    h, w = tex.shape[:2]
+    for target in ([0, 0, -1], [1, 0, 0], [0, 0, 1], [-1, 0, 0], [0, 1, 1e-3], [0, -1, 1e-3]):
+        rays = look_at_rays(np.zeros(3), np.array(target, float), width=160, height=120)
+        hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))
+        prim = hit["primitive_ids"].numpy().astype(np.int64).ravel()
+        assert (prim != scene.INVALID_ID).all(), target  # no crack, no hole
+        bu = hit["primitive_uvs"].numpy().reshape(-1, 2)
+        f = faces[prim].astype(np.int64)
+        t = (1 - bu.sum(1))[:, None] * uv[f[:, 0]] + bu[:, :1] * uv[f[:, 1]] + \
+            bu[:, 1:] * uv[f[:, 2]]
+        seen = tex[np.clip(((1 - t[:, 1]) * h).astype(int), 0, h - 1),
+                   np.mod((t[:, 0] * w).astype(int), w)]
+        lon, lat = ray2lonlat(rays[..., 3:].reshape(-1, 3))
+        want = sample_equirect(room["rgb"], lon, lat)
+        assert np.abs(seen.mean(0) - want.mean(0)).max() < 5, target
+        assert np.median(np.abs(seen - want)) < 12, target

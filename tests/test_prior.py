@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 import pytest
 
 from conftest import run_popup
-from popup_cli.analytic import add_noise, analytic_room
+from popup_cli.analytic import add_network_errors, add_noise, analytic_room
 from popup_cli.bundle import bundle_to_bytes, bundle_from_bytes
 from popup_cli.errors import InputError
 from popup_cli.fit import fit_bundle, snap_planes
@@ -39,25 +38,7 @@ def _errors(truth, fitted, min_share=0.005):
 
 
 def _network_like(bundle, seed):
-    """Blurred maps, 6 % low-frequency depth error, ~10° normal error (half of it
-    a smooth bias, as a network's errors are, half pixel noise)."""
-    rng = np.random.default_rng(seed)
-    h, w = bundle.shape
-    field = cv2.resize(rng.standard_normal((4, 8)), (w, h), interpolation=cv2.INTER_CUBIC)
-    field /= field.std()
-    b = add_noise(bundle, seed=seed, depth_rel=0.01, normal_deg=7.0, gaps=6)
-    tilt = np.stack([cv2.resize(rng.standard_normal((3, 6)), (w, h),
-                                interpolation=cv2.INTER_CUBIC) for _ in range(3)], -1)
-    tilt *= np.radians(7.0) / tilt.std()  # a smooth small rotation per pixel: n + t × n
-    nb = b["normals"].astype(np.float64)
-    nb = nb + np.cross(tilt, nb)
-    b["normals"] = (nb / np.linalg.norm(nb, axis=-1, keepdims=True)).astype(np.float32)
-    b["depth"] = (cv2.GaussianBlur(b["depth"], (0, 0), 1.5) * (1 + 0.06 * field)
-                  ).astype(np.float32)
-    n = cv2.GaussianBlur(b["normals"], (0, 0), 1.5)
-    b["normals"] = (n / np.linalg.norm(n, axis=-1, keepdims=True)).astype(np.float32)
-    b["boundary"] = cv2.GaussianBlur(b["boundary"], (0, 0), 1.5)
-    return b
+    return add_network_errors(bundle, seed=seed)
 
 
 @pytest.mark.parametrize("seed", range(4))

@@ -67,6 +67,7 @@ class RunOptions:
     seed: int = 0
     overwrite: bool = False
     align: bool = True  # level the panorama before the network (DESIGN.md §7)
+    texture: bool = True  # room.glb textured with the input photo (else vertex colours)
 
 
 def _input_stamp(path):
@@ -173,7 +174,16 @@ def _build(path, tmp, opts):
     bundle.add_stage("mesh", {"level": mesh.info["level"], "n_vertices": mesh.info["n_vertices"],
                               "n_faces": mesh.info["n_faces"]})
     _write(tmp, BUNDLE_NAME, bundle_to_bytes(bundle, compress=True))
-    _write(tmp, "room.glb", export_glb(mesh))
+    if opts.texture:
+        from popup_cli.maps import read_image_rgb
+        from popup_cli.mesh import texture_jpeg, with_texture_coords
+        photo = read_image_rgb(path)
+        if "align" in bundle.meta:
+            from popup_cli.align import rotate_equirect
+            photo = rotate_equirect(photo, bundle.meta["align"]["rotation"])
+        _write(tmp, "room.glb", export_glb(with_texture_coords(mesh), texture_jpeg(photo)))
+    else:
+        _write(tmp, "room.glb", export_glb(mesh))
     if opts.ply:
         _write(tmp, "room.ply", export_ply(mesh))
     _write(tmp, "planes.json", (json.dumps(_planes_json(bundle), indent=1) + "\n").encode())

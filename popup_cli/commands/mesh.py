@@ -25,6 +25,13 @@ def mesh(
     occlusion_ratio: Annotated[float, typer.Option(
         "--occlusion-ratio", help="Depth ratio across a triangle that marks an "
                                   "occlusion edge.")] = OCCLUSION_RATIO,
+    texture: Annotated[Optional[str], typer.Option(
+        "--texture", help="GLB: texture the mesh with this panorama (the photo the bundle "
+                          "came from, at its full resolution; turned by the bundle's "
+                          "alignment) instead of vertex colours.", show_default=False)] = None,
+    texture_width: Annotated[Optional[int], typer.Option(
+        "--texture-width", help="Cap the texture's width in pixels (default: the photo's).",
+        min=64, show_default=False)] = None,
     shell: Annotated[bool, typer.Option(
         "--shell", help="The closed low-poly room of popup layout (floor, ceiling, walls) "
                         "instead of the full popped-up mesh; in the layout's units.")] = False,
@@ -45,7 +52,7 @@ def mesh(
     from popup_cli.bundle import read_bundle
     from popup_cli.errors import InputError
     from popup_cli.fileio import is_stream, write_output
-    from popup_cli.mesh import EXPORTERS, build_mesh
+    from popup_cli.mesh import EXPORTERS, build_mesh, export_glb
 
     with stage("mesh", debug):
         if not is_stream(output) and Path(output).is_dir():
@@ -74,10 +81,26 @@ def mesh(
                            rgb=bundle.get("rgb"), level=level,
                            keep_occlusions=keep_occlusions, color=color,
                            occlusion_ratio=occlusion_ratio)
+        tex = None
+        if texture is not None:
+            if fmt != "glb":
+                raise InputError("--texture needs a GLB output (PLY keeps vertex colours)")
+            if shell:
+                raise InputError("--texture is not available for --shell yet (its faces are "
+                                 "too large for an equirectangular texture); the shell is "
+                                 "coloured per vertex")
+            from popup_cli.maps import read_image_rgb
+            from popup_cli.mesh import texture_jpeg, with_texture_coords
+            photo = read_image_rgb(texture)
+            if "align" in bundle.meta:
+                from popup_cli.align import rotate_equirect
+                photo = rotate_equirect(photo, bundle.meta["align"]["rotation"])
+            m = with_texture_coords(m)
+            tex = texture_jpeg(photo, max_width=texture_width)
         if frame == "input" and "align" in bundle.meta:
             from popup_cli.mesh import to_input_frame
             m = to_input_frame(m, bundle.meta["align"]["rotation"])
-        write_output(EXPORTERS[fmt](m), output, "mesh")
+        write_output(EXPORTERS[fmt](m) if tex is None else export_glb(m, tex), output, "mesh")
         detail = "the room shell" if shell else \
             f"level {m.info['level']}, {m.info['n_faces_occlusion']} occlusion faces cut"
         say("mesh", f"{m.info['n_vertices']} vertices, {m.info['n_faces']} faces ({detail}) "

@@ -84,6 +84,9 @@ def run(
     min_area: MinArea = MIN_AREA,
     seed: Seed = 0,
     ply: Annotated[bool, typer.Option("--ply", help="Also write room.ply.")] = False,
+    no_texture: Annotated[bool, typer.Option(
+        "--no-texture", help="room.glb with vertex colours instead of the photo as its "
+                             "texture (smaller files).")] = False,
     no_align: Annotated[bool, typer.Option(
         "--no-align", help="Do not level the panoramas first (popup align).")] = False,
     no_preview: Annotated[bool, typer.Option(
@@ -122,7 +125,7 @@ def run(
                           threads=threads, level=level, camera_height=camera_height,
                           min_area=min_area, ply=ply, preview=not no_preview,
                           photo=not no_photo, seed=seed, overwrite=overwrite,
-                          align=not no_align)
+                          align=not no_align, texture=not no_texture)
         if model is not None:
             from popup_cli.predict import load_model
             load_model(model, 1)  # a bad model is bad usage: say so once, before any work
