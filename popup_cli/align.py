@@ -405,7 +405,15 @@ def _min_rotation(up):
 
 def rotate_equirect(image, rotation, *, mode="linear"):
     """Resample an equirectangular map so that pixel ray b shows the input along
-    ``rotationᵀ · b`` (DESIGN.md §7). Columns wrap; ``mode`` linear or nearest."""
+    ``rotationᵀ · b`` (DESIGN.md §7). Columns wrap; ``mode`` linear or nearest.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> img = np.random.default_rng(0).integers(0, 255, (32, 64, 3)).astype(np.uint8)
+    >>> bool((rotate_equirect(img, np.eye(3)) == img).all())
+    True
+    """
     import cv2
 
     img = np.asarray(image)

@@ -309,7 +309,15 @@ def _read_member(zf, info, key, limit, name):
 
 
 def bundle_from_bytes(data, name="input"):
-    """Parse and validate a bundle from the bytes of an ``.npz`` archive."""
+    """Parse and validate a bundle from the bytes of an ``.npz`` archive.
+
+    Examples
+    --------
+    >>> from popup_cli.analytic import analytic_room
+    >>> room = analytic_room(32, seed=0)
+    >>> sorted(bundle_from_bytes(bundle_to_bytes(room)).arrays) == sorted(room.arrays)
+    True
+    """
     if not data.startswith(b"PK"):
         raise InputError(f"{name} is not a bundle (.npz): it does not start like a zip archive")
     arrays = _read_members(data, name)

@@ -330,6 +330,13 @@ def derive(depth, *, normals="image", window=None, level=None, smooth=None):
     ``params``). The curvature is fitted with the normals
     derived here, never with given ones, so a dataset's ground truth is made the
     same way whatever else it holds.
+
+    Examples
+    --------
+    >>> from popup_cli.analytic import analytic_room
+    >>> res = derive(analytic_room(64, seed=0)["depth"])
+    >>> res.normals.shape, res.boundary.shape
+    ((64, 128, 3), (64, 128))
     """
     d, valid = check_depth(depth)
     h, w = d.shape

@@ -12,7 +12,7 @@ from popup_cli import maps
 from popup_cli.bundle import Bundle, new_meta
 from popup_cli.errors import InputError
 
-__all__ = ["import_maps", "export_files"]
+__all__ = ["import_maps", "export_files", "planes_document"]
 
 FLIP_WARN_FRACTION = 0.05
 
@@ -104,13 +104,29 @@ def export_files(bundle):
     if "labels" in a:
         out["labels.png"] = _labels_png(a["labels"])
     if "planes" in a:
-        stats = {s["label"]: s for s in bundle.meta.get("planes", [])}
-        rows = [{"label": k + 1, "normal": [float(v) for v in p[:3]], "d": float(p[3]),
-                 **{key: val for key, val in stats.get(k + 1, {}).items() if key != "label"}}
-                for k, p in enumerate(a["planes"])]
-        doc = {"frame": bundle.meta.get("frame"), "equation": "n·X + d = 0, X in metres",
-               "scale": bundle.meta.get("scale"), "planes": rows}
-        out["planes.json"] = (json.dumps(doc, indent=1) + "\n").encode()
+        out["planes.json"] = (json.dumps(planes_document(bundle), indent=1) + "\n").encode()
     if not out:
         raise InputError("bundle holds no maps to export")
     return out
+
+
+def planes_document(bundle):
+    """The one ``planes.json`` schema (``popup export`` and ``popup run``): the
+    bundle's source, model, frame, scale and alignment, and per plane ``label``,
+    ``normal`` (unit, facing the camera), ``d_m`` (distance, in metres when the
+    scale is metric, else the bundle's units), ``area_sr`` (solid angle),
+    ``n_pixels``, ``n_inliers``, ``rms_m`` (fit residual) and ``segment``."""
+    planes = bundle.get("planes")
+    stats = {s["label"]: s for s in bundle.meta.get("planes", [])}
+    rows = []
+    for k, p in enumerate(planes if planes is not None else []):
+        st = stats.get(k + 1, {})
+        rows.append({"label": k + 1, "normal": [round(float(v), 7) for v in p[:3]],
+                     "d_m": round(float(p[3]), 7), "area_sr": st.get("area"),
+                     "n_pixels": st.get("n_pixels"), "n_inliers": st.get("n_inliers"),
+                     "rms_m": st.get("rms_m"), "segment": st.get("segment")})
+    return {"source": bundle.meta.get("source"), "model": bundle.meta.get("model"),
+            "frame": bundle.meta.get("frame"), "equation": "n·X + d = 0",
+            "scale": bundle.meta.get("scale"), "align": bundle.meta.get("align"),
+            "planes": rows}
+

@@ -283,6 +283,17 @@ def fit_planes(depth, normals, labels, *, method="ransac", threshold=RANSAC_THRE
     rng : numpy Generator or seed for the RANSAC sampling (``seed`` if None).
 
     Returns a :class:`FitResult`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from popup_cli.analytic import analytic_room
+    >>> from popup_cli.segment import segment_planes
+    >>> room = analytic_room(64, seed=0)
+    >>> labels, _ = segment_planes(room["boundary"], valid=room["depth"] > 0)
+    >>> res = fit_planes(room["depth"], room["normals"], labels, rng=0)
+    >>> res.planes.shape[1], float(np.median(np.abs(res.plane_depth / room["depth"] - 1))) < 1e-5
+    (4, True)
     """
     h, w = check_equirect_shape(depth.shape, "depth")
     if normals.shape != (h, w, 3) or labels.shape != (h, w):
@@ -408,6 +419,13 @@ def snap_planes(planes, labels, depth, prior, *, tol_deg=PRIOR_TOLERANCE_DEG, ar
     its pixels (``d = −mean(n·X)`` over those within 5 % of the plane).
 
     Returns (planes (K, 4) float32, number of planes snapped).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> tilted = np.array([[0.0523, 0.9986, 0.0, 1.5]], np.float32)  # a floor 3° off level
+    >>> snap_planes(tilted, np.zeros((4, 8), np.int32), np.ones((4, 8)), "gravity")[0].round(4)
+    array([[0. , 1. , 0. , 1.5]], dtype=float32)
     """
     if prior not in PRIORS:
         raise InputError(f"prior must be one of {', '.join(PRIORS)}, got {prior!r}")

@@ -12,7 +12,7 @@ from functools import lru_cache
 import numpy as np
 
 from popup_cli.errors import InputError
-from popup_cli.sphere import ray2lonlat, sample_equirect
+from popup_cli.sphere import ray2lonlat
 
 __all__ = ["icosphere", "n_vertices", "n_faces", "level_for_width", "mean_edge_angle",
            "sample_at_vertices", "MAX_LEVEL"]
@@ -106,5 +106,19 @@ def sample_at_vertices(image, vertices, *, mode="bilinear", valid=None):
         ``"nearest"`` (for labels); ``valid`` masks unknown pixels (see
         :func:`popup_cli.sphere.sample_equirect`).
     """
-    lon, lat = ray2lonlat(vertices)
-    return sample_equirect(image, lon, lat, mode=mode, valid=valid)
+    from popup_cli.sphere import apply_sampling, sampling_plan
+
+    h, w = image.shape[:2]
+    key = (id(vertices), vertices.shape, h, w)
+    hit = _PLANS.get(key)
+    if hit is None or hit[0] is not vertices:
+        lon, lat = ray2lonlat(vertices)
+        hit = (vertices, sampling_plan(lon, lat, h, w))
+        if not vertices.flags.writeable:  # the cached grids: their plans are worth keeping
+            if len(_PLANS) >= 8:
+                _PLANS.pop(next(iter(_PLANS)))
+            _PLANS[key] = hit
+    return apply_sampling(image, hit[1], mode=mode, valid=valid)
+
+
+_PLANS = {}  # (id, shape, H, W) of a read-only vertex array -> (the array, its plan)

@@ -421,7 +421,15 @@ def layout_depth(layout, h, w):
 
 def layout_bundle(bundle, *, camera_height=None, mode="auto"):
     """``popup layout`` on a fitted bundle, in place: ``meta["layout"]`` (DESIGN.md
-    §8) and ``layout_depth`` (range in the bundle's depth units). Returns the dict."""
+    §8) and ``layout_depth`` (range in the bundle's depth units). Returns the dict.
+
+    Examples
+    --------
+    >>> from popup_cli.analytic import analytic_room
+    >>> lay = layout_bundle(analytic_room(64, seed=0))
+    >>> lay["metric"], lay["camera_height"], len(lay["walls"])
+    (False, 1.0, 8)
+    """
     depth, labels, planes = bundle.require("depth", "labels", "planes", stage="layout")
     stats = bundle.meta.get("planes") or []
     areas = np.array([s.get("area", 0.0) for s in stats], float) \
@@ -481,7 +489,14 @@ def _plan_geometry(layout, size=800, margin=90):
 
 
 def plan_svg(layout, title=""):
-    """The floor plan as an SVG document (text)."""
+    """The floor plan as an SVG document (text).
+
+    Examples
+    --------
+    >>> from popup_cli.analytic import analytic_room
+    >>> plan_svg(layout_bundle(analytic_room(64, seed=0)))[:4]
+    '<svg'
+    """
     poly, px, k, span = _plan_geometry(layout)
     unit = "m" if layout["metric"] else "camera heights"
     ushort = "m" if layout["metric"] else "h"
@@ -593,7 +608,16 @@ def shell_mesh(layout, rgb=None):
     """The closed room: floor and ceiling fans and one quad per wall, sharing
     their corner vertices (watertight), faces towards the inside, coloured from
     the panorama by each vertex's direction. Returns a popup Mesh in the
-    layout's units."""
+    layout's units.
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> from popup_cli.analytic import analytic_room
+    >>> m = shell_mesh(layout_bundle(analytic_room(64, seed=0)))
+    >>> trimesh.Trimesh(m.vertices, m.faces, process=False).is_watertight
+    True
+    """
     from popup_cli.mesh import Mesh
 
     poly = np.asarray(layout["polygon"], np.float64)

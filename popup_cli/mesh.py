@@ -20,7 +20,8 @@ from popup_cli.constants import GRAZING_COS, OCCLUSION_RATIO, VERTEX_SNAP_RATIO
 from popup_cli.errors import InputError
 from popup_cli.icosphere import icosphere, level_for_width, sample_at_vertices
 
-__all__ = ["Mesh", "build_mesh", "export_ply", "export_glb", "EXPORTERS", "COLORINGS", "to_input_frame",
+__all__ = ["Mesh", "build_mesh", "export_ply", "export_glb", "export_obj", "EXPORTERS",
+           "COLORINGS", "to_input_frame", "with_texture_coords", "texture_jpeg",
            "plane_palette"]
 
 COLORINGS = ("rgb", "planes")
@@ -101,6 +102,13 @@ def build_mesh(plane_depth, *, labels=None, planes=None, rgb=None, level=None,
         from elsewhere it is a small patch of the surface behind.
 
     Returns a :class:`Mesh`.
+
+    Examples
+    --------
+    >>> from popup_cli.analytic import analytic_room
+    >>> m = build_mesh(analytic_room(64, seed=0)["depth"], level=4)
+    >>> m.info["level"], m.vertices.shape[1], export_glb(m)[:4]
+    (4, 3, b'glTF')
     """
     h, w = plane_depth.shape
     if color not in COLORINGS:
@@ -191,7 +199,15 @@ def with_texture_coords(mesh):
     of the panorama: call before :func:`to_input_frame`). Faces across the ±180°
     seam get copies of their vertices at u + 1 (the texture repeats in u), and a
     vertex at a pole takes, per face, the mean u of the face's other corners, so no
-    face stretches across the image."""
+    face stretches across the image.
+
+    Examples
+    --------
+    >>> from popup_cli.analytic import analytic_room
+    >>> m = with_texture_coords(build_mesh(analytic_room(64, seed=0)["depth"], level=3))
+    >>> bool((m.uv[:, 0] >= 0).all() and (m.uv[:, 0] < 2).all() and (m.uv[:, 1] <= 1).all())
+    True
+    """
     import dataclasses
 
     v = mesh.vertices.astype(np.float64)
@@ -309,6 +325,39 @@ def export_glb(mesh, texture=None):
     return b"".join([struct.pack("<4sII", b"glTF", 2, total),
                      struct.pack("<I4s", len(js), b"JSON"), js,
                      struct.pack("<I4s", len(binary), b"BIN\0"), binary])
+
+
+def export_obj(mesh, name, texture=None):
+    """Wavefront OBJ of the mesh as a dict of files: ``NAME.obj`` and ``NAME.mtl``,
+    plus ``NAME.jpg`` with ``texture`` (JPEG bytes; the mesh needs ``uv``). Without
+    a texture the vertex colours go in the OBJ's ``v x y z r g b`` lines (read by
+    MeshLab, Blender and trimesh). Faces keep popup's winding (towards the camera)."""
+    lines = [f"# popup {__version__}: camera frame y-up, metres", f"mtllib {name}.mtl",
+             f"o {name}"]
+    v = mesh.vertices.astype(np.float64)
+    if texture is None:
+        c = mesh.colors.astype(np.float64) / 255.0
+        body = "\n".join(f"v {x:.6f} {y:.6f} {z:.6f} {r:.4f} {g:.4f} {b:.4f}"
+                         for (x, y, z), (r, g, b) in zip(v, c))
+    else:
+        if mesh.uv is None:
+            raise ValueError("a textured OBJ needs texture coordinates: with_texture_coords()")
+        body = "\n".join(f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in v)
+        # OBJ's v runs upwards from the image's bottom row
+        body += "\n" + "\n".join(f"vt {s:.6f} {1 - t:.6f}" for s, t in mesh.uv)
+    lines.append(body)
+    lines.append(f"usemtl {name}")
+    f = mesh.faces.astype(np.int64) + 1
+    fmt = "f {0}/{0} {1}/{1} {2}/{2}" if texture is not None else "f {0} {1} {2}"
+    lines.append("\n".join(fmt.format(*tri) for tri in f))
+    mtl = [f"newmtl {name}", "Ka 1 1 1", "Kd 1 1 1", "Ks 0 0 0", "d 1", "illum 1"]
+    files = {}
+    if texture is not None:
+        mtl.append(f"map_Kd {name}.jpg")
+        files[f"{name}.jpg"] = texture
+    files[f"{name}.mtl"] = ("\n".join(mtl) + "\n").encode()
+    files[f"{name}.obj"] = ("\n".join(lines) + "\n").encode()
+    return files
 
 
 EXPORTERS = {"ply": export_ply, "glb": export_glb}

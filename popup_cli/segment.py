@@ -109,6 +109,14 @@ def segment_planes(boundary, *, valid=None, min_area=MIN_AREA, fill=True, thresh
 
     Returns (labels (H, W) int32, 0 = no plane, 1..K; info dict with
     ``threshold``, ``n_components``, ``n_dropped``, ``n_segments``).
+
+    Examples
+    --------
+    >>> from popup_cli.analytic import analytic_room
+    >>> room = analytic_room(64, seed=0)
+    >>> labels, info = segment_planes(room["boundary"], valid=room["depth"] > 0)
+    >>> labels.shape, info["n_segments"]
+    ((64, 128), 11)
     """
     h, w = check_equirect_shape(boundary.shape, "boundary")
     if not 0 <= min_area < 1:
@@ -143,6 +151,13 @@ def segment_bundle(bundle, *, min_area=MIN_AREA, fill=True, threshold=None):
     Needs 'boundary' ('depth', when present, marks the valid pixels); writes
     'labels', drops the stale 'planes' and 'plane_depth' and records the stage.
     Returns the info dict of :func:`segment_planes`.
+
+    Examples
+    --------
+    >>> from popup_cli.analytic import analytic_room
+    >>> b = analytic_room(64, seed=0)
+    >>> segment_bundle(b)["n_segments"], b.meta["stages"][-1]["name"]
+    (11, 'segment')
     """
     (boundary,) = bundle.require("boundary", stage="segment")
     valid = None

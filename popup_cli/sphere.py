@@ -151,21 +151,38 @@ def sample_equirect(image, lon, lat, *, mode="bilinear", valid=None):
     Returns an array of shape S (+ (C,)), float64 for bilinear, image's dtype for
     nearest.
     """
-    h, w = image.shape[:2]
-    fi, fj = lonlat2pixel(lon, lat, h, w)
-    if mode == "nearest":
-        i = np.clip(np.rint(fi).astype(np.int64), 0, h - 1)
-        j = np.mod(np.rint(fj).astype(np.int64), w)
-        return image[i, j]
-    if mode != "bilinear":
+    if mode not in ("bilinear", "nearest"):
         raise InputError(f"mode must be 'bilinear' or 'nearest', got {mode!r}")
+    h, w = image.shape[:2]
+    return apply_sampling(image, sampling_plan(lon, lat, h, w), mode=mode, valid=valid)
+
+
+def sampling_plan(lon, lat, h, w):
+    """Where directions (lon, lat) fall on an H×W equirectangular grid: the
+    nearest pixels and the bilinear corners and weights (columns wrap, rows
+    clamp), computed once so that several maps can be sampled with
+    :func:`apply_sampling` without redoing the trigonometry."""
+    fi, fj = lonlat2pixel(lon, lat, h, w)
+    near_i = np.clip(np.rint(fi).astype(np.int64), 0, h - 1)
+    near_j = np.mod(np.rint(fj).astype(np.int64), w)
     fi = np.clip(fi, 0.0, h - 1.0)
-    i0 = np.minimum(np.floor(fi).astype(np.int64), h - 2)
+    i0 = np.minimum(np.floor(fi).astype(np.int64), h - 2) if h > 1 else np.zeros_like(near_i)
     j0 = np.floor(fj).astype(np.int64)
     wi = fi - i0
     wj = fj - j0
     j0 = np.mod(j0, w)
-    j1 = np.mod(j0 + 1, w)
+    return {"shape": (h, w), "near": (near_i, near_j), "i0": i0, "j0": j0,
+            "j1": np.mod(j0 + 1, w), "wi": wi, "wj": wj}
+
+
+def apply_sampling(image, plan, *, mode="bilinear", valid=None):
+    """Sample ``image`` with a :func:`sampling_plan` (see :func:`sample_equirect`)."""
+    if tuple(image.shape[:2]) != tuple(plan["shape"]):
+        raise InputError(f"map is {image.shape[0]}x{image.shape[1]} but the sampling plan "
+                         f"is for {plan['shape'][0]}x{plan['shape'][1]}")
+    if mode == "nearest":
+        return image[plan["near"]]
+    i0, j0, j1, wi, wj = plan["i0"], plan["j0"], plan["j1"], plan["wi"], plan["wj"]
     corners = [(i0, j0, (1 - wi) * (1 - wj)), (i0, j1, (1 - wi) * wj),
                (i0 + 1, j0, wi * (1 - wj)), (i0 + 1, j1, wi * wj)]
     acc = 0.0
@@ -187,7 +204,15 @@ def normals_to_local(normals, lon):
     camera frame turned by the pixel's longitude about y, so that a wall facing
     the camera has the same local normal (0, 0, 1) at every longitude.
     ``n_local = Ry(lon) · n`` with ``Ry(a) = [[cos a, 0, sin a], [0, 1, 0],
-    [−sin a, 0, cos a]]``; lon broadcasts against ``normals[..., 0]``."""
+    [−sin a, 0, cos a]]``; lon broadcasts against ``normals[..., 0]``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> wall = np.array([-1.0, 0.0, 0.0])  # the wall at lon = +90° faces the camera along −x
+    >>> normals_to_local(wall, np.pi / 2).round(6) + 0.0
+    array([0., 0., 1.])
+    """
     n = np.asarray(normals)
     c, s = np.cos(lon), np.sin(lon)
     out = np.empty(n.shape, np.result_type(n.dtype, np.float32))

@@ -117,7 +117,7 @@ def test_each_stage_checks_its_keys(stage, args, tmp_path):
 
 def test_missing_file_and_unknown_format(tmp_path, room_bytes):
     one_line_error(run_popup("fit", tmp_path / "nope.npz"), "fit", r"no such file")
-    one_line_error(run_popup("mesh", "-", "-o", tmp_path / "room.obj", input=room_bytes),
+    one_line_error(run_popup("mesh", "-", "-o", tmp_path / "room.stl", input=room_bytes),
                    "mesh", r"cannot tell the mesh format")
 
 

@@ -30,7 +30,10 @@ def test_export_writes_standard_files(exported, room):
     np.testing.assert_array_equal(maps.read_array(exported / "labels.png"), room["labels"])
     doc = json.loads((exported / "planes.json").read_text())
     assert len(doc["planes"]) == len(room["planes"])
-    np.testing.assert_allclose([p["d"] for p in doc["planes"]], room["planes"][:, 3], rtol=1e-6)
+    np.testing.assert_allclose([p["d_m"] for p in doc["planes"]], room["planes"][:, 3],
+                               rtol=1e-6)
+    assert set(doc["planes"][0]) == {"label", "normal", "d_m", "area_sr", "n_pixels",
+                                     "n_inliers", "rms_m", "segment"}
     n = maps.read_array(exported / "normals.exr")
     np.testing.assert_allclose(n, room["normals"], atol=1e-6)  # R, G, B = x, y, z
 

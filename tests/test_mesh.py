@@ -167,3 +167,31 @@ def test_textured_glb_from_the_camera(tmp_path, room, fitted):
         want = sample_equirect(room["rgb"], lon, lat)
         assert np.abs(seen.mean(0) - want.mean(0)).max() < 5, target
         assert np.median(np.abs(seen - want)) < 12, target
+
+
+def test_obj_with_texture_round_trip(tmp_path, room, fitted):
+    import trimesh
+
+    from conftest import run_popup
+    from popup_cli.bundle import Bundle, write_bundle
+    b = Bundle({"rgb": room["rgb"], "depth": room["depth"], "plane_depth": fitted.plane_depth,
+                "labels": fitted.labels, "planes": fitted.planes}, dict(room.meta))
+    write_bundle(b, tmp_path / "f.npz")
+    import cv2
+    cv2.imwrite(str(tmp_path / "pano.png"), room["rgb"][..., ::-1])
+    proc = run_popup("mesh", tmp_path / "f.npz", "--texture", tmp_path / "pano.png",
+                     "--level", "5", "-o", tmp_path / "out" / "room.obj")
+    assert proc.returncode == 2 and "output folder does not exist" in proc.stderr
+    proc = run_popup("mesh", tmp_path / "f.npz", "--texture", tmp_path / "pano.png",
+                     "--level", "5", "-o", tmp_path / "room.obj")
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.npz", "pano.png", "room.jpg",
+                                                          "room.mtl", "room.obj"]
+    assert "map_Kd room.jpg" in (tmp_path / "room.mtl").read_text()
+    m = trimesh.load(tmp_path / "room.obj", process=False)
+    ref = build_mesh(fitted.plane_depth, labels=fitted.labels, planes=fitted.planes, level=5)
+    assert len(m.faces) == len(ref.faces)
+    assert m.visual.uv.shape == (len(m.vertices), 2)
+    assert (m.visual.uv[:, 1] >= 0).all() and (m.visual.uv[:, 1] <= 1).all()
+    proc = run_popup("mesh", tmp_path / "f.npz", "--format", "obj")
+    assert proc.returncode == 2 and "OBJ is several files" in proc.stderr

@@ -121,20 +121,6 @@ def _peak_rss_mb():
     return round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
 
 
-def _planes_json(bundle):
-    planes = bundle.get("planes")
-    stats = bundle.meta.get("planes", [])
-    rows = []
-    for k, p in enumerate(planes if planes is not None else []):
-        st = stats[k] if k < len(stats) else {}
-        rows.append({"label": k + 1, "normal": [round(float(v), 6) for v in p[:3]],
-                     "d_m": round(float(p[3]), 6), "area_sr": st.get("area"),
-                     "n_pixels": st.get("n_pixels"), "rms_m": st.get("rms_m")})
-    return {"source": bundle.meta.get("source"), "model": bundle.meta.get("model"),
-            "frame": bundle.meta.get("frame"), "scale": bundle.meta.get("scale"),
-            "align": bundle.meta.get("align"), "planes": rows}
-
-
 def _write(folder, name, data):
     with open(folder / name, "wb") as fh:
         fh.write(data)
@@ -186,7 +172,8 @@ def _build(path, tmp, opts):
         _write(tmp, "room.glb", export_glb(mesh))
     if opts.ply:
         _write(tmp, "room.ply", export_ply(mesh))
-    _write(tmp, "planes.json", (json.dumps(_planes_json(bundle), indent=1) + "\n").encode())
+    from popup_cli.exchange import planes_document
+    _write(tmp, "planes.json", (json.dumps(planes_document(bundle), indent=1) + "\n").encode())
     if lay is not None:
         _write(tmp, "layout.json", (json.dumps(lay, indent=1) + "\n").encode())
         _write(tmp, "plan.svg", plan_svg(lay, bundle.meta.get("source") or "").encode())

@@ -15,7 +15,8 @@ def mesh(
     input: Input = "-",
     output: Output = None,
     format: Annotated[Optional[str], typer.Option(
-        "--format", help="ply or glb; default from the -o extension.",
+        "--format", help="ply, glb or obj (+ .mtl and, with --texture, .jpg beside it); "
+                         "default from the -o extension.",
         show_default=False)] = None,
     level: Level = None,
     keep_occlusions: Annotated[bool, typer.Option(
@@ -58,9 +59,11 @@ def mesh(
         if not is_stream(output) and Path(output).is_dir():
             raise InputError(f"output is a folder, not a file: {output}")
         fmt = format or ("" if is_stream(output) else Path(output).suffix.lower().lstrip("."))
-        if fmt not in EXPORTERS:
+        if fmt not in (*EXPORTERS, "obj"):
             raise InputError(f"cannot tell the mesh format from {output or 'stdout'!r}: use "
-                             f"-o FILE.ply, -o FILE.glb or --format ply|glb")
+                             f"-o FILE.ply, -o FILE.glb, -o FILE.obj or --format ply|glb|obj")
+        if fmt == "obj" and is_stream(output):
+            raise InputError("OBJ is several files (.obj, .mtl, .jpg): use -o FILE.obj")
         from popup_cli.fileio import check_binary_target
         check_binary_target(output, "mesh")
         bundle = read_bundle(input)
@@ -83,8 +86,9 @@ def mesh(
                            occlusion_ratio=occlusion_ratio)
         tex = None
         if texture is not None:
-            if fmt != "glb":
-                raise InputError("--texture needs a GLB output (PLY keeps vertex colours)")
+            if fmt not in ("glb", "obj"):
+                raise InputError("--texture needs a GLB or OBJ output (PLY keeps vertex "
+                                 "colours)")
             if shell:
                 raise InputError("--texture is not available for --shell yet (its faces are "
                                  "too large for an equirectangular texture); the shell is "
@@ -100,7 +104,16 @@ def mesh(
         if frame == "input" and "align" in bundle.meta:
             from popup_cli.mesh import to_input_frame
             m = to_input_frame(m, bundle.meta["align"]["rotation"])
-        write_output(EXPORTERS[fmt](m) if tex is None else export_glb(m, tex), output, "mesh")
+        if fmt == "obj":  # .obj, .mtl and .jpg beside it, all written or none
+            from popup_cli.commands.export import write_folder_files
+            from popup_cli.fileio import atomic_write
+            from popup_cli.mesh import export_obj
+            target = Path(output)
+            write_folder_files(target.parent if str(target.parent) else Path("."),
+                               export_obj(m, target.stem, tex), atomic_write)
+        else:
+            write_output(EXPORTERS[fmt](m) if tex is None else export_glb(m, tex), output,
+                         "mesh")
         detail = "the room shell" if shell else \
             f"level {m.info['level']}, {m.info['n_faces_occlusion']} occlusion faces cut"
         say("mesh", f"{m.info['n_vertices']} vertices, {m.info['n_faces']} faces ({detail}) "
