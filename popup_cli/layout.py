@@ -261,7 +261,7 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
             corners.append(p)
     poly = _drop_duplicates(np.array(corners), 1e-6 * fy) if len(corners) >= 3 else None
     if poly is None or len(poly) < 3 or _area(poly) <= 0 or not _inside(poly, np.zeros(2)) \
-            or not _star_shaped(poly):
+            or not _star_shaped(poly) or not _agrees(poly, depth, labels, is_w, lat):
         # the fitted walls do not close a room (typical of a network's rough planes):
         # the polygon of the columns' wall distances instead
         return _column_polygon(depth, labels, is_w, lat, fy, cy, scale, metric, mode,
@@ -285,18 +285,8 @@ def _column_polygon(depth, labels, is_w, lat, fy, cy, scale, metric, mode, manha
     import cv2
 
     h, w = depth.shape
-    wall = is_w[np.maximum(labels - 1, 0)] & (labels > 0) & (depth > 0)
-    band = (np.abs(lat) < np.radians(35)) & (depth > 0)
-    r = np.where(wall | band, depth * np.cos(lat), np.nan)
-    with np.errstate(all="ignore"):
-        dist = np.nanpercentile(r, 75, axis=0)
-    if np.isnan(dist).all():
-        raise ProcessingError("no walls in sight: cannot make a layout")
-    good = ~np.isnan(dist)
+    dist = _column_wall_distance(depth, labels, is_w, lat)
     cols = np.arange(w)
-    dist = np.interp(cols, cols[good], dist[good], period=w)
-    k = max(3, w // 64) | 1
-    dist = np.median(np.stack([np.roll(dist, s) for s in range(-(k // 2), k // 2 + 1)]), 0)
     lon = (cols + 0.5) / w * 2 * np.pi - np.pi
     pts = np.c_[dist * np.sin(lon), -dist * np.cos(lon)]
     eps = 0.03 * float(np.median(dist))
@@ -311,6 +301,52 @@ def _column_polygon(depth, labels, is_w, lat, fy, cy, scale, metric, mode, manha
     out = _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen)
     out["evidence"] = "columns"
     return out
+
+
+def _column_wall_distance(depth, labels, is_w, lat):
+    """Per column the horizontal distance of its wall pixels and of its pixels
+    near the horizon (their upper quartile: furniture in front counts little),
+    gaps interpolated, median-smoothed over ~1/64 of the circle."""
+    h, w = depth.shape
+    wall = is_w[np.maximum(labels - 1, 0)] & (labels > 0) & (depth > 0)
+    band = (np.abs(lat) < np.radians(35)) & (depth > 0)
+    r = np.where(wall | band, depth * np.cos(lat), np.nan)
+    with np.errstate(all="ignore"):
+        dist = np.nanpercentile(r, 75, axis=0)
+    if np.isnan(dist).all():
+        raise ProcessingError("no walls in sight: cannot make a layout")
+    good = ~np.isnan(dist)
+    cols = np.arange(w)
+    dist = np.interp(cols, cols[good], dist[good], period=w)
+    k = max(3, w // 64) | 1
+    return np.median(np.stack([np.roll(dist, s) for s in range(-(k // 2), k // 2 + 1)]), 0)
+
+
+def _reach(poly, w):
+    """Horizontal distance from the camera to the polygon along each of W columns."""
+    col_lon = (np.arange(w) + 0.5) / w * 2 * np.pi - np.pi
+    u = np.stack([np.sin(col_lon), -np.cos(col_lon)], 1)  # (W, 2)
+    a = np.asarray(poly, np.float64)
+    e = np.roll(a, -1, axis=0) - a  # (E, 2)
+    cross = u[:, None, 0] * e[None, :, 1] - u[:, None, 1] * e[None, :, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (a[None, :, 0] * e[None, :, 1] - a[None, :, 1] * e[None, :, 0]) / cross
+        s = (a[None, :, 0] * u[:, None, 1] - a[None, :, 1] * u[:, None, 0]) / cross
+    ok = (t > 0) & (s >= -1e-9) & (s <= 1 + 1e-9) & np.isfinite(t)
+    return np.where(ok, t, np.inf).min(1)
+
+
+def _agrees(poly, depth, labels, is_w, lat):
+    """Whether a polygon from the fitted walls agrees with the measured wall
+    distances: the walls' lines can meet far from anything seen (a network's
+    tilted planes), which a closed, star-shaped check does not catch."""
+    measured = _column_wall_distance(depth, labels, is_w, lat)
+    ratio = _reach(poly, depth.shape[1]) / np.maximum(measured, 1e-9)
+    if not np.isfinite(ratio).all():
+        return False
+    lr = np.log(ratio)
+    return bool(np.median(np.abs(lr)) < 0.15 and np.percentile(lr, 95) < np.log(1.5)
+                and lr.max() < np.log(2.0))
 
 
 def _manhattanise(poly):
@@ -396,20 +432,9 @@ def _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen):
 
 def layout_depth(layout, h, w):
     """Range to the shell along every ray, in the layout's own units (H, W)."""
-    poly = np.asarray(layout["polygon"], np.float64)
     fy, cy = -layout["floor_y"], layout["ceiling_y"]
     lon, lat = equirect_lonlat(h, w)
-    col_lon = lon[0]
-    u = np.stack([np.sin(col_lon), -np.cos(col_lon)], 1)  # (W, 2)
-    a = poly
-    e = np.roll(poly, -1, axis=0) - poly  # (E, 2)
-    # solve a + s e = t u for every column and edge
-    cross = u[:, None, 0] * e[None, :, 1] - u[:, None, 1] * e[None, :, 0]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (a[None, :, 0] * e[None, :, 1] - a[None, :, 1] * e[None, :, 0]) / cross
-        s = (a[None, :, 0] * u[:, None, 1] - a[None, :, 1] * u[:, None, 0]) / cross
-    ok = (t > 0) & (s >= -1e-9) & (s <= 1 + 1e-9) & np.isfinite(t)
-    reach = np.where(ok, t, np.inf).min(1)  # horizontal distance per column
+    reach = _reach(layout["polygon"], w)  # horizontal distance per column
     cl = np.cos(lat)
     sl = np.sin(lat)
     with np.errstate(divide="ignore", invalid="ignore"):

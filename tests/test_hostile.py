@@ -377,17 +377,42 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
-def test_hostile(case, d, tmp_path):
-    name, argv, code, pattern = case
-    if "train" in argv or "export-onnx" in argv:
-        pytest.importorskip("torch")
-    out = tmp_path / {"mesh": "out.glb", "preview": "out.png",
-                      "export-onnx": "out.onnx"}.get(argv[0], "out.npz")
-    out.write_bytes(PRECIOUS)
+@pytest.fixture(scope="module")
+def outcomes(d, tmp_path_factory):
+    """Every case run once, as many at a time as there are cores (each in its own
+    folder, each process under the memory limit); the crafted folder's listing
+    before and after all of them."""
+    import importlib.util
+    from concurrent.futures import ThreadPoolExecutor
+
+    have_torch = importlib.util.find_spec("torch") is not None
+    root = tmp_path_factory.mktemp("cases")
     before = set(os.listdir(d))
-    args = [a.format(d=d, out=out) for a in argv]
-    proc = popup(*args, stdin=subprocess.DEVNULL)
+
+    def run(item):
+        i, (name, argv, code, pattern) = item
+        if not have_torch and ("train" in argv or "export-onnx" in argv):
+            return name, None
+        work = root / f"case{i:03d}"
+        work.mkdir()
+        out = work / {"mesh": "out.glb", "preview": "out.png",
+                      "export-onnx": "out.onnx"}.get(argv[0], "out.npz")
+        out.write_bytes(PRECIOUS)
+        proc = popup(*[a.format(d=d, out=out) for a in argv], stdin=subprocess.DEVNULL)
+        return name, (proc, out, work)
+
+    with ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 2)) as pool:
+        results = dict(pool.map(run, enumerate(CASES)))
+    return results, before, set(os.listdir(d))
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
+def test_hostile(case, d, outcomes):
+    name, argv, code, pattern = case
+    results, before, after = outcomes
+    if results[name] is None:
+        pytest.skip("needs torch (the train extra)")
+    proc, out, work = results[name]
     err = proc.stderr.decode("utf-8", "replace")
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert proc.returncode == code, err
@@ -396,8 +421,8 @@ def test_hostile(case, d, tmp_path):
     assert re.search(pattern, lines[0]), lines[0]
     assert "Traceback" not in err and "allow_pickle" not in err
     assert out.read_bytes() == PRECIOUS  # a pre-existing output is untouched
-    assert set(os.listdir(tmp_path)) == {out.name}
-    assert set(os.listdir(d)) - before == set()  # nothing new (no temp files, no PWNED)
+    assert set(os.listdir(work)) == {out.name}
+    assert after - before == set()  # no case left anything (temp files, PWNED) behind
     assert not (d / "PWNED").exists()
     assert proc.stdout == b""
 
