@@ -34,6 +34,15 @@ def _area(p):
     return abs(0.5 * (np.dot(x, np.roll(z, -1)) - np.dot(z, np.roll(x, -1))))
 
 
+def _through_the_chain(b, truth):
+    """segment | fit | layout (metric) of a degraded copy of ``truth``."""
+    for key in ("labels", "planes"):
+        b.arrays.pop(key)
+    segment_bundle(b)
+    fit_bundle(b, seed=0)
+    return layout_bundle(b, camera_height=truth.meta["analytic"]["camera_height"])
+
+
 def _corner_error(lay, truth):
     """Largest distance from a true corner to the nearest layout corner (m)."""
     t = np.array(truth.meta["analytic"]["floor_plan"])
@@ -58,12 +67,8 @@ def test_exact_maps(seed):
 @pytest.mark.parametrize("seed", range(6))
 def test_noisy_maps_through_segment_and_fit(seed):
     truth = analytic_room(256, seed=seed)
-    b = add_noise(analytic_room(256, seed=seed), seed=seed, gaps=12)
-    for key in ("labels", "planes"):
-        b.arrays.pop(key)
-    segment_bundle(b)
-    fit_bundle(b, seed=0)
-    lay = layout_bundle(b, camera_height=truth.meta["analytic"]["camera_height"])
+    lay = _through_the_chain(add_noise(analytic_room(256, seed=seed), seed=seed, gaps=12),
+                             truth)
     assert polygon_iou(lay["polygon"], truth.meta["analytic"]["floor_plan"]) >= 0.97
     assert _corner_error(lay, truth) <= 0.05
     true_area = _area(np.array(truth.meta["analytic"]["floor_plan"]))
@@ -159,10 +164,6 @@ def test_network_like_maps(seed):
     the aim is 0.90, seed 0 gives 0.8999), pinned at 0.89."""
     from popup_cli.analytic import add_network_errors
     truth = analytic_room(256, seed=seed)
-    b = add_network_errors(analytic_room(256, seed=seed), seed=seed)
-    for key in ("labels", "planes"):
-        b.arrays.pop(key)
-    segment_bundle(b)
-    fit_bundle(b, seed=0)
-    lay = layout_bundle(b, camera_height=truth.meta["analytic"]["camera_height"])
+    lay = _through_the_chain(add_network_errors(analytic_room(256, seed=seed), seed=seed),
+                             truth)
     assert polygon_iou(lay["polygon"], truth.meta["analytic"]["floor_plan"]) >= 0.89
