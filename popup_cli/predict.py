@@ -60,12 +60,13 @@ class Model:
         except Exception as exc:  # onnxruntime raises its own exception types
             msg = str(exc).splitlines()[0][:160]
             raise InputError(f"{path}: not a loadable ONNX model ({msg})") from None
+        from popup_cli.contract import CONTRACT_KEY
         meta = self.session.get_modelmeta().custom_metadata_map
-        if "popup_contract" not in meta:
+        if CONTRACT_KEY not in meta:
             raise InputError(f"{path}: the model states no popup contract in its metadata "
                              f"(metadata_props 'popup_contract'; see DESIGN.md §4)")
         try:
-            self.contract = json.loads(meta["popup_contract"])
+            self.contract = json.loads(meta[CONTRACT_KEY])
         except json.JSONDecodeError:
             raise InputError(f"{path}: its 'popup_contract' metadata is not JSON") from None
         self.path = path
@@ -93,14 +94,10 @@ class Model:
 
     def run(self, rgb):
         """Raw outputs for an (H, W, 3) uint8 image at the model's run size."""
+        from popup_cli.contract import encode_input, normals_to_camera
         from popup_cli.sphere import equirect_lonlat
         h, w = rgb.shape[:2]
-        chans = [rgb.astype(np.float32).transpose(2, 0, 1) / 255.0]
-        lon, lat = equirect_lonlat(h, w)
-        for name in self.contract["channels"][3:]:
-            chans.append((lat / (np.pi / 2) if name == "lat" else lon / np.pi)[None]
-                         .astype(np.float32))
-        x = np.concatenate(chans)[None]
+        x = encode_input(rgb, self.contract["channels"])
         try:
             depth, normals, boundary = self.session.run(["depth", "normals", "boundary"],
                                                         {self.contract.get("input", "image"): x})
@@ -108,10 +105,8 @@ class Model:
             msg = str(exc).splitlines()[0].split("Status Message:")[-1].strip()[:160]
             raise InputError(f"the model cannot run at {h}x{w} ({msg}); try a larger "
                              f"--run-size") from None
-        normals = normals[0].transpose(1, 2, 0)
-        if self.contract.get("normals_frame", "camera") == "local":  # DESIGN §4
-            from popup_cli.sphere import normals_from_local
-            normals = normals_from_local(normals, lon).astype(np.float32)
+        normals = normals_to_camera(normals[0].transpose(1, 2, 0), self.contract,
+                                    equirect_lonlat(h, w)[0])
         return depth[0, 0], normals, boundary[0, 0]
 
 

@@ -43,22 +43,11 @@ def load_folder(folder, size, names=None):
     return {k: np.stack(v) for k, v in out.items()}
 
 
-def coordinate_channels(h, w, mode):
-    """lat/(π/2) and lon/π maps (DESIGN §4) for the channel ``mode``."""
-    from popup_cli.sphere import equirect_lonlat
-    lon, lat = equirect_lonlat(h, w)
-    chans = {"latlon": [lat / (np.pi / 2), lon / np.pi], "lat": [lat / (np.pi / 2)],
-             "lon": [lon / np.pi], "none": []}[mode]
-    return np.stack(chans).astype(np.float32) if chans else np.zeros((0, h, w), np.float32)
-
-
 def input_tensor(rgb, mode="latlon"):
-    """(N, H, W, 3) uint8 → (N, C, H, W) float32: RGB in [0, 1] then coordinates."""
-    n, h, w, _ = rgb.shape
-    x = rgb.astype(np.float32).transpose(0, 3, 1, 2) / 255.0
-    cc = coordinate_channels(h, w, mode)
-    coords = np.broadcast_to(cc, (n,) + cc.shape)
-    return np.concatenate([x, coords], axis=1)
+    """(N, H, W, 3) uint8 → (N, C, H, W) float32 for a ``--channels`` mode
+    (:func:`popup_cli.contract.encode_input`, the encoding ``predict`` uses)."""
+    from popup_cli.contract import channels_for, encode_input
+    return encode_input(rgb, channels_for(mode))
 
 
 def augment(batch, rng):

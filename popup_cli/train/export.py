@@ -11,17 +11,17 @@ from popup_cli import __version__
 
 __all__ = ["export", "CONTRACT_KEY"]
 
-CONTRACT_KEY = "popup_contract"
+from popup_cli.contract import CONTRACT_KEY  # noqa: E402  (re-exported)
 
 
 def contract(cfg, name):
     """The metadata a model states so that ``popup predict`` can run it."""
-    from popup_cli.train.net import CHANNEL_MODES, STRIDE
-    channels = ["R", "G", "B"] + {"latlon": ["lat", "lon"], "lat": ["lat"], "lon": ["lon"],
-                                  "none": []}[cfg["channels"]]
+    from popup_cli.contract import NORMALISATION, channels_for
+    from popup_cli.train.net import STRIDE
+    channels = channels_for(cfg["channels"])
     return {"name": name, "format": "popup-model", "version": 1, "popup": __version__,
-            "input": "image", "channels": channels, "n_channels": CHANNEL_MODES[cfg["channels"]],
-            "normalisation": {"rgb": "[0,1]", "lat": "lat/(pi/2)", "lon": "lon/pi"},
+            "input": "image", "channels": channels, "n_channels": len(channels),
+            "normalisation": dict(NORMALISATION),
             "layout": "NCHW float32", "stride": STRIDE, "train_size": list(cfg["size"]),
             "outputs": ["depth", "normals", "boundary"],
             # "local": normals in each pixel's own frame, n = Ry(−lon)·n_local (DESIGN §4)

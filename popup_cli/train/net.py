@@ -14,7 +14,10 @@ from torch import nn
 from torch.nn import functional as F
 
 STRIDE = 4
-CHANNEL_MODES = {"latlon": 5, "none": 3, "lat": 4, "lon": 4}
+from popup_cli.contract import CHANNEL_SETS  # noqa: E402
+
+# train --channels MODE -> number of input channels (DESIGN §4, popup_cli.contract)
+CHANNEL_MODES = {mode: 3 + len(extra) for mode, extra in CHANNEL_SETS.items()}
 
 
 def wrap_pad(x, ph, pw):
