@@ -26,7 +26,7 @@ from functools import lru_cache
 import numpy as np
 
 from popup_cli.errors import InputError
-from popup_cli.sphere import check_equirect_shape, equirect_rays
+from popup_cli.sphere import check_equirect_shape, equirect_rays, pad_wrap
 
 __all__ = ["AlignInfo", "find_alignment", "align_panorama", "align_bundle", "rotate_equirect",
            "line_normals", "ALIGN_WIDTH"]
@@ -118,7 +118,7 @@ def line_normals(image, *, width=ALIGN_WIDTH, min_length_deg=1.5):
     uu, vv = np.meshgrid(u, -u)
     local = np.stack([uu, vv, np.ones_like(uu)], -1)
     local /= np.linalg.norm(local, axis=-1, keepdims=True)
-    padded = np.concatenate([gray[:, -2:], gray, gray[:, :2]], axis=1)
+    padded = pad_wrap(gray, 0, 2)
     lsd = cv2.createLineSegmentDetector(cv2.LSD_REFINE_STD)
     normals, weights, ends = [], [], []
     for axes in _face_rotations():
@@ -425,7 +425,7 @@ def rotate_equirect(image, rotation, *, mode="linear"):
     pad = 2
     mx = ((lon + np.pi) / (2 * np.pi) * w - 0.5 + pad).astype(np.float32).reshape(h, w)
     my = ((np.pi / 2 - lat) / np.pi * h - 0.5).astype(np.float32).reshape(h, w)
-    padded = np.concatenate([img[:, -pad:], img, img[:, :pad]], axis=1)
+    padded = pad_wrap(img, 0, pad)
     interp = cv2.INTER_NEAREST if mode == "nearest" else cv2.INTER_LINEAR
     if padded.dtype in (np.int32, np.int64, np.bool_):
         return _remap_nearest(padded, mx, my).astype(img.dtype)

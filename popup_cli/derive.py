@@ -89,8 +89,8 @@ def default_window(width, noise=0.0):
 
 
 def _orient(n, rays):
-    flip = np.einsum("ijk,ijk->ij", n, rays) > 0
-    return np.where(flip[..., None], -n, n)
+    from popup_cli.sphere import face_camera
+    return face_camera(n, rays)[0]
 
 
 def _unit(v, eps=1e-12):

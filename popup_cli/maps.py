@@ -199,8 +199,9 @@ def orient_normals(normals):
     norm = np.linalg.norm(n, axis=-1, keepdims=True)
     known = norm[..., 0] > 1e-6
     n = np.where(known[..., None], n / np.where(norm > 1e-6, norm, 1.0), 0.0)
-    away = known & (np.einsum("ijk,ijk->ij", n, equirect_rays(h, w)) > 0)
-    n[away] *= -1
+    from popup_cli.sphere import face_camera
+    n, away = face_camera(n, equirect_rays(h, w))
+    away &= known
     return n.astype(np.float32), float(away.sum() / max(known.sum(), 1))
 
 

@@ -17,7 +17,7 @@ from scipy import ndimage
 
 from popup_cli.constants import MIN_AREA
 from popup_cli.errors import InputError
-from popup_cli.sphere import check_equirect_shape, solid_angle
+from popup_cli.sphere import check_equirect_shape, pad_wrap, solid_angle
 
 __all__ = ["segment_planes", "segment_bundle", "otsu_threshold", "label_wrapped", "SegmentWarning"]
 
@@ -83,7 +83,7 @@ def _watershed_wrapped(boundary, markers, fill_mask):
     pad = max(1, w // 4)
 
     def wrap(a):
-        return np.concatenate([a[:, -pad:], a, a[:, :pad]], axis=1)
+        return pad_wrap(a, 0, pad)
 
     work = wrap(fill_mask)
     grown = work.copy()  # 4-connected dilation by one pixel

@@ -116,6 +116,17 @@ def solid_angle(h, w):
     return out
 
 
+def face_camera(normals, rays=None):
+    """Vectors (H, W, 3) turned to face the camera (``n·b ≤ 0`` for each pixel's ray
+    b, DESIGN.md §2); ``rays`` default to :func:`equirect_rays`. Returns (normals,
+    bool mask of the flipped pixels)."""
+    n = np.asarray(normals)
+    if rays is None:
+        rays = equirect_rays(*n.shape[:2])
+    away = np.einsum("ijk,ijk->ij", n, rays) > 0
+    return np.where(away[..., None], -n, n), away
+
+
 def pad_wrap(image, rows, cols):
     """Pad an (H, W, ...) map by ``cols`` columns that wrap around and ``rows``
     rows that repeat the edge row (rows do not wrap)."""

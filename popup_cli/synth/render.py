@@ -8,7 +8,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from popup_cli.sphere import equirect_rays
+from popup_cli.sphere import equirect_rays, face_camera
 
 __all__ = ["cast_scene", "shade"]
 
@@ -78,8 +78,7 @@ def cast_scene(scene, h, w, rotation=None):
             if kind == "cylinder":
                 radial[:, 1] = 0
             normals[m] = radial / np.linalg.norm(radial, axis=1, keepdims=True)
-    flip = np.einsum("ijk,ijk->ij", normals, rays) > 0
-    normals[flip] *= -1
+    normals = face_camera(normals, rays)[0]
     pts = rays * depth[..., None]
     return {"depth": depth.astype(np.float32), "normals": normals.astype(np.float32),
             "surface": surf, "points": pts, "scene": o3d_scene, "planar": planar}
