@@ -37,7 +37,7 @@ def chain(image, camera_height=None):
     from popup_cli.segment import segment_bundle
     b = predict_bundle(image)
     segment_bundle(b)
-    fit_bundle(b, camera_height=camera_height, seed=0)
+    fit_bundle(b, camera_height=camera_height, rng=0)
     return b
 
 
@@ -56,7 +56,7 @@ def main():
     for key in ("labels", "planes"):
         b.arrays.pop(key)
     segment_bundle(b)
-    fit_bundle(b, seed=0)
+    fit_bundle(b, rng=0)
     times = []
     for _ in range(5):
         c = type(b)(dict(b.arrays), json.loads(json.dumps(b.meta)))

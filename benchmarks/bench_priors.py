@@ -21,7 +21,7 @@ def worst_errors(prior, seeds=range(8)):
         for key in ("labels", "planes"):
             b.arrays.pop(key, None)
         segment_bundle(b)
-        fit_bundle(b, prior=prior, seed=0)
+        fit_bundle(b, prior=prior, rng=0)
         errs = []
         tl, fl = truth["labels"], b["labels"]
         for k in range(1, len(b["planes"]) + 1):

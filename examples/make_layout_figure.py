@@ -30,7 +30,7 @@ def main():
     args = ap.parse_args()
     b = predict_bundle(Path(args.real) / "EVL_360_B.jpg")
     segment_bundle(b)
-    fit_bundle(b, seed=0)
+    fit_bundle(b, rng=0)
     lay = layout_bundle(b, camera_height=1.535)
     plan = cv2.imdecode(np.frombuffer(plan_png(lay, "EVL_360_B (camera 1.535 m)"), np.uint8),
                         cv2.IMREAD_COLOR)

@@ -26,7 +26,7 @@ _API = {
     "fit_planes": "fit", "fit_bundle": "fit", "snap_planes": "fit",
     "layout_bundle": "layout", "room_layout": "layout", "plan_svg": "layout",
     "plan_png": "layout", "shell_mesh": "layout",
-    "build_mesh": "mesh", "export_glb": "mesh", "export_ply": "mesh", "export_obj": "mesh",
+    "build_mesh": "mesh", "mesh_bundle": "mesh", "export_glb": "mesh", "export_ply": "mesh", "export_obj": "mesh",
     "with_texture_coords": "mesh", "texture_jpeg": "mesh",
     "analytic_room": "analytic", "add_noise": "analytic", "add_network_errors": "analytic",
     "synth_scene": "synth",

@@ -259,8 +259,7 @@ def _inlier_fraction(pts, nrm, weights, n, d, threshold):
 
 def fit_planes(depth, normals, labels, *, method="ransac", threshold=RANSAC_THRESHOLD,
                iterations=200, min_inlier_fraction=MIN_INLIER_FRACTION, split=True,
-               min_area=MIN_AREA, max_ratio=MAX_DEPTH_RATIO, refine_normal=False, rng=None,
-               seed=0):
+               min_area=MIN_AREA, max_ratio=MAX_DEPTH_RATIO, refine_normal=False, rng=0):
     """Fit one plane per segment (splitting leaked segments) and pop pixels onto them.
 
     depth : (H, W) float32, metres, range along the ray; 0 = unknown.
@@ -280,7 +279,9 @@ def fit_planes(depth, normals, labels, *, method="ransac", threshold=RANSAC_THRE
         squares over the inliers' points. Off by default (the paper's median
         normal, refining d alone): on the analytic benchmark it lowers the RMS
         of the popped-up depth but makes the worst small plane worse.
-    rng : numpy Generator or seed for the RANSAC sampling (``seed`` if None).
+    rng : int seed (default 0) or numpy Generator for every random choice: the
+        RANSAC sampling, and with ``method="open3d"`` the seed of each segment's
+        Open3D RANSAC (the int, or one drawn from the Generator).
 
     Returns a :class:`FitResult`.
 
@@ -305,7 +306,13 @@ def fit_planes(depth, normals, labels, *, method="ransac", threshold=RANSAC_THRE
         raise InputError(f"min_area must be a fraction of the sphere in [0, 1), got {min_area}")
     if not 0 < threshold < 1:
         raise InputError(f"threshold must be in (0, 1), got {threshold}")
-    rng = np.random.default_rng(seed if rng is None else rng)
+    if isinstance(rng, (int, np.integer)):
+        seed = int(rng)
+        rng = np.random.default_rng(seed)
+    elif isinstance(rng, np.random.Generator):
+        seed = int(rng.integers(2 ** 31 - 1))
+    else:
+        raise InputError(f"rng must be an int seed or a numpy Generator, got {type(rng).__name__}")
     valid = np.isfinite(depth) & (depth > 0)
     if not valid.any():
         raise InputError("all depth is unknown (0 or non-finite): nothing to fit")
@@ -496,7 +503,7 @@ def _cluster_angles(ang, wts, tol_deg):
     return np.array(centres)
 
 
-def fit_bundle(bundle, *, camera_height=None, prior=DEFAULT_PRIOR, **kwargs):
+def fit_bundle(bundle, *, camera_height=None, prior=DEFAULT_PRIOR, rng=0, **kwargs):
     """``popup fit`` on a :class:`popup_cli.bundle.Bundle`, in place.
 
     Needs 'depth', 'normals' and 'labels'; writes 'planes', 'plane_depth' and the
@@ -506,7 +513,7 @@ def fit_bundle(bundle, *, camera_height=None, prior=DEFAULT_PRIOR, **kwargs):
     to :func:`fit_planes`. Returns its :class:`FitResult` (unscaled).
     """
     depth, normals, labels = bundle.require("depth", "normals", "labels", stage="fit")
-    res = fit_planes(depth, normals, labels, **kwargs)
+    res = fit_planes(depth, normals, labels, rng=rng, **kwargs)
     if prior != "none":
         areas = [st["area"] for st in res.stats]
         planes, n_snapped = snap_planes(res.planes, res.labels, depth, prior, areas=areas)
@@ -531,5 +538,6 @@ def fit_bundle(bundle, *, camera_height=None, prior=DEFAULT_PRIOR, **kwargs):
         ("min_inlier_fraction", MIN_INLIER_FRACTION), ("split", True), ("min_area", MIN_AREA),
         ("refine_normal", False))}
     bundle.add_stage("fit", {**params, "camera_height": camera_height, "prior": prior,
-                             "seed": kwargs.get("seed", 0), **res.info})
+                             "seed": int(rng) if isinstance(rng, (int, np.integer)) else None,
+                             **res.info})
     return res

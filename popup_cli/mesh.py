@@ -20,7 +20,7 @@ from popup_cli.constants import GRAZING_COS, OCCLUSION_RATIO, VERTEX_SNAP_RATIO
 from popup_cli.errors import InputError
 from popup_cli.icosphere import icosphere, level_for_width, sample_at_vertices
 
-__all__ = ["Mesh", "build_mesh", "export_ply", "export_glb", "export_obj", "EXPORTERS",
+__all__ = ["Mesh", "build_mesh", "mesh_bundle", "export_ply", "export_glb", "export_obj", "EXPORTERS",
            "COLORINGS", "to_input_frame", "with_texture_coords", "texture_jpeg",
            "plane_palette"]
 
@@ -172,6 +172,25 @@ def build_mesh(plane_depth, *, labels=None, planes=None, rgb=None, level=None,
             "n_faces_unknown_depth": n_unknown, "n_faces_occlusion": n_occ,
             "n_faces_crack_fill": n_fill, "n_vertices_on_planes": int((labels_v > 0).sum())}
     return Mesh(verts, out_faces.astype(np.int32), colors, labels_v, info)
+
+
+def mesh_bundle(bundle, *, record=True, **kwargs):
+    """``popup mesh`` on a :class:`popup_cli.bundle.Bundle`: :func:`build_mesh` of its
+    popped-up depth (or its depth before ``fit``), labels, planes and colours;
+    ``kwargs`` go to :func:`build_mesh`. Records the stage in ``meta`` (unless
+    ``record`` is False: a preview is not a stage). Returns the :class:`Mesh`.
+    """
+    if "plane_depth" in bundle:
+        pd = bundle["plane_depth"]
+    else:
+        (pd,) = bundle.require("depth", stage="mesh")
+    mesh = build_mesh(pd, labels=bundle.get("labels"), planes=bundle.get("planes"),
+                      rgb=bundle.get("rgb"), **kwargs)
+    if record:
+        bundle.add_stage("mesh", {"level": mesh.info["level"],
+                                  "n_vertices": mesh.info["n_vertices"],
+                                  "n_faces": mesh.info["n_faces"]})
+    return mesh
 
 
 def export_ply(mesh):

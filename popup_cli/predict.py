@@ -220,5 +220,9 @@ def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals=
                      "run_size": list(run), "normals": source}
     if info is not None and info.aligned:
         meta["align"] = info.meta()
-    return Bundle({"rgb": resize_map(rgb, work, kind="linear"), "depth": depth,
+    bundle = Bundle({"rgb": resize_map(rgb, work, kind="linear"), "depth": depth,
                    "normals": nrm, "boundary": boundary}, meta).validated()
+    bundle.add_stage("predict", {"model": model.name, "sha256": model.sha256,
+                                 "size": list(bundle.shape), "run_size": list(run),
+                                 "normals": source, "align": bool(align)})
+    return bundle

@@ -216,11 +216,9 @@ def preview_sheet(bundle, *, width=PANEL_W, photo=True, mesh=None, threads=0):
         panels.append(_placeholder(h, w, "no segments (run popup segment)"))
     panels.append(depth_panel(pd, "popped-up depth") if pd is not None
                   else _placeholder(h, w, "no popped-up depth (run popup fit)"))
-    mesh_depth = pd if pd is not None else depth
-    if mesh is None and mesh_depth is not None:
-        from popup_cli.mesh import build_mesh
-        mesh = build_mesh(mesh_depth, labels=bundle.get("labels"), planes=bundle.get("planes"),
-                          rgb=bundle.get("rgb"))
+    if mesh is None and (pd is not None or depth is not None):
+        from popup_cli.mesh import mesh_bundle
+        mesh = mesh_bundle(bundle, record=False)
     if mesh is not None:
         if not photo:
             from popup_cli.mesh import Mesh

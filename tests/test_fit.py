@@ -96,8 +96,10 @@ def test_paper_mode_without_split_fits_a_wrong_plane_to_a_leak():
 
 
 def test_seeded_and_reproducible(noisy_room):
-    a = run_chain(noisy_room, seed=5)
-    b = run_chain(noisy_room, seed=5)
+    a = run_chain(noisy_room, rng=5)
+    b = run_chain(noisy_room, rng=5)
+    g = run_chain(noisy_room, rng=np.random.default_rng(5))  # a Generator works too
+    assert len(g.planes) > 0
     np.testing.assert_array_equal(a.planes, b.planes)
     np.testing.assert_array_equal(a.plane_depth, b.plane_depth)
 

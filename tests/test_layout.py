@@ -39,7 +39,7 @@ def _through_the_chain(b, truth):
     for key in ("labels", "planes"):
         b.arrays.pop(key)
     segment_bundle(b)
-    fit_bundle(b, seed=0)
+    fit_bundle(b, rng=0)
     return layout_bundle(b, camera_height=truth.meta["analytic"]["camera_height"])
 
 

@@ -17,7 +17,7 @@ def _fitted(bundle, prior):
     for key in ("labels", "planes"):
         bundle.arrays.pop(key, None)
     segment_bundle(bundle)
-    fit_bundle(bundle, prior=prior, seed=0)
+    fit_bundle(bundle, prior=prior, rng=0)
     return bundle
 
 

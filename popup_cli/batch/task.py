@@ -130,7 +130,7 @@ def _build(path, tmp, opts):
     """Run the chain on ``path`` and write every file into ``tmp``. Returns planes."""
     from popup_cli.bundle import bundle_to_bytes
     from popup_cli.fit import fit_bundle
-    from popup_cli.mesh import build_mesh, export_glb, export_ply
+    from popup_cli.mesh import export_glb, export_ply, mesh_bundle
     from popup_cli.predict import load_model, predict_bundle
     from popup_cli.segment import segment_bundle
 
@@ -139,14 +139,9 @@ def _build(path, tmp, opts):
     bundle = predict_bundle(path, model=model, size=opts.size, run_size=opts.run_size,
                             normals=opts.normals, align=opts.align)
     bundle.meta["source"] = Path(path).name
-    bundle.add_stage("predict", {"model": model.name, "sha256": model.sha256,
-                                 "size": list(bundle.shape),
-                                 "run_size": bundle.meta["model"]["run_size"],
-                                 "normals": bundle.meta["model"]["normals"],
-                                 "align": opts.align})
     segment_bundle(bundle, min_area=opts.min_area)
     fit_bundle(bundle, min_area=opts.min_area, camera_height=opts.camera_height,
-               seed=opts.seed)
+               rng=opts.seed)
     from popup_cli.errors import PopupError
     from popup_cli.layout import layout_bundle, plan_svg
     try:
@@ -155,10 +150,7 @@ def _build(path, tmp, opts):
     except PopupError as exc:  # no room shell is not a failed panorama
         lay = None
         bundle.meta["layout_error"] = str(exc)
-    mesh = build_mesh(bundle["plane_depth"], labels=bundle["labels"], planes=bundle["planes"],
-                      rgb=bundle["rgb"], level=opts.level)
-    bundle.add_stage("mesh", {"level": mesh.info["level"], "n_vertices": mesh.info["n_vertices"],
-                              "n_faces": mesh.info["n_faces"]})
+    mesh = mesh_bundle(bundle, level=opts.level)
     _write(tmp, BUNDLE_NAME, bundle_to_bytes(bundle, compress=True))
     if opts.texture:
         from popup_cli.maps import read_image_rgb

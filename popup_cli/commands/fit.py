@@ -63,7 +63,7 @@ def fit(
         res = fit_bundle(bundle, method=method, threshold=threshold, iterations=iterations,
                          min_inlier_fraction=min_inlier_fraction, split=not no_split,
                          min_area=min_area, refine_normal=refine_normal,
-                         camera_height=camera_height, seed=seed, prior=prior)
+                         camera_height=camera_height, rng=seed, prior=prior)
         scale_note = ""
         if camera_height is not None:
             scale_note = (f", scaled ×{bundle.meta['scale']['factor']:.3f} to a "

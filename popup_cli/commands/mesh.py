@@ -53,7 +53,7 @@ def mesh(
     from popup_cli.bundle import read_bundle
     from popup_cli.errors import InputError
     from popup_cli.fileio import is_stream, write_output
-    from popup_cli.mesh import EXPORTERS, build_mesh, export_glb
+    from popup_cli.mesh import EXPORTERS, export_glb, mesh_bundle
 
     with stage("mesh", debug):
         if not is_stream(output) and Path(output).is_dir():
@@ -67,10 +67,6 @@ def mesh(
         from popup_cli.fileio import check_binary_target
         check_binary_target(output, "mesh")
         bundle = read_bundle(input)
-        if "plane_depth" in bundle:
-            pd = bundle["plane_depth"]
-        else:
-            (pd,) = bundle.require("depth", stage="mesh")
         if frame not in ("aligned", "input"):
             raise InputError(f"--frame must be aligned or input, got {frame!r}")
         if shell:
@@ -80,10 +76,9 @@ def mesh(
                                  "layout first")
             m = shell_mesh(bundle.meta["layout"], bundle.get("rgb"))
         else:
-            m = build_mesh(pd, labels=bundle.get("labels"), planes=bundle.get("planes"),
-                           rgb=bundle.get("rgb"), level=level,
-                           keep_occlusions=keep_occlusions, color=color,
-                           occlusion_ratio=occlusion_ratio)
+            m = mesh_bundle(bundle, record=False, level=level,
+                            keep_occlusions=keep_occlusions, color=color,
+                            occlusion_ratio=occlusion_ratio)
         tex = None
         if texture is not None:
             if fmt not in ("glb", "obj"):

@@ -49,11 +49,6 @@ def predict(
                                 run_size=parse_size(run_size) if run_size else None,
                                 normals=normals, align=not no_align,
                                 warn=lambda line: say("predict", f"warning: {line}"))
-        bundle.add_stage("predict", {"model": m.name, "sha256": m.sha256,
-                                     "size": list(bundle.shape),
-                                     "run_size": bundle.meta["model"]["run_size"],
-                                     "normals": bundle.meta["model"]["normals"],
-                                     "align": not no_align})
         write_bundle(bundle, target)
         h, w = bundle.shape
         say("predict", f"{Path(pano).name} → {target or 'stdout'} ({h}x{w}, model {m.name})")
