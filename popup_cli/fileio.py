@@ -10,7 +10,8 @@ from pathlib import Path
 
 from popup_cli.errors import InputError, ProcessingError
 
-__all__ = ["atomic_write", "is_stream", "check_binary_target", "write_output", "read_input"]
+__all__ = ["make_temp_folder", "atomic_write", "is_stream", "check_binary_target",
+           "check_output_path", "write_output", "read_input"]
 
 
 def is_stream(target):
@@ -107,6 +108,15 @@ def atomic_write(path, data):
         except FileNotFoundError:
             pass
         raise
+
+
+def make_temp_folder(parent, prefix, suffix=""):
+    """A hidden temporary folder in ``parent`` (to be renamed into place when
+    complete) with the permissions of a folder made normally (mkdtemp's 0700
+    would otherwise become the finished folder's)."""
+    path = Path(tempfile.mkdtemp(prefix=prefix, suffix=suffix, dir=parent))
+    os.chmod(path, 0o777 & ~_umask())
+    return path
 
 
 def _umask():

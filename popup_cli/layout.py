@@ -17,7 +17,7 @@ image column:
    Consecutive walls meet at the intersection of their lines; two parallel ones
    (a wall hidden behind a nearer corner) are joined along the ray between them.
 4. ``manhattan``: every wall along x or z; ``atlanta``: walls keep their own
-   directions; ``auto``: walls within 10° of x or z snap when the alignment
+   directions; ``auto``: walls within 25° of x or z snap when the alignment
    found a Manhattan frame. Snapped walls' distances are re-fitted on their
    pixels (median).
 
@@ -40,7 +40,7 @@ __all__ = ["room_layout", "layout_bundle", "layout_depth", "plan_svg", "plan_png
 MODES = ("auto", "manhattan", "atlanta")
 LEVEL_COS = math.cos(math.radians(15))  # a horizontal plane's |n_y| at least
 WALL_SIN = math.sin(math.radians(15))  # a vertical plane's |n_y| at most
-SNAP_DEG = 10.0
+SNAP_DEG = 25.0  # auto mode in a Manhattan frame: walls this close to x or z snap
 MIN_RUN = 0.01  # narrowest wall run, as a share of the columns
 
 

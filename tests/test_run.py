@@ -250,3 +250,13 @@ def test_duplicates_run_once_and_clashing_names_fail(panos, tmp_path):
     assert summary["items"][1]["error"] == \
         f"output folder room_00/ is already made from {panos / 'room_00.png'}"
     assert "popup run: 2 panoramas" in proc.stderr
+
+
+def test_output_folders_have_normal_permissions(first_run):
+    """Folders built under a temporary name keep a normal folder's mode (not
+    mkdtemp's 0700) once renamed into place."""
+    out, _ = first_run
+    mask = os.umask(0)
+    os.umask(mask)
+    for rel in GOOD:
+        assert ((out / rel).stat().st_mode & 0o777) == (0o777 & ~mask), rel

@@ -218,7 +218,8 @@ def process_item(path, folder, opts):
         final.parent.mkdir(parents=True, exist_ok=True)
         _clear_stale(final)
         stamp = _input_stamp(path)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-", dir=final.parent))
+        from popup_cli.fileio import make_temp_folder
+        tmp = make_temp_folder(final.parent, f".{final.name}.tmp-")
         _IN_PROGRESS.add(tmp)
         n_planes, model, layout_error = _build(path, tmp, opts)
         seconds = round(time.perf_counter() - t0, 3)

@@ -47,7 +47,6 @@ def write_folder_files(folder, files, atomic_write):
     and then renamed into it (one rename each, after all were written)."""
     import os
     import shutil
-    import tempfile
     from pathlib import Path
 
     folder = Path(folder)
@@ -55,7 +54,8 @@ def write_folder_files(folder, files, atomic_write):
     if not parent.is_dir():
         from popup_cli.errors import InputError
         raise InputError(f"output folder's parent does not exist: {parent}")
-    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".tmp", dir=parent))
+    from popup_cli.fileio import make_temp_folder
+    tmp = make_temp_folder(parent, f".{folder.name}.", ".tmp")
     try:
         for name, data in files.items():
             atomic_write(tmp / name, data)
