@@ -22,6 +22,7 @@ _API = {
     "rotate_equirect": "align",
     "predict_bundle": "predict", "load_model": "predict",
     # derive: popup_cli.derive.derive (the module shares the name, so it is not here)
+    "derive_bundle": "derive",
     "segment_planes": "segment", "segment_bundle": "segment",
     "fit_planes": "fit", "fit_bundle": "fit", "snap_planes": "fit",
     "layout_bundle": "layout", "room_layout": "layout", "plan_svg": "layout",

@@ -27,7 +27,7 @@ import numpy as np
 from popup_cli.errors import InputError
 from popup_cli.sphere import check_equirect_shape, equirect_rays
 
-__all__ = ["derive", "normals_from_depth", "shape_operator", "default_window", "estimate_noise",
+__all__ = ["derive", "derive_bundle", "normals_from_depth", "shape_operator", "default_window", "estimate_noise",
            "DeriveResult", "NORMAL_METHODS"]
 
 NORMAL_METHODS = ("mesh", "image")
@@ -352,3 +352,26 @@ def derive(depth, *, normals="image", window=None, level=None, smooth=None):
     return DeriveResult(n, boundary.astype(np.float32), k1.astype(np.float32),
                         k2.astype(np.float32),
                         {"normals": normals, "smooth": int(smooth), "window": int(window)})
+
+
+def derive_bundle(bundle, *, normals="image", window=None, smooth=None, keep_normals=False):
+    """``popup derive`` on a :class:`popup_cli.bundle.Bundle`, in place: normals
+    (unless ``keep_normals`` and the bundle has some) and the boundary map from its
+    depth (:func:`derive`); records the stage. Returns the :class:`DeriveResult`.
+
+    Examples
+    --------
+    >>> from popup_cli.analytic import analytic_room
+    >>> b = analytic_room(64, seed=0)
+    >>> res = derive_bundle(b, keep_normals=True)
+    >>> b.meta["stages"][-1]["name"], b["boundary"].shape
+    ('derive', (64, 128))
+    """
+    (depth,) = bundle.require("depth", stage="derive")
+    res = derive(depth, normals=normals, window=window, smooth=smooth)
+    if not keep_normals or "normals" not in bundle:
+        bundle["normals"] = res.normals
+    bundle["boundary"] = res.boundary
+    bundle.add_stage("derive", dict(res.params, keep_normals=keep_normals))
+    return res
+

@@ -33,7 +33,7 @@ def derive(
     Example: popup import --depth scan.exr | popup derive -o with_gt.npz
     """
     from popup_cli.bundle import read_bundle, write_bundle
-    from popup_cli.derive import derive as derive_maps
+    from popup_cli.derive import derive_bundle
     from popup_cli.fileio import check_binary_target
 
     with stage("derive", debug):
@@ -41,12 +41,8 @@ def derive(
         check_option("--smooth", smooth, low=1, high=255, odd=True)
         check_binary_target(output)
         bundle = read_bundle(input)
-        (depth,) = bundle.require("depth", stage="derive")
-        res = derive_maps(depth, normals=normals, window=window, smooth=smooth)
-        if not keep_normals or "normals" not in bundle:
-            bundle["normals"] = res.normals
-        bundle["boundary"] = res.boundary
-        bundle.add_stage("derive", dict(res.params, keep_normals=keep_normals))
+        res = derive_bundle(bundle, normals=normals, window=window, smooth=smooth,
+                            keep_normals=keep_normals)
         write_bundle(bundle, output)
         say("derive", f"normals ({res.params['normals']}) and boundary (smooth "
                       f"{res.params['smooth']}, window {res.params['window']})")
