@@ -27,8 +27,8 @@ import numpy as np
 from popup_cli.errors import InputError
 from popup_cli.sphere import check_equirect_shape, equirect_rays
 
-__all__ = ["derive", "derive_bundle", "normals_from_depth", "shape_operator", "default_window", "estimate_noise",
-           "DeriveResult", "NORMAL_METHODS"]
+__all__ = ["derive", "derive_bundle", "normals_from_depth", "shape_operator",
+           "default_window", "estimate_noise", "DeriveResult", "NORMAL_METHODS"]
 
 NORMAL_METHODS = ("mesh", "image")
 
