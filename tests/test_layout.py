@@ -146,6 +146,10 @@ def test_cli_chain(tmp_path):
     assert proc.returncode == 0, proc.stderr
     import trimesh
     assert trimesh.load(tmp_path / "s.ply", process=False).is_watertight
+    # in a pipe the bundle flows on even with --plan/--json
+    piped = run_popup("layout", "--plan", tmp_path / "p2.png", input=fit.stdout)
+    assert piped.returncode == 0 and piped.stdout[:2] == b"PK", piped.stderr
+    assert (tmp_path / "p2.png").read_bytes()[:4] == b"\x89PNG"
     # no layout yet: one line
     proc = run_popup("mesh", "-", "--shell", "-o", tmp_path / "x.ply", input=fit.stdout)
     assert proc.returncode == 2 and "run popup layout first" in proc.stderr

@@ -51,7 +51,12 @@ def layout(
         for target in (json_out, plan):
             if target:
                 check_output_path(target)
-        write_bundle_too = output is not None or not (json_out or plan)
+        import sys
+
+        # the bundle goes on down a pipe (DESIGN §5); on a terminal with --json or
+        # --plan the files are the result and no bundle is written
+        write_bundle_too = output is not None or not sys.stdout.isatty() or \
+            not (json_out or plan)
         if write_bundle_too:
             check_binary_target(output)
         bundle = read_bundle(input)
