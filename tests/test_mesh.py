@@ -195,3 +195,18 @@ def test_obj_with_texture_round_trip(tmp_path, room, fitted):
     assert (m.visual.uv[:, 1] >= 0).all() and (m.visual.uv[:, 1] <= 1).all()
     proc = run_popup("mesh", tmp_path / "f.npz", "--format", "obj")
     assert proc.returncode == 2 and "OBJ is several files" in proc.stderr
+
+
+def test_no_fill_cracks_is_the_papers_cut(tmp_path, room_bytes):
+    from conftest import run_popup
+    seg = run_popup("segment", input=room_bytes, check=0)
+    fit = run_popup("fit", input=seg.stdout, check=0)
+    a = run_popup("mesh", "-", "-o", tmp_path / "a.ply", "--level", "5", input=fit.stdout,
+                  check=0)
+    b = run_popup("mesh", "-", "-o", tmp_path / "b.ply", "--level", "5", "--no-fill-cracks",
+                  input=fit.stdout, check=0)
+    import trimesh
+    fa = len(trimesh.load(tmp_path / "a.ply", process=False).faces)
+    fb = len(trimesh.load(tmp_path / "b.ply", process=False).faces)
+    cut = int(b.stderr.split("level 5, ")[1].split(" occlusion")[0])
+    assert cut > 0 and fa == fb + cut, (a.stderr, b.stderr)

@@ -21,6 +21,10 @@ def mesh(
     level: Level = None,
     keep_occlusions: Annotated[bool, typer.Option(
         "--keep-occlusions", help="Keep triangles across occlusion edges.")] = False,
+    no_fill_cracks: Annotated[bool, typer.Option(
+        "--no-fill-cracks", help="Cut occlusion faces without repeating them at their far "
+                                 "depth (the paper's mesh: the background shows through "
+                                 "along outlines).")] = False,
     color: Annotated[str, typer.Option(
         "--color", help="rgb (the panorama) or planes (a colour per plane).")] = "rgb",
     occlusion_ratio: Annotated[float, typer.Option(
@@ -78,7 +82,7 @@ def mesh(
         else:
             m = mesh_bundle(bundle, record=False, level=level,
                             keep_occlusions=keep_occlusions, color=color,
-                            occlusion_ratio=occlusion_ratio)
+                            occlusion_ratio=occlusion_ratio, fill_cracks=not no_fill_cracks)
         tex = None
         if texture is not None:
             if fmt not in ("glb", "obj"):
