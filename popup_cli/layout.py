@@ -226,11 +226,14 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         return abs(l1[0] @ l2[0]) > math.cos(math.radians(5)) and l1[0] @ l2[0] > 0 and \
             abs(l1[1] - l2[1]) < 0.05 * max(l1[1], l2[1])
 
+    # the measured wall distance per column: the fallback's polygon and the check
+    # of the fitted walls' polygon both use it
+    measured = _column_wall_distance(depth, labels, is_w, lat)
     runs = _clean_runs(_runs(cols), w, lines, same)
     runs = [r for r in runs if r[0] >= 0]
     if len(runs) < 2:
-        return _column_polygon(depth, labels, is_w, lat, fy, cy, scale, metric, mode,
-                               manhattan_frame, ceiling is not None)
+        return _column_polygon(measured, fy, cy, scale, metric, mode, manhattan_frame,
+                               ceiling is not None)
     # the walls' lines in output order; snapped ones re-fitted on their pixels
     seq = [lines[r[0]] for r in runs]
     snapped = _snap(seq, mode, manhattan_frame)
@@ -261,11 +264,11 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
             corners.append(p)
     poly = _drop_duplicates(np.array(corners), 1e-6 * fy) if len(corners) >= 3 else None
     if poly is None or len(poly) < 3 or _area(poly) <= 0 or not _inside(poly, np.zeros(2)) \
-            or not _star_shaped(poly) or not _agrees(poly, depth, labels, is_w, lat):
+            or not _star_shaped(poly) or not _agrees(poly, measured):
         # the fitted walls do not close a room (typical of a network's rough planes):
         # the polygon of the columns' wall distances instead
-        return _column_polygon(depth, labels, is_w, lat, fy, cy, scale, metric, mode,
-                               manhattan_frame, ceiling is not None)
+        return _column_polygon(measured, fy, cy, scale, metric, mode, manhattan_frame,
+                               ceiling is not None)
     return _result(poly, fy, cy, scale, metric, mode, manhattan_frame,
                    ceiling is not None)
 
@@ -277,15 +280,13 @@ def _star_shaped(poly):
     return bool((steps > 0).all() or (steps < 0).all())
 
 
-def _column_polygon(depth, labels, is_w, lat, fy, cy, scale, metric, mode, manhattan_frame,
-                    ceiling_seen):
+def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen):
     """Fallback: per column the horizontal distance of its wall pixels between the
     floor and ceiling edges (their upper quartile, so furniture in front counts
     little), smoothed, traced as a star-shaped polygon and simplified."""
     import cv2
 
-    h, w = depth.shape
-    dist = _column_wall_distance(depth, labels, is_w, lat)
+    w = len(dist)
     cols = np.arange(w)
     lon = (cols + 0.5) / w * 2 * np.pi - np.pi
     pts = np.c_[dist * np.sin(lon), -dist * np.cos(lon)]
@@ -336,12 +337,11 @@ def _reach(poly, w):
     return np.where(ok, t, np.inf).min(1)
 
 
-def _agrees(poly, depth, labels, is_w, lat):
+def _agrees(poly, measured):
     """Whether a polygon from the fitted walls agrees with the measured wall
     distances: the walls' lines can meet far from anything seen (a network's
     tilted planes), which a closed, star-shaped check does not catch."""
-    measured = _column_wall_distance(depth, labels, is_w, lat)
-    ratio = _reach(poly, depth.shape[1]) / np.maximum(measured, 1e-9)
+    ratio = _reach(poly, len(measured)) / np.maximum(measured, 1e-9)
     if not np.isfinite(ratio).all():
         return False
     lr = np.log(ratio)
