@@ -178,6 +178,20 @@ def test_sigterm_stops_cleanly(panos, tmp_path):
     assert _hidden(out) == []
 
 
+def test_interrupted_summary_counts_folders_finished_in_flight(first_run, panos):
+    """A worker can finish a folder just before the run is stopped, its record not yet
+    back: the summary still counts it (it tells what is on disk)."""
+    from popup_cli.batch.engines import _finished_in_flight
+    out, _ = first_run
+    started = {0: (str(panos / "room_00.png"), str(out / "room_00")),
+               1: (str(panos / "room_01.png"), str(out / "nowhere"))}
+    records = [None, None]
+    _finished_in_flight(records, started)
+    assert records[0]["status"] == "ok" and records[0]["n_planes"] == json.loads(
+        (out / "room_00" / "result.json").read_text())["n_planes"]
+    assert records[1] is None
+
+
 def test_dask_gives_byte_identical_outputs(first_run, panos, tmp_path):
     import distributed  # in the test extra: this test never skips
     ref, _ = first_run

@@ -39,10 +39,11 @@ def _unique_items(inputs, out_dir):
             yield item
 
 
-def _tasks(inputs, out_dir, records, opts):
+def _tasks(inputs, out_dir, records, opts, started):
     """(index, path, folder) per unique input still to do; duplicates (recorded as
     failed) and finished outputs (skipped) come as (index, None, None), their
-    record already in ``records``."""
+    record already in ``records``. ``started`` gets index: (path, folder) of each
+    task handed out."""
     seen_rel = {}
     for item in _unique_items(inputs, out_dir):
         folder = str(Path(out_dir) / item.rel)
@@ -61,7 +62,23 @@ def _tasks(inputs, out_dir, records, opts):
             records[index] = done
             yield index, None, None
             continue
+        started[index] = (item.path, folder)
         yield index, item.path, folder
+
+
+def _finished_in_flight(records, started):
+    """After an interruption: the tasks handed out whose folder a worker finished
+    before its record came back are counted as done (their result.json says so),
+    so that summary.json tells what is on disk."""
+    from popup_cli.batch.task import is_done
+    for index, (path, folder) in started.items():
+        if records[index] is None:
+            prev = is_done(path, folder)
+            if prev is not None:
+                records[index] = {"input": str(path), "output": str(folder),
+                                  "status": "ok", "error": None,
+                                  "seconds": prev.get("seconds", 0.0),
+                                  "n_planes": prev.get("n_planes")}
 
 
 def _worker_stop(signum, frame):
@@ -264,8 +281,8 @@ def _run(inputs, out_dir, opts, jobs, engine, client, total, on_start, on_result
     if on_start:
         on_start(total)
     on_result = on_result or (lambda rec: None)
-    records, t0, interrupted = [], time.perf_counter(), False
-    tasks = _tasks(inputs, out_dir, records, opts)
+    records, t0, interrupted, started = [], time.perf_counter(), False, {}
+    tasks = _tasks(inputs, out_dir, records, opts, started)
     try:
         if engine == "dask":
             _run_dask(tasks, opts, records, on_result, client)
@@ -277,6 +294,8 @@ def _run(inputs, out_dir, opts, jobs, engine, client, total, on_start, on_result
         interrupted = True
         raise
     finally:
+        if interrupted:
+            _finished_in_flight(records, started)
         summary = _summary(records, out_dir, opts, engine, jobs, t0, interrupted)
         atomic_write(out_dir / SUMMARY_NAME, (json.dumps(summary, indent=1) + "\n").encode())
     return summary
