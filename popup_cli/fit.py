@@ -21,9 +21,10 @@ from popup_cli.constants import (FLOOR_MAX_TILT_DEG, GRAZING_COS, MAX_DEPTH_RATI
 from popup_cli.errors import InputError, ProcessingError
 from popup_cli.sphere import check_equirect_shape, equirect_rays, solid_angle
 
-__all__ = ["fit_planes", "fit_bundle", "project_to_planes", "camera_height_scale", "FitResult", "METHODS"]
+__all__ = ["fit_planes", "fit_bundle", "project_to_planes", "camera_height_scale", "FitResult",
+           "METHODS", "FIT_METHODS", "FIT_DEFAULTS", "PlaneEstimate", "Open3DPlanes",
+           "PaperPlanes"]
 
-METHODS = ("ransac", "open3d")
 NORMAL_AGREEMENT_DEG = 30.0  # a pixel whose normal is further off is no inlier
 MIN_AGREEMENT_DEG = 5.0  # the tightest normal tolerance (noise-free normals)
 MAX_PLANES_PER_SEGMENT = 32
@@ -168,12 +169,88 @@ def _total_least_squares(pts, n, max_turn_deg=10.0):
     return (m, d) if d > 0 else None
 
 
+@dataclass(frozen=True)
+class PlaneEstimate:
+    """What a fit method proposes for (the rest of) a segment: the plane
+    ``n·X + d = 0`` (n unit, facing the camera, d > 0 in metres) and the cosine
+    within which a pixel's normal must agree with n to count as an inlier (None:
+    normals are not used)."""
+
+    n: np.ndarray
+    d: float
+    cos_tol: float | None
+
+    def __iter__(self):
+        return iter((self.n, self.d, self.cos_tol))
+
+
+class PaperPlanes:
+    """The paper's fit (§6): the segment's median normal, then a 1-parameter RANSAC
+    on d with a least-squares refinement, the normal re-taken from the inliers.
+    After the first plane (a leaked segment being split) the start is the
+    dominant normal of what is left; a first plane that explains less than
+    ``min_fraction`` is retried from the dominant normal."""
+
+    name = "ransac"
+    all_points = False  # looks at MAX_SAMPLES random pixels of a large segment
+    uses_normals = True  # so refine_normal applies
+
+    def estimate(self, pts, nrm, weights, *, attempt, threshold, iterations, rng, seed,
+                 split, min_fraction):
+        kw = dict(threshold=threshold, iterations=iterations, rng=rng)
+        start = _median_normal(nrm) if attempt == 0 else _dominant_normal(nrm, rng)
+        est = _estimate_ransac(pts, nrm, start, **kw)
+        if attempt == 0 and split:
+            frac = 0.0 if est is None else _inlier_fraction(pts, nrm, weights, *est, threshold)
+            if frac < min_fraction:  # the median normal is a mixture: try the dominant one
+                alt = _estimate_ransac(pts, nrm, _dominant_normal(nrm, rng), **kw)
+                if alt is not None and (est is None or _inlier_fraction(
+                        pts, nrm, weights, *alt, threshold) > frac):
+                    est = alt
+        if est is None:
+            return None
+        return PlaneEstimate(est[0], est[1], _normal_tolerance(pts, nrm, *est, threshold))
+
+
+class Open3DPlanes:
+    """Open3D's 3-point RANSAC (``PointCloud.segment_plane``) on all of the
+    segment's points, its distance threshold ``threshold`` × their median range;
+    normals are not used."""
+
+    name = "open3d"
+    all_points = True
+    uses_normals = False
+
+    def estimate(self, pts, nrm, weights, *, attempt, threshold, iterations, rng, seed,
+                 split, min_fraction):
+        est = _fit_open3d(pts, threshold=threshold, iterations=iterations, seed=seed)
+        return None if est is None else PlaneEstimate(est[0], est[1], None)
+
+
+#: The fit methods by name (``--method``). A new method is a class with ``name``,
+#: ``all_points``, ``uses_normals`` and ``estimate(pts, nrm, weights, *, attempt, threshold,
+#: iterations, rng, seed, split, min_fraction) -> PlaneEstimate | None`` (pts,
+#: nrm: (N, 3) float32 points in metres and unit normals of the pixels of the
+#: segment not yet claimed; weights: (N,) their solid angles as fractions of the
+#: sphere), added here; :func:`fit_planes` does the rest (least squares on d,
+#: inliers, splitting, statistics).
+FIT_METHODS = {m.name: m for m in (PaperPlanes(), Open3DPlanes())}
+METHODS = tuple(FIT_METHODS)
+
+#: The one set of fit defaults: :func:`fit_planes`, :func:`fit_bundle`, ``popup fit``
+#: and ``popup run`` all take theirs from here.
+FIT_DEFAULTS = {"method": "ransac", "threshold": RANSAC_THRESHOLD, "iterations": 200,
+                "min_inlier_fraction": MIN_INLIER_FRACTION, "split": True,
+                "min_area": MIN_AREA, "refine_normal": False}
+
+
 def _fit_segment(pts, nrm, weights, *, method, threshold, iterations, min_fraction, split,
                  min_area, rng, seed, refine_normal=False):
     """Planes of one segment: list of (n, d, member mask, inlier count, RMS residual).
 
-    Robust estimates run on at most MAX_SAMPLES random pixels (the Open3D
-    baseline sees them all); the least-squares refinement of d and the inlier
+    method : one of :data:`FIT_METHODS`' values.
+    Robust estimates run on at most MAX_SAMPLES random pixels (unless the method
+    wants them all); the least-squares refinement of d and the inlier
     and member sets use every pixel. The first plane starts from the median
     normal; if it explains less than ``min_fraction`` of the segment (a leak),
     planes are split off one by one from the dominant normal of what is left,
@@ -186,28 +263,14 @@ def _fit_segment(pts, nrm, weights, *, method, threshold, iterations, min_fracti
     for attempt in range(MAX_PLANES_PER_SEGMENT):
         if len(cur) < MIN_PIXELS:
             break
-        sample = slice(None) if len(cur) <= MAX_SAMPLES or method == "open3d" else \
+        sample = slice(None) if len(cur) <= MAX_SAMPLES or method.all_points else \
             rng.integers(0, len(cur), MAX_SAMPLES)
-        p, q = P[sample], Q[sample]
-        if method == "open3d":
-            est = _fit_open3d(p, threshold=threshold, iterations=iterations, seed=seed + attempt)
-            cos_tol = None
-        else:
-            kw = dict(threshold=threshold, iterations=iterations, rng=rng)
-            start = _median_normal(q) if attempt == 0 else _dominant_normal(q, rng)
-            est = _estimate_ransac(p, q, start, **kw)
-            if attempt == 0 and split:
-                wq = W[sample]
-                frac = 0.0 if est is None else _inlier_fraction(p, q, wq, *est, threshold)
-                if frac < min_fraction:  # the median normal is a mixture: try the dominant one
-                    alt = _estimate_ransac(p, q, _dominant_normal(q, rng), **kw)
-                    if alt is not None and (est is None or _inlier_fraction(
-                            p, q, wq, *alt, threshold) > frac):
-                        est = alt
-            cos_tol = None if est is None else _normal_tolerance(p, q, *est, threshold)
-        if est is None:
+        found = method.estimate(P[sample], Q[sample], W[sample], attempt=attempt,
+                                threshold=threshold, iterations=iterations, rng=rng,
+                                seed=seed + attempt, split=split, min_fraction=min_fraction)
+        if found is None:
             break
-        n, d = est
+        n, d, cos_tol = found
         signed = P @ n.astype(np.float32)  # n·X; the plane has n·X + d = 0
         agree = np.ones(len(P), bool) if cos_tol is None else Q @ n.astype(np.float32) > cos_tol
         inl = (np.abs(signed + d) <= threshold * d) & agree
@@ -257,16 +320,19 @@ def _inlier_fraction(pts, nrm, weights, n, d, threshold):
     return _share(weights, (res <= threshold) & agree)
 
 
-def fit_planes(depth, normals, labels, *, method="ransac", threshold=RANSAC_THRESHOLD,
-               iterations=200, min_inlier_fraction=MIN_INLIER_FRACTION, split=True,
-               min_area=MIN_AREA, max_ratio=MAX_DEPTH_RATIO, refine_normal=False, rng=0):
+def fit_planes(depth, normals, labels, *, method=FIT_DEFAULTS["method"],
+               threshold=FIT_DEFAULTS["threshold"], iterations=FIT_DEFAULTS["iterations"],
+               min_inlier_fraction=FIT_DEFAULTS["min_inlier_fraction"],
+               split=FIT_DEFAULTS["split"], min_area=FIT_DEFAULTS["min_area"],
+               max_ratio=MAX_DEPTH_RATIO, refine_normal=FIT_DEFAULTS["refine_normal"], rng=0):
     """Fit one plane per segment (splitting leaked segments) and pop pixels onto them.
 
     depth : (H, W) float32, metres, range along the ray; 0 = unknown.
     normals : (H, W, 3) float32, unit, facing the camera.
     labels : (H, W) int32, segments from :func:`popup_cli.segment.segment_planes`.
-    method : ``"ransac"`` (median normal + 1-parameter RANSAC on d, the paper's)
-        or ``"open3d"`` (Open3D's 3-point RANSAC on each segment's points).
+    method : a name in :data:`FIT_METHODS`: ``"ransac"`` (median normal +
+        1-parameter RANSAC on d, the paper's) or ``"open3d"`` (Open3D's 3-point
+        RANSAC on each segment's points).
     threshold : inlier tolerance on the plane distance, relative to the distance
         (0.03 = 3 %): residual ``|n·X + d| ≤ threshold·d``.
     iterations : RANSAC hypotheses per plane.
@@ -300,8 +366,8 @@ def fit_planes(depth, normals, labels, *, method="ransac", threshold=RANSAC_THRE
     if normals.shape != (h, w, 3) or labels.shape != (h, w):
         raise InputError(f"depth, normals and labels must be (H, W), (H, W, 3), (H, W); got "
                          f"{depth.shape}, {normals.shape}, {labels.shape}")
-    if method not in METHODS:
-        raise InputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    if method not in FIT_METHODS:
+        raise InputError(f"method must be one of {', '.join(FIT_METHODS)}, got {method!r}")
     if not 0 <= min_area < 1:
         raise InputError(f"min_area must be a fraction of the sphere in [0, 1), got {min_area}")
     if not 0 < threshold < 1:
@@ -334,11 +400,12 @@ def fit_planes(depth, normals, labels, *, method="ransac", threshold=RANSAC_THRE
     n_split = 0
     for seg in seg_ids:
         a, b = bounds[seg - 1], bounds[seg]
-        found = _fit_segment(pts_all[a:b], nrm_all[a:b], wts_all[a:b], method=method,
+        found = _fit_segment(pts_all[a:b], nrm_all[a:b], wts_all[a:b],
+                             method=FIT_METHODS[method],
                              threshold=threshold, iterations=iterations,
                              min_fraction=min_inlier_fraction, split=split,
                              min_area=min_area, rng=rng, seed=seed + int(seg),
-                             refine_normal=refine_normal and method == "ransac")
+                             refine_normal=refine_normal and FIT_METHODS[method].uses_normals)
         n_split += max(0, len(found) - 1)
         for n, d, member, n_inliers, rms in found:
             k = len(planes) + 1
@@ -533,10 +600,7 @@ def fit_bundle(bundle, *, camera_height=None, prior=DEFAULT_PRIOR, rng=0, **kwar
         bundle.meta["scale"] = {"factor": scale, "camera_height_m": camera_height,
                                 "floor_label": floor}
     bundle.meta["planes"] = stats
-    params = {k: kwargs.get(k, v) for k, v in (
-        ("method", "ransac"), ("threshold", RANSAC_THRESHOLD), ("iterations", 200),
-        ("min_inlier_fraction", MIN_INLIER_FRACTION), ("split", True), ("min_area", MIN_AREA),
-        ("refine_normal", False))}
+    params = {k: kwargs.get(k, v) for k, v in FIT_DEFAULTS.items()}
     bundle.add_stage("fit", {**params, "camera_height": camera_height, "prior": prior,
                              "seed": int(rng) if isinstance(rng, (int, np.integer)) else None,
                              **res.info})

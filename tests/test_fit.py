@@ -156,3 +156,41 @@ def test_all_depth_unknown():
     z = np.zeros((16, 32), np.float32)
     with pytest.raises(InputError, match="all depth is unknown"):
         fit_planes(z, np.zeros((16, 32, 3), np.float32), np.ones((16, 32), np.int32))
+
+
+def test_one_set_of_defaults_for_python_cli_and_bundle():
+    import inspect
+
+    from popup_cli.commands.fit import DEFAULTS, fit as fit_command
+    from popup_cli.fit import FIT_DEFAULTS
+    assert DEFAULTS == FIT_DEFAULTS
+    sig = inspect.signature(fit_planes).parameters
+    assert {k: sig[k].default for k in FIT_DEFAULTS} == FIT_DEFAULTS
+    cli = inspect.signature(fit_command).parameters
+    assert cli["method"].default == FIT_DEFAULTS["method"]
+    assert cli["no_split"].default is (not FIT_DEFAULTS["split"])
+
+
+def test_a_new_fit_method_plugs_in(room, monkeypatch):
+    """A fit method is one small class in FIT_METHODS; fit_planes does the rest."""
+    from popup_cli import fit as fitmod
+
+    calls = []
+
+    class MedianPlanes:
+        name, all_points, uses_normals = "median", True, True
+
+        def estimate(self, pts, nrm, weights, *, attempt, **kw):
+            calls.append(len(pts))
+            n = np.median(nrm, axis=0)
+            n /= np.linalg.norm(n)
+            return fitmod.PlaneEstimate(n, float(np.median(-(pts @ n))), None)
+
+    monkeypatch.setitem(fitmod.FIT_METHODS, "median", MedianPlanes())
+    labels, _ = segment_planes(room["boundary"], valid=room["depth"] > 0)
+    res = fit_planes(room["depth"], room["normals"], labels, method="median", split=False)
+    ref = fit_planes(room["depth"], room["normals"], labels, split=False)
+    assert len(calls) == len(res.planes) == len(ref.planes) == labels.max()
+    np.testing.assert_allclose(res.planes, ref.planes, atol=2e-3)  # median vs RANSAC d
+    with pytest.raises(InputError, match="method must be one of ransac, open3d, median"):
+        fit_planes(room["depth"], room["normals"], labels, method="nope")

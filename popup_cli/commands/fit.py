@@ -10,27 +10,34 @@ from popup_cli.commands.options import Debug, Input, MinArea, Output, Seed
 from popup_cli.commands.runner import check_option, say, stage
 from popup_cli.constants import MIN_AREA, MIN_INLIER_FRACTION, RANSAC_THRESHOLD
 
+# the defaults of popup_cli.fit.FIT_DEFAULTS (not imported: `popup --help` stays light;
+# tests/test_prior.py checks that they agree)
+DEFAULTS = {"method": "ransac", "threshold": RANSAC_THRESHOLD, "iterations": 200,
+            "min_inlier_fraction": MIN_INLIER_FRACTION, "split": True, "min_area": MIN_AREA,
+            "refine_normal": False}
+
 
 def fit(
     input: Input = "-",
     output: Output = None,
     method: Annotated[str, typer.Option(
         "--method", help="ransac: median normal + 1-parameter RANSAC on d (the paper's); "
-                         "open3d: Open3D's 3-point segment_plane.")] = "ransac",
+                         "open3d: Open3D's 3-point segment_plane.")] = DEFAULTS["method"],
     threshold: Annotated[float, typer.Option(
-        "--threshold", help="Inlier tolerance on |n·X + d|, relative to d.")] = RANSAC_THRESHOLD,
+        "--threshold", help="Inlier tolerance on |n·X + d|, relative to d.")]
+    = DEFAULTS["threshold"],
     iterations: Annotated[int, typer.Option(
-        "--iterations", help="RANSAC hypotheses per plane.", min=1)] = 200,
+        "--iterations", help="RANSAC hypotheses per plane.", min=1)] = DEFAULTS["iterations"],
     min_inlier_fraction: Annotated[float, typer.Option(
         "--min-inlier-fraction", help="Segments whose plane explains less are split.")]
-    = MIN_INLIER_FRACTION,
+    = DEFAULTS["min_inlier_fraction"],
     no_split: Annotated[bool, typer.Option(
         "--no-split", help="One plane per segment, never split (the paper's).")] = False,
-    min_area: MinArea = MIN_AREA,
+    min_area: MinArea = DEFAULTS["min_area"],
     refine_normal: Annotated[bool, typer.Option(
         "--refine-normal", help="Refine each plane's normal by total least squares on its "
                                 "inlier points (default: the median normal, as the paper).")]
-    = False,
+    = DEFAULTS["refine_normal"],
     camera_height: Annotated[Optional[float], typer.Option(
         "--camera-height", help="Rescale the scene so the floor is this many metres "
                                 "below the camera.", show_default=False)] = None,
