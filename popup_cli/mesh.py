@@ -350,7 +350,12 @@ def export_obj(mesh, name, texture=None):
     """Wavefront OBJ of the mesh as a dict of files: ``NAME.obj`` and ``NAME.mtl``,
     plus ``NAME.jpg`` with ``texture`` (JPEG bytes; the mesh needs ``uv``). Without
     a texture the vertex colours go in the OBJ's ``v x y z r g b`` lines (read by
-    MeshLab, Blender and trimesh). Faces keep popup's winding (towards the camera)."""
+    MeshLab, Blender and trimesh). Faces keep popup's winding (towards the camera).
+
+    The material asks to be shown unlit, as the photo: ``illum 0`` (colour without
+    lighting) and, with a texture, the photo also as the emission (``Ke``,
+    ``map_Ke``), which Blender's importer turns into an emission shader, so a render
+    of the OBJ shows the photo like the GLB's ``KHR_materials_unlit`` material does."""
     lines = [f"# popup {__version__}: camera frame y-up, metres", f"mtllib {name}.mtl",
              f"o {name}"]
     v = mesh.vertices.astype(np.float64)
@@ -369,10 +374,10 @@ def export_obj(mesh, name, texture=None):
     f = mesh.faces.astype(np.int64) + 1
     fmt = "f {0}/{0} {1}/{1} {2}/{2}" if texture is not None else "f {0} {1} {2}"
     lines.append("\n".join(fmt.format(*tri) for tri in f))
-    mtl = [f"newmtl {name}", "Ka 1 1 1", "Kd 1 1 1", "Ks 0 0 0", "d 1", "illum 1"]
+    mtl = [f"newmtl {name}", "Ka 1 1 1", "Kd 1 1 1", "Ks 0 0 0", "d 1", "illum 0"]
     files = {}
     if texture is not None:
-        mtl.append(f"map_Kd {name}.jpg")
+        mtl += ["Ke 1 1 1", f"map_Kd {name}.jpg", f"map_Ke {name}.jpg"]
         files[f"{name}.jpg"] = texture
     files[f"{name}.mtl"] = ("\n".join(mtl) + "\n").encode()
     files[f"{name}.obj"] = ("\n".join(lines) + "\n").encode()
