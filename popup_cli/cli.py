@@ -76,10 +76,12 @@ def main():
     """The console script: Typer's own usage errors become one line too (DESIGN.md §5)."""
     import sys
 
-    try:  # Typer ≥ 0.16 carries its own copy of Click
+    try:  # Typer ≥ 0.16 carries its own copy of Click (and its Abort in typer.exceptions)
         from typer._click import exceptions as cex
+        from typer.exceptions import Abort
     except ImportError:  # pragma: no cover - older Typer on the public Click
         from click import exceptions as cex
+        Abort = cex.Abort
 
     try:
         rv = app(standalone_mode=False)
@@ -93,7 +95,7 @@ def main():
         hint = f" (see {prefix} --help)"
         print(f"{prefix}: error: {exc.format_message()}{hint}", file=sys.stderr, flush=True)
         sys.exit(2)
-    except cex.Abort:
+    except Abort:
         print("popup: interrupted", file=sys.stderr, flush=True)
         sys.exit(130)
     except cex.ClickException as exc:

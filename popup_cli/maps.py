@@ -14,11 +14,18 @@ import os
 import threading
 from pathlib import Path
 
-os.environ.setdefault("OPENCV_IO_ENABLE_OPENEXR", "1")
-# OpenCV's own decoder limit, for the formats whose header popup does not parse
 from popup_cli.limits import check_pixels, image_header_size, max_pixels  # noqa: E402
 
-os.environ.setdefault("OPENCV_IO_MAX_IMAGE_PIXELS", str(max_pixels()))
+
+def opencv_environment():
+    """Set OpenCV's switches (unless the user set them): the OpenEXR codec on, and
+    OpenCV's own decoder limit, for the formats whose header popup does not parse,
+    at popup's pixel limit. OpenCV reads them once, at import or first use."""
+    os.environ.setdefault("OPENCV_IO_ENABLE_OPENEXR", "1")
+    os.environ.setdefault("OPENCV_IO_MAX_IMAGE_PIXELS", str(max_pixels()))
+
+
+opencv_environment()
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402

@@ -1,7 +1,8 @@
 """Hostile and careless input across every subcommand (DESIGN.md §5).
 
-Each case runs the real ``popup`` under a 2 GiB address-space limit and a 30 s
-timeout, and asserts: the exit code, exactly one line on stderr starting with
+Each case runs the real ``popup`` command line (``popup_cli.cli.main`` in a process
+of its own, forked from the suite's server: see ``conftest.ForkServer``) under a
+2 GiB address-space limit and a 30 s timeout, stdin from /dev/null, and asserts: the exit code, exactly one line on stderr starting with
 ``popup STAGE: error:`` and matching the case's pattern, no traceback, no
 temporary file left behind, and a pre-existing output file untouched.
 """
@@ -26,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import ROOT, meta_array
+from conftest import ROOT, fork_server, meta_array
 
 MEMORY_LIMIT = 2 << 30
 PRECIOUS = b"precious bytes that must survive\n"
@@ -36,10 +37,14 @@ def _limit():
     resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT, MEMORY_LIMIT))
 
 
-def popup(*args, stdin=None, cwd=None, env=None):
-    return subprocess.run([sys.executable, "-m", "popup_cli", *map(str, args)],
-                          stdin=stdin, capture_output=True, timeout=30, preexec_fn=_limit,
-                          cwd=cwd or ROOT, env={**os.environ, **(env or {})})
+def popup(*args, cwd=None, env=None):
+    if os.environ.get("POPUP_TEST_REAL_PROCESSES") == "1":
+        return subprocess.run([sys.executable, "-m", "popup_cli", *map(str, args)],
+                              stdin=subprocess.DEVNULL, capture_output=True, timeout=30,
+                              preexec_fn=_limit, cwd=cwd or ROOT,
+                              env={**os.environ, **(env or {})})
+    return fork_server().run(args, env={**os.environ, **(env or {})}, cwd=cwd or ROOT,
+                             rlimit_as=MEMORY_LIMIT, timeout=30)
 
 
 class Evil:
@@ -398,7 +403,7 @@ def outcomes(d, tmp_path_factory):
         out = work / {"mesh": "out.glb", "preview": "out.png",
                       "export-onnx": "out.onnx"}.get(argv[0], "out.npz")
         out.write_bytes(PRECIOUS)
-        proc = popup(*[a.format(d=d, out=out) for a in argv], stdin=subprocess.DEVNULL)
+        proc = popup(*[a.format(d=d, out=out) for a in argv])
         return name, (proc, out, work)
 
     with ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 2)) as pool:
