@@ -57,6 +57,21 @@ def accuracy(gt, res, min_area=0.005):
     return max(degs), float(np.mean(degs)), max(dds), float(np.mean(dds))
 
 
+def open3d_patches(depth, max_points=None):
+    """Open3D's own multi-plane detection on the scene's points: normal estimation
+    (30 nearest neighbours) + ``detect_planar_patches`` with its defaults. Returns
+    the number of patches."""
+    import open3d as o3d
+
+    from popup_cli.sphere import equirect_rays
+    ok = depth > 0
+    pts = (depth[ok, None] * equirect_rays(*depth.shape)[ok]).astype(np.float64)
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(30))
+    patches = pcd.detect_planar_patches(search_param=o3d.geometry.KDTreeSearchParamKNN(30))
+    return len(patches)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
@@ -77,6 +92,8 @@ def main(argv=None):
         o3d_res, t_o3d = timed(lambda: fit_planes(scene["depth"], scene["normals"], labels,
                                                   method="open3d", iterations=1000),
                                max(1, args.repeat // 2))
+        n_patches, t_patch = timed(lambda: open3d_patches(scene["depth"]), 1) \
+            if h <= 512 else (None, float("nan"))
         level = level_for_width(2 * h)
         icosphere(level)  # the grid is cached after its first use
         mesh, t_mesh = timed(lambda: build_mesh(res.plane_depth, labels=res.labels,
@@ -85,7 +102,7 @@ def main(argv=None):
         _, t_glb = timed(lambda: export_glb(mesh), max(1, args.repeat // 2))
         acc, acc_o3d = accuracy(gt, res), accuracy(gt, o3d_res)
         rows.append((h, t_seg, t_fit, t_o3d, level, t_mesh, t_glb, acc, acc_o3d,
-                     len(res.planes), len(o3d_res.planes)))
+                     len(res.planes), len(o3d_res.planes), t_patch, n_patches))
         print(f"{h}x{2 * h} done", file=sys.stderr)
     lines = [
         f"Machine: {platform.processor() or platform.machine()}, "
@@ -94,17 +111,21 @@ def main(argv=None):
         "Input: analytic room (seed %d) + 2 %% depth noise, 5° normal noise, noisy boundary "
         "map with 12 gaps (edge blur σ = 1.5 px per 256 rows)." % args.seed,
         "",
-        "| size | segment | fit (popup) | segment + fit | fit (Open3D, 1000 it.) | "
-        "Open3D / popup fit | normal error worst / mean, popup | Open3D | "
-        "abs. d error worst / mean, popup | Open3D | mesh (level) | GLB export |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| size | segment | fit (popup) | segment + fit | Open3D patches (normals + "
+        "detect_planar_patches) | ÷ popup segment + fit | fit (Open3D RANSAC per segment, "
+        "1000 it.) | ÷ popup fit | normal error worst / mean, popup | Open3D RANSAC | "
+        "abs. d error worst / mean, popup | Open3D RANSAC | mesh (level) | GLB export | "
+        "mesh + GLB |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for (h, ts, tf, to, lv, tm, tg, a, b, k1, k2) in rows:
+    for (h, ts, tf, to, lv, tm, tg, a, b, k1, k2, tp, n_p) in rows:
+        patch = (f"{tp * 1e3:.0f} ms ({n_p} patches) | {tp / (ts + tf):.0f}×" if n_p is not None
+                 else "not run (> 512 rows) | –")
         lines.append(
             f"| {h}x{2 * h} | {ts * 1e3:.0f} ms | {tf * 1e3:.0f} ms | {(ts + tf) * 1e3:.0f} ms "
-            f"| {to * 1e3:.0f} ms | {to / tf:.1f}× | {a[0]:.2f}° / {a[1]:.2f}° | "
+            f"| {patch} | {to * 1e3:.0f} ms | {to / tf:.1f}× | {a[0]:.2f}° / {a[1]:.2f}° | "
             f"{b[0]:.2f}° / {b[1]:.2f}° | {a[2]:.2f} / {a[3]:.2f} cm | {b[2]:.2f} / {b[3]:.2f} cm "
-            f"| {tm * 1e3:.0f} ms ({lv}) | {tg * 1e3:.0f} ms |")
+            f"| {tm * 1e3:.0f} ms ({lv}) | {tg * 1e3:.0f} ms | {(tm + tg) * 1e3:.0f} ms |")
     table = "\n".join(lines)
     print(table)
     if args.out:

@@ -246,11 +246,13 @@ def with_texture_coords(mesh):
         mean = np.nanmean(np.where(np.isnan(others).all(1, keepdims=True), 0.5, others),
                           axis=1)
         cu = np.where(pole, mean[:, None], cu)
-    # one output vertex per distinct (vertex, u)
-    key = np.stack([f.ravel(), np.round(cu.ravel() * 2 ** 20).astype(np.int64)], 1)
-    uniq, inverse = np.unique(key, axis=0, return_inverse=True)
-    src = uniq[:, 0]
-    uv = np.stack([uniq[:, 1] / 2 ** 20, v0[src]], 1).astype(np.float32)
+    # one output vertex per distinct (vertex, u), ordered by vertex then u: one int64
+    # key (vertex · 2^22 + u · 2^20, u < 2 after the seam copies) sorts ~15× faster
+    # than np.unique over rows and gives the same order
+    code = np.round(cu.ravel() * 2 ** 20).astype(np.int64)
+    uniq, inverse = np.unique(f.ravel() * (1 << 22) + code, return_inverse=True)
+    src = uniq >> 22
+    uv = np.stack([(uniq & ((1 << 22) - 1)) / 2 ** 20, v0[src]], 1).astype(np.float32)
     return dataclasses.replace(mesh, vertices=mesh.vertices[src], colors=mesh.colors[src],
                                labels=mesh.labels[src],
                                faces=inverse.reshape(-1, 3).astype(np.int32), uv=uv,

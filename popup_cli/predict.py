@@ -189,13 +189,16 @@ def predict_maps(model, rgb, *, size=None, run_size=None, normals="network"):
 
 
 def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals="auto",
-                   align=True, warn=None):
+                   align=True, warn=None, return_photo=False):
     """A scene bundle (rgb, depth, normals, boundary) predicted from an image file.
 
     align : level the panorama first (:func:`popup_cli.align.align_panorama`, at
         the image's full resolution) so the network sees it upright; the bundle
         is then in the aligned frame with ``meta["align"]`` (DESIGN.md §7).
     warn : callable taking one line, told when the alignment was not possible.
+    return_photo : also return the photo at its full resolution, in the bundle's
+        frame (aligned when the bundle is), e.g. to texture the mesh without
+        reading and rotating it again: ``(bundle, photo)``.
     """
     from popup_cli.bundle import Bundle, new_meta
     from popup_cli.maps import read_image_rgb, resize_map
@@ -225,4 +228,4 @@ def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals=
     bundle.add_stage("predict", {"model": model.name, "sha256": model.sha256,
                                  "size": list(bundle.shape), "run_size": list(run),
                                  "normals": source, "align": bool(align)})
-    return bundle
+    return (bundle, rgb) if return_photo else bundle

@@ -120,9 +120,10 @@ def _renders(mesh, w, h, threads=0):
     from popup_cli.mesh import Mesh, plane_palette
     from popup_cli.render import raycast_scene, render_mesh
 
-    used = np.unique(mesh.faces)
-    if len(used) == 0:
+    if len(mesh.faces) == 0:
         return [_placeholder(h, w, "empty mesh")] * 3
+    used = np.zeros(len(mesh.vertices), bool)  # a mask: np.unique would sort 10^6 indices
+    used[mesh.faces.ravel()] = True
     v = mesh.vertices[used]
     radius = float(np.percentile(np.hypot(v[:, 0], v[:, 2]), 95)) or 1.0
     floor = float(np.percentile(v[:, 1], 2))

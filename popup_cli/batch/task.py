@@ -136,8 +136,8 @@ def _build(path, tmp, opts):
 
     threads = opts.threads or _worker_threads()
     model = load_model(opts.model, threads)
-    bundle = predict_bundle(path, model=model, size=opts.size, run_size=opts.run_size,
-                            normals=opts.normals, align=opts.align)
+    bundle, photo = predict_bundle(path, model=model, size=opts.size, run_size=opts.run_size,
+                                   normals=opts.normals, align=opts.align, return_photo=True)
     bundle.meta["source"] = Path(path).name
     segment_bundle(bundle, min_area=opts.min_area)
     fit_bundle(bundle, min_area=opts.min_area, camera_height=opts.camera_height,
@@ -153,12 +153,7 @@ def _build(path, tmp, opts):
     mesh = mesh_bundle(bundle, level=opts.level)
     _write(tmp, BUNDLE_NAME, bundle_to_bytes(bundle, compress=True))
     if opts.texture:
-        from popup_cli.maps import read_image_rgb
         from popup_cli.mesh import texture_jpeg, with_texture_coords
-        photo = read_image_rgb(path)
-        if "align" in bundle.meta:
-            from popup_cli.align import rotate_equirect
-            photo = rotate_equirect(photo, bundle.meta["align"]["rotation"])
         _write(tmp, "room.glb", export_glb(with_texture_coords(mesh), texture_jpeg(photo)))
     else:
         _write(tmp, "room.glb", export_glb(mesh))
