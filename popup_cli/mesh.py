@@ -12,6 +12,7 @@ are wound to face the camera at the centre. Exporters return bytes: binary PLY
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -61,6 +62,15 @@ def plane_palette(k):
     table = np.stack([np.choose(i, [val, q, p, p, t, val]), np.choose(i, [t, val, val, q, p, p]),
                       np.choose(i, [p, p, t, val, val, q])], axis=1)
     return np.vstack([[[128, 128, 128]], (table * 255 + 0.5).astype(np.uint8)]).astype(np.uint8)
+
+
+@lru_cache(maxsize=4)
+def _camera_faces(level):
+    """The icosphere's faces of ``level`` wound towards the camera (its own face
+    outwards), int32, read-only: made once per level."""
+    tri = icosphere(level)[1][:, [0, 2, 1]].astype(np.int32)
+    tri.setflags(write=False)
+    return tri
 
 
 def _vertex_depths(dirs, labels_v, planes, interp):
@@ -137,8 +147,9 @@ def build_mesh(plane_depth, *, labels=None, planes=None, rgb=None, level=None,
         r = interp
     good = r > 0
     verts = (dirs * np.where(good, r, 0.0)[:, None]).astype(np.float32)
-    tri = faces[:, [0, 2, 1]]  # icosphere faces point outward; face the camera instead
-    keep = good[tri].all(axis=1)
+    tri = _camera_faces(level)  # icosphere faces point outward; face the camera instead
+    g3 = good[tri]
+    keep = g3[:, 0] & g3[:, 1] & g3[:, 2]  # (column-wise: reductions along rows of 3 are slow)
     n_unknown = int((~keep).sum())
     n_occ = 0
     if not keep_occlusions:
@@ -146,7 +157,9 @@ def build_mesh(plane_depth, *, labels=None, planes=None, rgb=None, level=None,
         lt = labels_v[tri]
         one_plane = (lt[:, 0] > 0) & (lt[:, 0] == lt[:, 1]) & (lt[:, 1] == lt[:, 2])
         with np.errstate(divide="ignore", invalid="ignore"):
-            jump = rt.max(axis=1) > occlusion_ratio * rt.min(axis=1)
+            hi = np.maximum(np.maximum(rt[:, 0], rt[:, 1]), rt[:, 2])
+            lo = np.minimum(np.minimum(rt[:, 0], rt[:, 1]), rt[:, 2])
+            jump = hi > occlusion_ratio * lo
         occ = keep & ~one_plane & jump
         n_occ = int(occ.sum())
         keep &= ~occ
@@ -171,7 +184,7 @@ def build_mesh(plane_depth, *, labels=None, planes=None, rgb=None, level=None,
     info = {"level": level, "n_vertices": int(len(verts)), "n_faces": int(len(out_faces)),
             "n_faces_unknown_depth": n_unknown, "n_faces_occlusion": n_occ,
             "n_faces_crack_fill": n_fill, "n_vertices_on_planes": int((labels_v > 0).sum())}
-    return Mesh(verts, out_faces.astype(np.int32), colors, labels_v, info)
+    return Mesh(verts, out_faces.astype(np.int32, copy=False), colors, labels_v, info)
 
 
 def mesh_bundle(bundle, *, record=True, **kwargs):
@@ -238,25 +251,47 @@ def with_texture_coords(mesh):
     v0 = (np.pi / 2 - lat) / np.pi
     f = mesh.faces.astype(np.int64)
     cu = u0[f]
-    seam = cu.max(1) - cu.min(1) > 0.5
+    seam = np.maximum(np.maximum(cu[:, 0], cu[:, 1]), cu[:, 2]) - \
+        np.minimum(np.minimum(cu[:, 0], cu[:, 1]), cu[:, 2]) > 0.5
     cu = np.where(seam[:, None] & (cu < 0.5), cu + 1.0, cu)
     pole = np.cos(lat)[f] < 1e-6
-    if pole.any():
-        others = np.where(pole, np.nan, cu)
+    at_pole = np.flatnonzero(pole[:, 0] | pole[:, 1] | pole[:, 2])  # a handful of faces
+    if at_pole.size:
+        pp, pc = pole[at_pole], cu[at_pole]
+        others = np.where(pp, np.nan, pc)
         mean = np.nanmean(np.where(np.isnan(others).all(1, keepdims=True), 0.5, others),
                           axis=1)
-        cu = np.where(pole, mean[:, None], cu)
-    # one output vertex per distinct (vertex, u), ordered by vertex then u: one int64
-    # key (vertex · 2^22 + u · 2^20, u < 2 after the seam copies) sorts ~15× faster
-    # than np.unique over rows and gives the same order
+        cu[at_pole] = np.where(pp, mean[:, None], pc)
+    # one output vertex per distinct (vertex, u), ordered by vertex then u, as one
+    # int64 key (vertex · 2^22 + u · 2^20; u < 2 after the seam copies). Almost every
+    # corner keeps its vertex's own u: only the few others (seam, poles) are sorted
+    flat = f.ravel()
     code = np.round(cu.ravel() * 2 ** 20).astype(np.int64)
-    uniq, inverse = np.unique(f.ravel() * (1 << 22) + code, return_inverse=True)
+    base = np.round(u0 * 2 ** 20).astype(np.int64)
+    special = code != base[flat]
+    has_base = np.zeros(len(v), bool)
+    has_base[flat[~special]] = True
+    base_keys = np.flatnonzero(has_base) * (1 << 22) + base[has_base]
+    uniq = _sorted_unique(np.concatenate([base_keys, flat[special] * (1 << 22) +
+                                          code[special]]))
+    inverse = np.empty(len(flat), np.int64)
+    slot = np.zeros(len(v), np.int64)
+    slot[has_base] = np.searchsorted(uniq, base_keys)
+    inverse[~special] = slot[flat[~special]]
+    inverse[special] = np.searchsorted(uniq, flat[special] * (1 << 22) + code[special])
     src = uniq >> 22
     uv = np.stack([(uniq & ((1 << 22) - 1)) / 2 ** 20, v0[src]], 1).astype(np.float32)
     return dataclasses.replace(mesh, vertices=mesh.vertices[src], colors=mesh.colors[src],
                                labels=mesh.labels[src],
                                faces=inverse.reshape(-1, 3).astype(np.int32), uv=uv,
                                info={**mesh.info, "n_vertices_textured": int(len(src))})
+
+
+def _sorted_unique(a):
+    """np.unique of an int64 array by sorting (numpy ≥ 2's hash-based unique is
+    several times slower here)."""
+    a = np.sort(a)
+    return a[np.r_[True, a[1:] != a[:-1]]] if len(a) else a
 
 
 def texture_jpeg(image, *, max_width=None, quality=92):
@@ -277,6 +312,10 @@ def srgb_to_linear(c):
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
+# each 8-bit sRGB value's linear float32, as srgb_to_linear gives it
+_LINEAR_LUT = srgb_to_linear(np.arange(256) / 255.0).astype(np.float32)
+
+
 def export_glb(mesh, texture=None):
     """GLB (binary glTF 2.0) bytes written from preallocated buffers: positions,
     triangles, and either vertex colours (converted to linear, as glTF defines
@@ -288,16 +327,20 @@ def export_glb(mesh, texture=None):
     import struct
 
     pos = np.ascontiguousarray(mesh.vertices, np.float32)
-    idx = np.ascontiguousarray(mesh.faces, np.uint32).ravel()
+    faces = np.ascontiguousarray(mesh.faces)
+    # int32 indices (never negative) are their uint32 bytes: a view, not a copy
+    idx = (faces.view(np.uint32) if faces.dtype == np.int32 else faces.astype(np.uint32)).ravel()
     textured = texture is not None
     if textured and mesh.uv is None:
         raise ValueError("a textured GLB needs texture coordinates: with_texture_coords()")
-    parts, views, accessors = [], [], []
+    parts, views, accessors = [], [], []  # parts: (offset, bytes-like) of the BIN chunk
+    end = [0]
 
     def add(data, target=None):
-        offset = sum(len(p) for p in parts)
-        data = bytes(data)
-        parts.append(data + b"\0" * (-len(data) % 4))
+        data = memoryview(data).cast("B")  # no copy: arrays are written once, at the end
+        offset = end[0]
+        parts.append((offset, data))
+        end[0] = offset + len(data) + (-len(data) % 4)
         view = {"buffer": 0, "byteOffset": offset, "byteLength": len(data)}
         if target:
             view["target"] = target
@@ -309,17 +352,18 @@ def export_glb(mesh, texture=None):
                           "type": kind, **extra})
         return len(accessors) - 1
 
-    vmin = pos.min(0).tolist() if len(pos) else [0, 0, 0]
-    vmax = pos.max(0).tolist() if len(pos) else [0, 0, 0]
-    attrs = {"POSITION": accessor(add(pos.tobytes(), 34962), 5126, len(pos), "VEC3",
+    # per column (numpy's axis-0 reduction over (N, 3) is ~15x slower)
+    vmin = [float(pos[:, k].min()) for k in range(3)] if len(pos) else [0, 0, 0]
+    vmax = [float(pos[:, k].max()) for k in range(3)] if len(pos) else [0, 0, 0]
+    attrs = {"POSITION": accessor(add(pos, 34962), 5126, len(pos), "VEC3",
                                   min=vmin, max=vmax)}
     if textured:
-        attrs["TEXCOORD_0"] = accessor(add(np.ascontiguousarray(mesh.uv, np.float32)
-                                           .tobytes(), 34962), 5126, len(pos), "VEC2")
+        attrs["TEXCOORD_0"] = accessor(add(np.ascontiguousarray(mesh.uv, np.float32), 34962),
+                                       5126, len(pos), "VEC2")
     else:
-        lin = srgb_to_linear(mesh.colors.astype(np.float64) / 255.0).astype(np.float32)
-        attrs["COLOR_0"] = accessor(add(lin.tobytes(), 34962), 5126, len(pos), "VEC3")
-    ind = accessor(add(idx.tobytes(), 34963), 5125, len(idx), "SCALAR")
+        lin = np.ascontiguousarray(_LINEAR_LUT[mesh.colors])
+        attrs["COLOR_0"] = accessor(add(lin, 34962), 5126, len(pos), "VEC3")
+    ind = accessor(add(idx, 34963), 5125, len(idx), "SCALAR")
     material = {"name": "photo" if textured else "vertex colours", "doubleSided": True,
                 "pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, 1], "metallicFactor": 0.0,
                                          "roughnessFactor": 1.0},
@@ -337,15 +381,19 @@ def export_glb(mesh, texture=None):
         gltf["samplers"] = [{"magFilter": 9729, "minFilter": 9987, "wrapS": 10497,
                              "wrapT": 33071}]
         gltf["textures"] = [{"source": 0, "sampler": 0}]
-    binary = b"".join(parts)
-    gltf["buffers"] = [{"byteLength": len(binary)}]
+    n_bin = end[0]
+    gltf["buffers"] = [{"byteLength": n_bin}]
     gltf["bufferViews"], gltf["accessors"] = views, accessors
     js = json.dumps(gltf, separators=(",", ":")).encode()
     js += b" " * (-len(js) % 4)
-    total = 12 + 8 + len(js) + 8 + len(binary)
-    return b"".join([struct.pack("<4sII", b"glTF", 2, total),
-                     struct.pack("<I4s", len(js), b"JSON"), js,
-                     struct.pack("<I4s", len(binary), b"BIN\0"), binary])
+    total = 12 + 8 + len(js) + 8 + n_bin
+    out = bytearray(total)  # one buffer, each part copied into it once (padding stays 0)
+    head = struct.pack("<4sII", b"glTF", 2, total) + struct.pack("<I4s", len(js), b"JSON") + \
+        js + struct.pack("<I4s", n_bin, b"BIN\0")
+    out[:len(head)] = head
+    for offset, data in parts:
+        out[len(head) + offset:len(head) + offset + len(data)] = data
+    return bytes(out)
 
 
 def export_obj(mesh, name, texture=None):

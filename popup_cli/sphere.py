@@ -186,22 +186,38 @@ def sampling_plan(lon, lat, h, w):
             "j1": np.mod(j0 + 1, w), "wi": wi, "wj": wj}
 
 
+def _flat_plan(plan):
+    """The plan as flat pixel indices: the nearest pixel's, and the four bilinear
+    corners' with their weights (made once per plan, kept in it: one gather per
+    corner instead of two-index fancy indexing, the same numbers)."""
+    got = plan.get("flat")
+    if got is None:
+        w = plan["shape"][1]
+        i0, j0, j1, wi, wj = plan["i0"], plan["j0"], plan["j1"], plan["wi"], plan["wj"]
+        near_i, near_j = plan["near"]
+        got = (near_i * w + near_j,
+               [(i0 * w + j0, (1 - wi) * (1 - wj)), (i0 * w + j1, (1 - wi) * wj),
+                ((i0 + 1) * w + j0, wi * (1 - wj)), ((i0 + 1) * w + j1, wi * wj)])
+        plan["flat"] = got
+    return got
+
+
 def apply_sampling(image, plan, *, mode="bilinear", valid=None):
     """Sample ``image`` with a :func:`sampling_plan` (see :func:`sample_equirect`)."""
     if tuple(image.shape[:2]) != tuple(plan["shape"]):
         raise InputError(f"map is {image.shape[0]}x{image.shape[1]} but the sampling plan "
                          f"is for {plan['shape'][0]}x{plan['shape'][1]}")
+    near, corners = _flat_plan(plan)
+    flat = image.reshape((-1,) + image.shape[2:])  # a view for contiguous maps
     if mode == "nearest":
-        return image[plan["near"]]
-    i0, j0, j1, wi, wj = plan["i0"], plan["j0"], plan["j1"], plan["wi"], plan["wj"]
-    corners = [(i0, j0, (1 - wi) * (1 - wj)), (i0, j1, (1 - wi) * wj),
-               (i0 + 1, j0, wi * (1 - wj)), (i0 + 1, j1, wi * wj)]
+        return np.take(flat, near, axis=0)
+    vflat = None if valid is None else valid.reshape(-1)
     acc = 0.0
     wsum = 0.0
-    for ii, jj, wt in corners:
-        if valid is not None:
-            wt = wt * valid[ii, jj]
-        val = image[ii, jj].astype(np.float64)
+    for idx, wt in corners:
+        if vflat is not None:
+            wt = wt * vflat[idx]
+        val = np.take(flat, idx, axis=0).astype(np.float64)
         acc = acc + (val * wt[..., None] if image.ndim == 3 else val * wt)
         wsum = wsum + wt
     if valid is None:
