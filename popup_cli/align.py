@@ -480,7 +480,7 @@ def rotate_bundle(bundle, rotation):
     if "boundary" in a:
         a["boundary"] = np.maximum(rotate_equirect(a["boundary"], rot), 0).astype(np.float32)
     if "normals" in a:
-        nrm = rotate_equirect(a["normals"], rot).astype(np.float64) @ rot.T
+        nrm = rotate_equirect(a["normals"], rot).astype(np.float64) @ np.ascontiguousarray(rot.T)
         norm = np.linalg.norm(nrm, axis=-1, keepdims=True)
         nrm = np.where(norm > 0.5, nrm / np.maximum(norm, 1e-12), 0.0)
         a["normals"] = nrm.astype(np.float32)

@@ -66,7 +66,8 @@ def _dominant_normal(nrm, rng, samples=64, cos_tol=np.cos(np.radians(15))):
     """The median of the largest cluster of normals (for a segment holding
     several planes, where the plain median is a mixture)."""
     pick = nrm[rng.choice(len(nrm), size=min(samples, len(nrm)), replace=False)]
-    support = (nrm @ pick.T > cos_tol).sum(axis=0)
+    # a contiguous right operand: float32 matmul with a transposed one is ~30x slower
+    support = np.count_nonzero(nrm @ np.ascontiguousarray(pick.T) > cos_tol, axis=0)
     best = pick[int(np.argmax(support))]
     return _median_normal(nrm[nrm @ best > cos_tol])
 
@@ -276,7 +277,8 @@ def _fit_segment(pts, nrm, weights, *, method, threshold, iterations, min_fracti
         inl = (np.abs(signed + d) <= threshold * d) & agree
         if not inl.any():
             break
-        d = float(-signed[inl].mean(dtype=np.float64))  # least squares on all inliers
+        # (index arrays and take(): boolean indexing of large arrays is ~5x slower)
+        d = float(-signed.take(np.flatnonzero(inl)).mean(dtype=np.float64))  # least squares
         res = np.abs(signed + d)
         inl = (res <= threshold * d) & agree
         if refine_normal and inl.sum() >= MIN_PIXELS:
@@ -287,19 +289,21 @@ def _fit_segment(pts, nrm, weights, *, method, threshold, iterations, min_fracti
                 res = np.abs(signed + d)
                 inl = (res <= threshold * d) & agree
         n_inl = int(inl.sum())
-        rms = float(np.sqrt(np.mean(np.square(res[inl], dtype=np.float64)))) if n_inl else 0.0
+        rms = float(np.sqrt(np.mean(np.square(res.take(np.flatnonzero(inl)), dtype=np.float64)))) \
+            if n_inl else 0.0
         if not split or (attempt == 0 and _share(W, inl) >= min_fraction):
             out.append((n, d, np.ones(len(pts), bool), n_inl, rms))
             cur = cur[:0]
             break
         claim = (res <= CLAIM_FACTOR * threshold * d) & agree
-        if W[claim].sum() < min_area:  # what is left is no plane (or curved)
+        ic = np.flatnonzero(claim)
+        if W.take(ic).sum() < min_area:  # what is left is no plane (or curved)
             break
         member = np.zeros(len(pts), bool)
-        member[cur[claim]] = True
+        member[cur.take(ic)] = True
         out.append((n, d, member, n_inl, rms))
-        keep = ~claim
-        cur, P, Q, W = cur[keep], P[keep], Q[keep], W[keep]
+        ik = np.flatnonzero(~claim)
+        cur, P, Q, W = cur.take(ik), P.take(ik, axis=0), Q.take(ik, axis=0), W.take(ik)
     if out and len(cur):
         # leftovers join the segment's plane that explains them best, if any does
         res = np.stack([np.abs(P @ o[0] + o[1]) / o[1] for o in out], axis=1)
@@ -312,7 +316,7 @@ def _fit_segment(pts, nrm, weights, *, method, threshold, iterations, min_fracti
 
 def _share(weights, mask):
     """The share of the solid angle (not of the pixels) that ``mask`` covers."""
-    return float(weights[mask].sum() / max(weights.sum(), 1e-300))
+    return float(weights.take(np.flatnonzero(mask)).sum() / max(weights.sum(), 1e-300))
 
 
 def _inlier_fraction(pts, nrm, weights, n, d, threshold):
