@@ -85,9 +85,11 @@ class ForkServer:
 
     def close(self):
         import shutil
-        if self.proc is not None and self.proc.poll() is None:
-            self.requests.close()
-            self.proc.wait(30)
+        if self.proc is not None:
+            self.requests.close()  # the server's loop ends at EOF
+            self.replies.close()
+            if self.proc.poll() is None:
+                self.proc.wait(30)
         shutil.rmtree(self.tmp, ignore_errors=True)
 
 
