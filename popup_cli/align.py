@@ -168,9 +168,16 @@ def _votes(normals, weights, dirs, sigma):
     """Σ w·K(n·v) for each candidate direction v (rows of dirs)."""
     # a compact kernel (1 − t²)² on |t| < 1 with t = n·v / 2σ: as sharp as a
     # Gaussian of width σ, without exp, and as a matrix product
-    t = (dirs @ normals.T) * (0.5 / sigma)
-    k = np.maximum(0.0, 1.0 - t * t)
-    return (k * k) @ weights
+    # in float32 (half the memory traffic of the (dirs × lines) matrix), contiguous
+    # operands (a transposed one takes numpy's slow matmul path)
+    nt = np.ascontiguousarray(normals.T, np.float32)
+    t = np.asarray(dirs, np.float32) @ nt
+    t *= np.float32(0.5 / sigma)
+    np.multiply(t, t, out=t)
+    np.subtract(np.float32(1.0), t, out=t)
+    np.maximum(t, np.float32(0.0), out=t)
+    np.multiply(t, t, out=t)
+    return (t @ np.asarray(weights, np.float32)).astype(np.float64)
 
 
 def _peaks(dirs, votes, *, count, sep_deg):

@@ -108,13 +108,6 @@ def _segments(base, labels):
     return img
 
 
-def _cut_above(mesh, y):
-    """The mesh without faces that reach above height ``y`` (the dollhouse cut)."""
-    from popup_cli.mesh import Mesh
-    keep = (mesh.vertices[mesh.faces][:, :, 1] <= y).all(axis=1)
-    return Mesh(mesh.vertices, mesh.faces[keep], mesh.colors, mesh.labels, mesh.info)
-
-
 def _renders(mesh, w, h, threads=0):
     """Three (h, w, 3) renders of the popped-up mesh: inside, plan view, dollhouse."""
     from popup_cli.mesh import Mesh, plane_palette
@@ -131,17 +124,18 @@ def _renders(mesh, w, h, threads=0):
     # the geometry (and its occlusion holes) shows, not just the panorama again
     behind = v[(v[:, 2] > 0) & (np.abs(v[:, 0]) < 0.3 * v[:, 2]) & (np.abs(v[:, 1]) < 0.5)]
     back = 0.5 * float(np.median(behind[:, 2])) if len(behind) else 0.0
+    scene = raycast_scene(mesh, threads=threads)
     inside = render_mesh(mesh, (0, 0, back), (0, -0.3, back - 1), width=w, height=h,
-                         fov_deg=100, background=BG, threads=threads)
-    cut = _cut_above(mesh, 0.0)
-    scene = raycast_scene(cut, threads=threads)  # the plan and dollhouse views share it
-    top = render_mesh(cut, (0, 2.2 * radius, 1e-3), (0, floor, 0), width=w, height=h,
-                      fov_deg=90, background=BG, scene=scene, threads=threads)
+                         fov_deg=100, background=BG, scene=scene, threads=threads)
+    # the views from above see the room cut open at eye level (y = 0): the same
+    # scene, each ray starting at the section (one scene for all three views)
+    top = render_mesh(mesh, (0, 2.2 * radius, 1e-3), (0, floor, 0), width=w, height=h,
+                      fov_deg=90, background=BG, scene=scene, threads=threads, below=0.0)
     k = int(mesh.labels.max()) if len(mesh.labels) else 0
-    by_plane = Mesh(cut.vertices, cut.faces, plane_palette(k)[mesh.labels], mesh.labels)
+    by_plane = Mesh(mesh.vertices, mesh.faces, plane_palette(k)[mesh.labels], mesh.labels)
     eye = np.array([0.9, 1.3, 1.5]) * radius
     doll = render_mesh(by_plane, eye, (0, floor * 0.6, 0), width=w, height=h, fov_deg=70,
-                       background=BG, scene=scene, threads=threads)
+                       background=BG, scene=scene, threads=threads, below=0.0)
     return [_label(inside, "mesh, inside (looking -z)"),
             _label(top, "from above, cut at eye level"),
             _label(doll, "planes, dollhouse view")]

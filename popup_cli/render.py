@@ -43,21 +43,38 @@ def raycast_scene(mesh, *, threads=0):
 
 
 def render_mesh(mesh, eye, target, *, width=640, height=480, fov_deg=90.0,
-                background=(30, 30, 30), scene=None, threads=0):
+                background=(30, 30, 30), scene=None, threads=0, below=None):
     """(height, width, 3) uint8 image of ``mesh`` (a :class:`popup_cli.mesh.Mesh`).
 
-    scene : a :func:`raycast_scene` of this mesh's vertices and faces, to reuse.
+    scene : a :func:`raycast_scene` of this mesh's vertices and faces, to reuse
+        (building one is most of the cost of a render).
     threads : ray-casting threads (0 = all cores; 1 in a batch worker).
+    below : a height y: show only what lies below it, an exact section of the mesh
+        there (each ray starts where it crosses y; rays that stay above see
+        nothing). Used for views from above that cut the room open, without a
+        second scene of the cut mesh.
     """
     import open3d as o3d
 
     if scene is None:
         scene = raycast_scene(mesh, threads=threads)
     rays = look_at_rays(eye, target, width=width, height=height, fov_deg=fov_deg)
+    if below is not None:
+        o, d = rays[..., 1].astype(np.float64), rays[..., 4].astype(np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(o > below, (below - o) / d, 0.0)  # to the section plane
+        never = (o > below) & ~(d < 0)  # above it, looking up or level: nothing
+        t = np.where(never | ~np.isfinite(t), 0.0, np.maximum(t, 0.0))
+        rays = rays.copy()
+        rays[..., :3] += (t[..., None] * rays[..., 3:]).astype(np.float32)
+    else:
+        never = None
     hit = scene.cast_rays(o3d.core.Tensor(rays), nthreads=int(threads))
     prim = hit["primitive_ids"].numpy().astype(np.int64)
     uv = hit["primitive_uvs"].numpy()
     ok = prim != scene.INVALID_ID
+    if never is not None:
+        ok &= ~never
     img = np.empty((height, width, 3), np.float64)
     img[:] = background
     if ok.any():
