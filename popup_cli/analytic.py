@@ -15,6 +15,7 @@ import numpy as np
 from scipy import ndimage
 
 from popup_cli.bundle import Bundle, new_meta
+from popup_cli.polygon import point_in_polygon
 from popup_cli.sphere import equirect_rays, pad_wrap, wrap_neighbours_differ
 
 __all__ = ["analytic_room", "add_noise", "add_network_errors", "room_surfaces", "room_depth"]
@@ -39,14 +40,6 @@ def _chamfered_rectangle(rng, n_walls):
         poly.append((x + (px - x) * s / la, z + (pz - z) * s / la))
         poly.append((x + (nx - x) * t / lb, z + (nz - z) * t / lb))
     return np.array(poly)
-
-
-def _inside_polygon(poly, x, z):
-    inside = True
-    for k in range(len(poly)):
-        (x0, z0), (x1, z1) = poly[k], poly[(k + 1) % len(poly)]
-        inside &= (x1 - x0) * (z - z0) - (z1 - z0) * (x - x0) >= 0
-    return inside
 
 
 def _surface(corners, outward):
@@ -95,9 +88,9 @@ def room_surfaces(rng, *, n_walls=None, n_boxes=2):
             np.array([[c, s], [-s, c]]) + (cx, cz)
         grown = np.array([[-sx - 0.6, -sz - 0.6], [sx + 0.6, -sz - 0.6], [sx + 0.6, sz + 0.6],
                           [-sx - 0.6, sz + 0.6]]) / 2 @ np.array([[c, s], [-s, c]]) + (cx, cz)
-        if not all(_inside_polygon(poly, x, z) for x, z in grown):
+        if not all(point_in_polygon(poly, x, z) for x, z in grown):
             continue
-        if _inside_polygon(grown, 0.0, 0.0) or \
+        if point_in_polygon(grown, 0.0, 0.0) or \
                 np.hypot(cx, cz) < 0.6 + max(sx, sz) / 2:
             continue
         if any(np.hypot(cx - bx, cz - bz) < 0.8 + max(sx, sz) for bx, bz in

@@ -32,6 +32,7 @@ import math
 import numpy as np
 
 from popup_cli.errors import InputError, ProcessingError
+from popup_cli.polygon import point_in_polygon, polygon_area, signed_area
 from popup_cli.sphere import check_equirect_shape, equirect_lonlat, equirect_rays
 
 __all__ = ["room_layout", "layout_bundle", "layout_depth", "plan_svg", "plan_png",
@@ -263,7 +264,8 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         else:
             corners.append(p)
     poly = _drop_duplicates(np.array(corners), 1e-6 * fy) if len(corners) >= 3 else None
-    if poly is None or len(poly) < 3 or _area(poly) <= 0 or not _inside(poly, np.zeros(2)) \
+    if poly is None or len(poly) < 3 or polygon_area(poly) <= 0 or \
+            not point_in_polygon(poly, 0.0, 0.0) \
             or not _star_shaped(poly) or not _agrees(poly, measured):
         # the fitted walls do not close a room (typical of a network's rough planes):
         # the polygon of the columns' wall distances instead
@@ -297,7 +299,7 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
     poly = approx.astype(np.float64)
     if mode == "manhattan" or (mode == "auto" and manhattan_frame):
         poly = _manhattanise(poly)
-    if len(poly) < 3 or not _inside(poly, np.zeros(2)):
+    if len(poly) < 3 or not point_in_polygon(poly, 0.0, 0.0):
         raise ProcessingError("the walls do not close a polygon around the camera")
     out = _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen)
     out["evidence"] = "columns"
@@ -410,21 +412,6 @@ def _drop_duplicates(poly, tol):
     return poly[keep]
 
 
-def _area(poly):
-    x, z = poly[:, 0], poly[:, 1]
-    return abs(0.5 * float(np.dot(x, np.roll(z, -1)) - np.dot(z, np.roll(x, -1))))
-
-
-def _inside(poly, p):
-    inside = False
-    for (x0, z0), (x1, z1) in zip(poly, np.roll(poly, -1, axis=0)):
-        if (z0 > p[1]) != (z1 > p[1]):
-            xc = x0 + (p[1] - z0) * (x1 - x0) / (z1 - z0)
-            if xc > p[0]:
-                inside = not inside
-    return inside
-
-
 def _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen):
     p = poly * scale
     walls = []
@@ -444,7 +431,7 @@ def _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen):
             "floor_y": round(-float(fy * scale), 6), "ceiling_y": round(float(cy * scale), 6),
             "polygon": [[round(float(x), 6), round(float(z), 6)] for x, z in p],
             "walls": walls, "manhattan": bool(right),
-            "area": round(_area(p), 6),
+            "area": round(polygon_area(p), 6),
             "perimeter": round(float(sum(w_["length"] for w_ in walls)), 6),
             "mode": mode, "ceiling_seen": bool(ceiling_seen),
             "unit_scale": float(scale)}
@@ -673,7 +660,7 @@ def shell_mesh(layout, rgb=None):
     verts = np.vstack([lower, upper, [[0, fy, 0]], [[0, cy, 0]]])
     fc, cc = 2 * n, 2 * n + 1
     faces = []
-    sign = 1.0 if _signed_area(poly) > 0 else -1.0
+    sign = 1.0 if signed_area(poly) > 0 else -1.0
     for i in range(n):
         j = (i + 1) % n
         # walls: (lower i, lower j, upper j), (lower i, upper j, upper i)
@@ -695,11 +682,6 @@ def shell_mesh(layout, rgb=None):
     return Mesh(verts.astype(np.float32), faces.astype(np.int32), colors, labels,
                 {"kind": "shell", "n_vertices": int(len(verts)), "n_faces": int(len(faces)),
                  "level": None})
-
-
-def _signed_area(poly):
-    x, z = poly[:, 0], poly[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(z, -1)) - np.dot(z, np.roll(x, -1)))
 
 
 def _face_inwards(verts, faces):

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from popup_cli.polygon import ccw, edge_distance, point_in_polygon
+
 __all__ = ["Scene", "random_scene"]
 
 
@@ -93,29 +95,6 @@ class Scene:
         return np.concatenate(self.tris), np.concatenate(self.owner)
 
 
-def _inside(poly, x, z):
-    """Point-in-polygon (even-odd rule) for a polygon (N, 2) in x-z."""
-    x0, z0 = poly[:, 0], poly[:, 1]
-    x1, z1 = np.roll(x0, -1), np.roll(z0, -1)
-    cross = (z0 > z) != (z1 > z)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xi = x0 + (z - z0) * (x1 - x0) / (z1 - z0)
-    return bool(np.sum(cross & (x < xi)) % 2)
-
-
-def _seg_dist(poly, x, z):
-    """Distance from (x, z) to the polygon's edges."""
-    a, b = poly, np.roll(poly, -1, axis=0)
-    ab = b - a
-    t = np.clip(((np.array([x, z]) - a) * ab).sum(1) / (ab ** 2).sum(1), 0, 1)
-    return float(np.min(np.linalg.norm(a + t[:, None] * ab - [x, z], axis=1)))
-
-
-def _ccw(poly):
-    area = np.sum(poly[:, 0] * np.roll(poly[:, 1], -1) - np.roll(poly[:, 0], -1) * poly[:, 1])
-    return poly if area > 0 else poly[::-1]
-
-
 def floor_plan(rng):
     """A floor polygon (N, 2), counter-clockwise in x-z, metres, and its kind."""
     kind = rng.choice(["rect", "rect", "L", "T", "U", "chamfer", "polygon"])
@@ -152,14 +131,14 @@ def floor_plan(rng):
             ang = np.sort(rng.uniform(0, 2 * np.pi, n))
         rad = rng.uniform(2.0, 4.5, n)
         poly = np.stack([rad * np.cos(ang), rad * np.sin(ang)], 1)
-    return _ccw(np.asarray(poly, np.float64)), str(kind)
+    return ccw(poly), str(kind)
 
 
 def _camera_spot(rng, poly, blocked, clearance=0.5):
     lo, hi = poly.min(0), poly.max(0)
     for _ in range(500):
         x, z = rng.uniform(lo[0], hi[0]), rng.uniform(lo[1], hi[1])
-        if _inside(poly, x, z) and _seg_dist(poly, x, z) > clearance and \
+        if point_in_polygon(poly, x, z) and edge_distance(poly, x, z) > clearance and \
                 all(np.hypot(x - bx, z - bz) > br + 0.35 for bx, bz, br in blocked):
             return x, z
     return float(np.mean(poly[:, 0])), float(np.mean(poly[:, 1]))
@@ -228,7 +207,7 @@ def random_scene(rng):
         off = 0.02 if kind not in ("table", "lamp", "vase", "globe") else rng.uniform(0.3, 1.5)
         centre = p0 + along * t + inward * (off + dep / 2)
         yaw = -np.arctan2(along[1], along[0])
-        if not _inside(poly, *centre) or _seg_dist(poly, *centre) < dep / 2 - 0.01 or \
+        if not point_in_polygon(poly, *centre) or edge_distance(poly, *centre) < dep / 2 - 0.01 or \
                 any(np.hypot(*(centre - [bx, bz])) < br + max(w, dep) / 2 for bx, bz, br in
                     blocked):
             continue
@@ -291,7 +270,7 @@ def random_scene(rng):
     for _ in range(int(rng.integers(1, 4))):  # ceiling lights
         x, z = rng.uniform(poly[:, 0].min(), poly[:, 0].max()), \
             rng.uniform(poly[:, 1].min(), poly[:, 1].max())
-        if _inside(poly, x, z):
+        if point_in_polygon(poly, x, z):
             scene.lights.append({"pos": np.array([x, y1 - 0.15, z]),
                                  "power": rng.uniform(4, 14),
                                  "colour": np.array([1.0, rng.uniform(0.85, 1.0),

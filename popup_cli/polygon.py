@@ -1,0 +1,57 @@
+"""Floor-plan polygons: (N, 2) arrays of (x, z) corners in metres, in popup's frame
+seen from above (DESIGN.md §1, §8). The one place for point-in-polygon, areas,
+orientation and distances, used by the layout, the synthetic scenes and the
+analytic rooms.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["signed_area", "polygon_area", "ccw", "point_in_polygon", "edge_distance"]
+
+
+def signed_area(poly):
+    """Shoelace area, > 0 for corners counter-clockwise in (x, z)."""
+    p = np.asarray(poly, np.float64)
+    x, z = p[:, 0], p[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(z, -1)) - np.dot(z, np.roll(x, -1)))
+
+
+def polygon_area(poly):
+    """Area in square metres (either orientation)."""
+    return abs(signed_area(poly))
+
+
+def ccw(poly):
+    """The polygon with its corners counter-clockwise in (x, z)."""
+    p = np.asarray(poly, np.float64)
+    return p if signed_area(p) > 0 else p[::-1]
+
+
+def point_in_polygon(poly, x, z):
+    """Whether (x, z) lies inside the polygon (even-odd rule; any simple polygon,
+    either orientation). ``x``, ``z`` scalars or arrays of one shape.
+
+    >>> point_in_polygon([(0, 0), (2, 0), (2, 1), (0, 1)], [1.0, 3.0], [0.5, 0.5]).tolist()
+    [True, False]
+    """
+    p = np.asarray(poly, np.float64)
+    x, z = np.asarray(x, np.float64), np.asarray(z, np.float64)
+    x0, z0 = p[:, 0], p[:, 1]
+    x1, z1 = np.roll(x0, -1), np.roll(z0, -1)
+    xs, zs = x[..., None], z[..., None]
+    crosses = (z0 > zs) != (z1 > zs)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xc = x0 + (zs - z0) * (x1 - x0) / (z1 - z0)
+    inside = np.count_nonzero(crosses & (xs < xc), axis=-1) % 2 == 1
+    return bool(inside) if inside.ndim == 0 else inside
+
+
+def edge_distance(poly, x, z):
+    """Distance from the point (x, z) to the polygon's nearest edge, metres."""
+    a = np.asarray(poly, np.float64)
+    b = np.roll(a, -1, axis=0)
+    ab = b - a
+    t = np.clip(((np.array([x, z]) - a) * ab).sum(1) / (ab ** 2).sum(1), 0, 1)
+    return float(np.min(np.linalg.norm(a + t[:, None] * ab - [x, z], axis=1)))
