@@ -108,27 +108,36 @@ def room_surfaces(rng, *, n_walls=None, n_boxes=2):
     return surfaces
 
 
+def _scene(surfaces):
+    """The room's surfaces as a :class:`popup_cli.synth.layout.Scene` (each convex
+    polygon a fan of triangles; the floor and ceiling the walls' footprint at their
+    height), with each surface's exact plane, for the one room ray caster."""
+    from popup_cli.synth.layout import Scene
+
+    n_walls = next(i for i, s in enumerate(surfaces) if s["corners"] is None)
+    foot = np.array([s["corners"][0][[0, 2]] for s in surfaces[:n_walls]])
+    scene = Scene()
+    for srf in surfaces:
+        c = srf["corners"]
+        if c is None:  # floor (n up) or ceiling (n down) at y = −n_y·d
+            y = -srf["n"][1] * srf["d"]
+            c = np.c_[foot[:, 0], np.full(len(foot), y), foot[:, 1]]
+        tris = [[c[0], c[k], c[k + 1]] for k in range(1, len(c) - 1)]
+        scene.add_surface(tris, {"kind": "plane", "n": srf["n"], "d": srf["d"],
+                                 "role": "analytic", "material": None})
+    return scene
+
+
 def _cast(surfaces, rays):
-    """Nearest hit along each ray (..., 3): (depth (...), index of surface (...))."""
-    best = np.full(rays.shape[:-1], np.inf)
-    which = np.full(rays.shape[:-1], -1, dtype=np.int64)
-    for idx, srf in enumerate(surfaces):
-        if srf["d"] <= 0:  # seen from behind: hidden by the rest of the solid
-            continue
-        nb = rays @ srf["n"]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.where(nb < -1e-9, -srf["d"] / nb, np.inf)
-        if srf["corners"] is not None:
-            pts = rays * np.where(np.isfinite(t), t, 0.0)[..., None]
-            c = srf["corners"]
-            for k in range(len(c)):
-                edge = c[(k + 1) % len(c)] - c[k]
-                side = np.cross(edge, pts - c[k]) @ srf["n"]
-                t = np.where(side >= -1e-9, t, np.inf)
-        closer = t < best
-        best = np.where(closer, t, best)
-        which = np.where(closer, idx, which)
-    return best, which
+    """Nearest hit along each ray (..., 3): (depth (...), index of surface (...)),
+    by the ray caster of the synthetic scenes
+    (:func:`popup_cli.synth.render.cast_directions`)."""
+    from popup_cli.synth.render import OpenSceneError, cast_directions
+    try:
+        geo = cast_directions(_scene(surfaces), rays)
+    except OpenSceneError:
+        raise RuntimeError("analytic room is not closed") from None  # a generator bug
+    return geo["depth"], geo["surface"]
 
 
 def _texture(h, w, labels, normals, rng):

@@ -10,7 +10,7 @@ import numpy as np
 
 from popup_cli.sphere import equirect_rays, face_camera
 
-__all__ = ["cast_scene", "shade"]
+__all__ = ["cast_scene", "cast_directions", "shade"]
 
 
 class OpenSceneError(RuntimeError):
@@ -45,11 +45,29 @@ def cast_scene(scene, h, w, rotation=None):
     float32 facing the camera, surface (H, W) int64 index into
     ``scene.surfaces``, points (H, W, 3) float64, and the Open3D scene.
     """
-    tris, owner = scene.arrays()
-    o3d_scene = _o3d_scene(tris)
     rays = equirect_rays(h, w, np.float64)
     if rotation is not None:
-        rays = rays @ np.asarray(rotation, np.float64).T
+        rays = rays @ np.ascontiguousarray(np.asarray(rotation, np.float64).T)
+    geo = cast_directions(scene, rays)
+    geo["depth"] = geo["depth"].astype(np.float32)
+    return geo
+
+
+def cast_directions(scene, rays):
+    """Exact geometry of ``scene`` (a :class:`popup_cli.synth.layout.Scene`) seen
+    from the origin along unit directions ``rays`` (..., 3): the room ray caster
+    of popup's synthetic scenes and analytic rooms. Open3D finds the triangle hit;
+    on planar surfaces the range is then the exact ``−d / (n·b)`` of the surface's
+    plane (not Open3D's float32 t), on cylinders and spheres the normal is the
+    exact radial one.
+
+    Returns dict: depth (...) float64 range in metres, normals (..., 3) float32
+    facing the camera, surface (...) int64 index into ``scene.surfaces``, points
+    (..., 3) float64, planar (...) bool, and the Open3D scene.
+    """
+    tris, owner = scene.arrays()
+    o3d_scene = _o3d_scene(tris)
+    rays = np.asarray(rays, np.float64)
     hit = _cast(o3d_scene, np.zeros_like(rays), rays)
     t = hit["t_hit"].numpy().astype(np.float64)
     prim = hit["primitive_ids"].numpy().astype(np.int64)
@@ -80,7 +98,7 @@ def cast_scene(scene, h, w, rotation=None):
             normals[m] = radial / np.linalg.norm(radial, axis=1, keepdims=True)
     normals = face_camera(normals, rays)[0]
     pts = rays * depth[..., None]
-    return {"depth": depth.astype(np.float32), "normals": normals.astype(np.float32),
+    return {"depth": depth, "normals": normals.astype(np.float32),
             "surface": surf, "points": pts, "scene": o3d_scene, "planar": planar}
 
 
