@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["signed_area", "polygon_area", "ccw", "point_in_polygon", "edge_distance"]
+__all__ = ["signed_area", "polygon_area", "ccw", "point_in_polygon", "edge_distance",
+           "triangulate"]
 
 
 def signed_area(poly):
@@ -55,3 +56,53 @@ def edge_distance(poly, x, z):
     ab = b - a
     t = np.clip(((np.array([x, z]) - a) * ab).sum(1) / (ab ** 2).sum(1), 0, 1)
     return float(np.min(np.linalg.norm(a + t[:, None] * ab - [x, z], axis=1)))
+
+
+def triangulate(poly):
+    """Triangles (N − 2, 3) of corner indices covering a simple polygon (ear
+    clipping; any orientation, convex or not), each counter-clockwise in (x, z)
+    when the polygon is. Unlike a fan from an inner point, it adds no vertex (a
+    fan from the camera's foot point puts a vertex in the camera's own plane, which
+    some renderers interpolate badly).
+
+    >>> triangulate([(0, 0), (2, 0), (2, 2), (1, 1), (0, 2)]).tolist()
+    [[1, 2, 3], [0, 1, 3], [0, 3, 4]]
+    """
+    p = np.asarray(poly, np.float64)
+    n = len(p)
+    if n < 3:
+        return np.zeros((0, 3), np.int64)
+    sign = 1.0 if signed_area(p) >= 0 else -1.0
+    idx = list(range(n))
+    tris = []
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    guard = 0
+    while len(idx) > 3 and guard < 10 * n * n:
+        guard += 1
+        m = len(idx)
+        for k in range(m):
+            i0, i1, i2 = idx[k - 1], idx[k], idx[(k + 1) % m]
+            a, b, c = p[i0], p[i1], p[i2]
+            if sign * cross(a, b, c) <= 1e-12:  # reflex or degenerate corner: no ear
+                continue
+            others = [j for j in idx if j not in (i0, i1, i2)]
+            inside = False
+            for j in others:
+                q = p[j]
+                if sign * cross(a, b, q) >= 0 and sign * cross(b, c, q) >= 0 and \
+                        sign * cross(c, a, q) >= 0:
+                    inside = True
+                    break
+            if inside:
+                continue
+            tris.append([i0, i1, i2])
+            del idx[k]
+            break
+        else:  # no ear found (self-touching input): close with a fan of what is left
+            break
+    for k in range(1, len(idx) - 1):
+        tris.append([idx[0], idx[k], idx[k + 1]])
+    return np.asarray(tris, np.int64)

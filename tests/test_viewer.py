@@ -68,10 +68,15 @@ def _crop(rgb, view):
     return sample_equirect(rgb, lon, lat).reshape(SIZE, SIZE, 3)
 
 
-@pytest.mark.parametrize("kind", ["vertex colours", "texture"])
+@pytest.mark.parametrize("kind", ["vertex colours", "texture", "textured shell"])
 def test_three_js_shows_the_panorama_from_the_camera(room, room_mesh, tmp_path, kind):
     if kind == "texture":
         glb = export_glb(with_texture_coords(room_mesh), texture_jpeg(room["rgb"], quality=95))
+    elif kind == "textured shell":  # a few large faces, an atlas of rectified charts
+        from popup_cli.atlas import textured_shell
+        from popup_cli.layout import layout_bundle
+        shell, atlas = textured_shell(layout_bundle(room), room["rgb"])
+        glb = export_glb(shell, texture_jpeg(atlas, quality=95))
     else:
         glb = export_glb(room_mesh)
     for view in _render(glb, tmp_path):
@@ -81,6 +86,8 @@ def test_three_js_shows_the_panorama_from_the_camera(room, room_mesh, tmp_path, 
         diff = img.reshape(-1, 3).mean(0) - want.reshape(-1, 3).mean(0)
         assert np.abs(diff).max() < 5, (view["name"], diff)  # linear COLOR_0, sRGB texture
         assert np.median(np.abs(img - want)) < 12, view["name"]  # the same picture
+        far = (np.abs(img - want).max(-1) > 40).mean()  # no wrong patch anywhere
+        assert far < 0.01, (view["name"], far)
 
 
 def test_the_check_sees_washed_out_colours(room, room_mesh, tmp_path):

@@ -31,9 +31,11 @@ def mesh(
         "--occlusion-ratio", help="Depth ratio across a triangle that marks an "
                                   "occlusion edge.")] = OCCLUSION_RATIO,
     texture: Annotated[Optional[str], typer.Option(
-        "--texture", help="GLB: texture the mesh with this panorama (the photo the bundle "
-                          "came from, at its full resolution; turned by the bundle's "
-                          "alignment) instead of vertex colours.", show_default=False)] = None,
+        "--texture", help="GLB/OBJ: texture the mesh with this panorama (the photo the "
+                          "bundle came from, at its full resolution; turned by the bundle's "
+                          "alignment) instead of vertex colours; with --shell each wall, "
+                          "the floor and the ceiling get a rectified patch of it in one "
+                          "texture atlas.", show_default=False)] = None,
     texture_width: Annotated[Optional[int], typer.Option(
         "--texture-width", help="Cap the texture's width in pixels (default: the photo's).",
         min=64, show_default=False)] = None,
@@ -88,18 +90,19 @@ def mesh(
             if fmt not in ("glb", "obj"):
                 raise InputError("--texture needs a GLB or OBJ output (PLY keeps vertex "
                                  "colours)")
-            if shell:
-                raise InputError("--texture is not available for --shell yet (its faces are "
-                                 "too large for an equirectangular texture); the shell is "
-                                 "coloured per vertex")
             from popup_cli.maps import read_image_rgb
             from popup_cli.mesh import texture_jpeg, with_texture_coords
             photo = read_image_rgb(texture)
             if "align" in bundle.meta:
                 from popup_cli.align import rotate_equirect
                 photo = rotate_equirect(photo, bundle.meta["align"]["rotation"])
-            m = with_texture_coords(m)
-            tex = texture_jpeg(photo, max_width=texture_width)
+            if shell:  # large faces: each gets a rectified patch of the photo in an atlas
+                from popup_cli.atlas import textured_shell
+                m, atlas = textured_shell(bundle.meta["layout"], photo)
+                tex = texture_jpeg(atlas, max_width=texture_width)
+            else:
+                m = with_texture_coords(m)
+                tex = texture_jpeg(photo, max_width=texture_width)
         if frame == "input" and "align" in bundle.meta:
             from popup_cli.mesh import to_input_frame
             m = to_input_frame(m, bundle.meta["align"]["rotation"])
