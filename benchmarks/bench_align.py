@@ -51,8 +51,8 @@ def main():
         align_panorama(img)
         times_all.append(time.perf_counter() - t)
     med = statistics.median(times_all)
-    print(f"| image | size | find R (s) | align + resample (s) | HorizonNet (s) | ratio |")
-    print(f"|---|---|---|---|---|---|")
+    print("| image | size | find R (s) | align + resample (s) | HorizonNet (s) | ratio |")
+    print("|---|---|---|---|---|---|")
     print(f"| {name} | {img.shape[1]}x{img.shape[0]} | {statistics.median(times_find):.3f} "
           f"| {med:.3f} | {HORIZONNET_S} (quoted) | {HORIZONNET_S / med:.0f}x |")
     if demo.exists():

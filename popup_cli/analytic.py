@@ -2,9 +2,10 @@
 
 A room is a rectangle with some corners cut at random angles (5–8 walls, not all
 at right angles), a floor, a ceiling and boxes standing on the floor, seen by a
-camera anywhere inside. Every surface is a planar polygon, so rays are cast
-exactly in NumPy: depth, normals and plane labels are exact, and the boundary
-map is the true plane edges, blurred. :func:`add_noise` degrades a scene the way
+camera anywhere inside. Every surface is a planar polygon, cast by popup's one room
+ray caster (:func:`popup_cli.synth.render.cast_directions`: the hit triangle, then
+the exact range on its plane): depth, normals and plane labels are exact, and the
+boundary map is the true plane edges, blurred. :func:`add_noise` degrades a scene the way
 a network's outputs are degraded (depth noise, normal noise, a noisy boundary
 map with gaps).
 """
@@ -174,14 +175,29 @@ def room_depth(dirs, *, seed=0, n_walls=None, n_boxes=2):
 def analytic_room(h=256, *, seed=0, n_walls=None, n_boxes=2, blur_px=1.5):
     """A random analytic room as a bundle with exact ground truth.
 
-    h : int, working height (W = 2h).
-    seed : int, every random choice follows it.
-    n_walls : int 5..8 or None (random); n_boxes : boxes on the floor.
-    blur_px : Gaussian σ in pixels applied to the true plane edges.
+    Parameters
+    ----------
+    h : int, optional
+        Working height (W = 2h).
+    seed : int, optional
+        Every random choice follows it.
+    n_walls : int or None, optional
+        Number of walls, 5..8, or None (random).
+    n_boxes : int, optional
+        Boxes on the floor (fewer when they do not fit).
+    blur_px : float, optional
+        Gaussian σ in pixels applied to the true plane edges.
 
-    Returns a :class:`~popup_cli.bundle.Bundle` with ``rgb``, ``depth``
-    (metres, range), ``normals`` (facing the camera), ``boundary`` (1/m-like,
-    peak ≈ 5), ``labels`` (1..K) and ``planes`` (K, 4).
+    Returns
+    -------
+    popup_cli.bundle.Bundle
+        With ``rgb`` (h, 2h, 3) uint8, ``depth`` (h, 2h) float32 (metres, range
+        along the ray, known everywhere), ``normals`` (h, 2h, 3) float32 (unit,
+        facing the camera), ``boundary`` (h, 2h) float32 (1/m-like, ≥ 0, peak
+        ≈ 5), ``labels`` (h, 2h) int32 (1..K, every pixel on a plane) and
+        ``planes`` (K, 4) float32 (``[nx, ny, nz, d]``, d in metres), and
+        ``meta["analytic"]`` (seed, counts, floor plan, camera height, ceiling
+        y).
     """
     rng = np.random.default_rng(seed)
     w = 2 * h
@@ -218,11 +234,33 @@ def add_noise(bundle, *, seed=0, depth_rel=0.02, normal_deg=5.0, boundary_rel=0.
               gaps=0, gap_radius=4):
     """A copy of ``bundle`` with network-like errors.
 
-    depth_rel : relative Gaussian depth noise (0.02 = 2 %).
-    normal_deg : RMS angular normal noise in degrees.
-    boundary_rel : Gaussian noise on the boundary map, relative to its maximum.
-    gaps : number of discs (radius ``gap_radius`` px) zeroed on true plane edges
-        of the boundary map, each a place where two segments can leak together.
+    Parameters
+    ----------
+    bundle : popup_cli.bundle.Bundle
+        Needs ``depth``, ``normals`` and ``boundary`` (and ``labels`` with
+        ``gaps``); not modified.
+    seed : int, optional
+        Every random choice follows it.
+    depth_rel : float, optional
+        Relative Gaussian depth noise (0.02 = 2 %).
+    normal_deg : float, optional
+        RMS angular normal noise in degrees.
+    boundary_rel : float, optional
+        Gaussian noise on the boundary map, relative to its maximum.
+    gaps : int, optional
+        Number of discs (radius ``gap_radius`` px) zeroed on true plane edges
+        of the boundary map (left with noise only), each a place where two
+        segments can leak together; the edges are found from ``labels``.
+    gap_radius : int, optional
+        Radius of each disc in pixels.
+
+    Returns
+    -------
+    popup_cli.bundle.Bundle
+        The noisy ``depth`` (H, W) float32 (metres), ``normals`` (H, W, 3)
+        float32 (unit, turned to face the camera) and ``boundary`` (H, W)
+        float32 (≥ 0); the other arrays (``labels``, ``planes``, ...) are the
+        input's, and ``meta["noise"]`` records the parameters.
     """
     rng = np.random.default_rng(seed)
     depth = bundle["depth"] * (1 + depth_rel * rng.standard_normal(bundle["depth"].shape))
@@ -261,7 +299,33 @@ def add_network_errors(bundle, *, seed=0, depth_lowfreq=0.06, normal_deg=11.0,
     of the normals of RMS ``normal_bias_deg`` per axis, and every map blurred by
     ``blur_px`` (edges are soft). The blur averages most of the pixel noise away:
     on the analytic rooms the result is 7-8° of mean normal error, mostly the
-    smooth bias, and 5 % mean relative depth error."""
+    smooth bias, and 5 % mean relative depth error.
+
+    Parameters
+    ----------
+    bundle : popup_cli.bundle.Bundle
+        Needs ``depth``, ``normals`` and ``boundary`` (and ``labels`` unless
+        ``gaps`` is 0); not modified.
+    seed : int, optional
+        Every random choice follows it.
+    depth_lowfreq : float, optional
+        RMS of the smooth relative depth error (0.06 = 6 %).
+    normal_deg : float, optional
+        RMS angular pixel noise of the normals in degrees (:func:`add_noise`).
+    normal_bias_deg : float, optional
+        RMS of the smooth rotation of the normals per axis, in degrees.
+    blur_px : float, optional
+        Gaussian σ in pixels of the blur applied to every map.
+    gaps : int, optional
+        Boundary gaps, as in :func:`add_noise`.
+
+    Returns
+    -------
+    popup_cli.bundle.Bundle
+        The degraded ``depth`` (H, W) float32 (metres), ``normals`` (H, W, 3)
+        float32 (unit) and ``boundary`` (H, W) float32; the other arrays are the
+        input's, and ``meta["noise"]`` records :func:`add_noise`'s parameters.
+    """
     import cv2
 
     rng = np.random.default_rng([seed, 1])

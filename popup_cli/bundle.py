@@ -54,8 +54,18 @@ def new_meta(source=None):
 class Bundle:
     """Arrays of one panorama at one working size, plus ``meta``.
 
-    arrays : dict name → ndarray, validated by :func:`validate_arrays`.
-    meta : dict, JSON-serialisable; see DESIGN.md §3.
+    Parameters
+    ----------
+    arrays : dict of str to ndarray
+        The maps under their DESIGN.md §2 keys, all H×W with W = 2H (``rgb``
+        (H, W, 3) uint8, ``depth`` (H, W) float32 in metres, ``normals`` (H, W, 3)
+        float32, ``boundary`` (H, W) float32 in 1/m, ``labels`` (H, W) int32,
+        ``plane_depth`` and ``layout_depth`` (H, W) float32 in metres) and
+        ``planes`` (K, 4) float32. Not checked on construction: :meth:`validated`
+        checks them with :func:`validate_arrays`.
+    meta : dict, optional
+        JSON-serialisable; see DESIGN.md §3. Default: :func:`new_meta` (no source,
+        no stages).
     """
 
     arrays: dict
@@ -311,6 +321,29 @@ def _read_member(zf, info, key, limit, name):
 def bundle_from_bytes(data, name="input"):
     """Parse and validate a bundle from the bytes of an ``.npz`` archive.
 
+    Every member's ``.npy`` header (dtype, shape, declared size) is checked against
+    the pixel limit before it is read; nothing is ever unpickled.
+
+    Parameters
+    ----------
+    data : bytes
+        The whole ``.npz`` archive.
+    name : str, optional
+        What to call the input in error messages (a file name, ``"stdin"``).
+
+    Returns
+    -------
+    Bundle
+        The validated bundle: arrays cast to their stored dtypes (DESIGN.md §2),
+        unknown depth (0 or non-finite) stored as 0, ``meta`` parsed from JSON.
+
+    Raises
+    ------
+    InputError
+        When the bytes are not a zip archive, a member is unknown, pickled,
+        too large, truncated or corrupt, ``meta`` is missing or not JSON, or an
+        array does not fit DESIGN.md §2–§3; the message says which and why.
+
     Examples
     --------
     >>> from popup_cli.analytic import analytic_room
@@ -335,7 +368,28 @@ def bundle_from_bytes(data, name="input"):
 
 def bundle_to_bytes(bundle, *, compress=False):
     """Serialise a bundle to the bytes of an ``.npz`` archive (uncompressed by
-    default: stages in a pipe should not spend their time in zlib)."""
+    default: stages in a pipe should not spend their time in zlib).
+
+    Parameters
+    ----------
+    bundle : Bundle
+        The bundle to write; its arrays and ``meta`` are validated first (the
+        bundle itself is not changed).
+    compress : bool, optional
+        Deflate the members (zlib level 1) instead of storing them.
+
+    Returns
+    -------
+    bytes
+        The ``.npz`` archive: ``meta`` as a 0-d unicode array holding its JSON, then
+        one ``.npy`` member per array, in their stored dtypes. Member timestamps are
+        fixed, so the same bundle always gives the same bytes.
+
+    Raises
+    ------
+    InputError
+        When an array or ``meta`` does not fit DESIGN.md §2–§3.
+    """
     arrays = validate_arrays(bundle.arrays)
     _check_meta(bundle.meta)
     return npz_bytes({"meta": np.array(json.dumps(bundle.meta)), **arrays}, compress=compress)
@@ -363,11 +417,54 @@ def npz_bytes(arrays, *, compress=False):
 
 
 def read_bundle(source=None):
-    """Read a bundle from a path, or from stdin when ``source`` is None or ``"-"``."""
+    """Read a bundle from a path, or from stdin when ``source`` is None or ``"-"``.
+
+    Parameters
+    ----------
+    source : str or os.PathLike or None, optional
+        The ``.npz`` file; None or ``"-"`` reads standard input.
+
+    Returns
+    -------
+    Bundle
+        The validated bundle, as :func:`bundle_from_bytes` gives it.
+
+    Raises
+    ------
+    InputError
+        When the file is missing, a folder or empty, stdin is a terminal or empty,
+        or the bytes are not a valid bundle.
+    """
     name = "stdin" if source in (None, "-") else str(source)
     return bundle_from_bytes(read_input(source, "bundle (.npz)"), name)
 
 
 def write_bundle(bundle, target=None):
-    """Write a bundle to a path (atomically) or to stdout (None or ``"-"``)."""
+    """Write a bundle to a path (atomically) or to stdout (None or ``"-"``).
+
+    The bytes are those of :func:`bundle_to_bytes` (uncompressed). A file is written
+    through a temporary file beside it and renamed into place; a character device
+    or FIFO is written directly and a symlink's target is replaced (DESIGN.md §5).
+
+    Parameters
+    ----------
+    bundle : Bundle
+        The bundle to write; validated first.
+    target : str or os.PathLike or None, optional
+        The output file; None or ``"-"`` writes standard output, which is refused
+        when it is a terminal.
+
+    Returns
+    -------
+    None
+        The bytes go to ``target``.
+
+    Raises
+    ------
+    InputError
+        When the bundle is not valid, stdout is a terminal, the target is a folder
+        or its folder does not exist.
+    ProcessingError
+        When writing itself fails.
+    """
     write_output(bundle_to_bytes(bundle), target, "bundle")

@@ -357,7 +357,37 @@ def derive(depth, *, normals="image", window=None, level=None, smooth=None):
 def derive_bundle(bundle, *, normals="image", window=None, smooth=None, keep_normals=False):
     """``popup derive`` on a :class:`popup_cli.bundle.Bundle`, in place: normals
     (unless ``keep_normals`` and the bundle has some) and the boundary map from its
-    depth (:func:`derive`); records the stage. Returns the :class:`DeriveResult`.
+    depth (:func:`derive`); records the stage.
+
+    Parameters
+    ----------
+    bundle : popup_cli.bundle.Bundle
+        Needs ``depth`` ((H, W) float, metres, range along the ray; 0 or
+        non-finite = unknown). Gets ``boundary`` ((H, W) float32, ≥ 0, 1/m) and,
+        unless kept, ``normals`` ((H, W, 3) float32, unit, facing the camera, 0
+        where unknown).
+    normals : {"image", "mesh"}, optional
+        How :func:`derive` computes the normals (see :func:`normals_from_depth`).
+    window : int or None, optional
+        Odd side (pixels) of the curvature fit; None: :func:`default_window`.
+    smooth : int or None, optional
+        Side (pixels) of the box that smooths the points before image normals;
+        None: :func:`default_window`.
+    keep_normals : bool, optional
+        Keep the bundle's own normals when it has some (the boundary map is still
+        fitted with the normals derived here).
+
+    Returns
+    -------
+    DeriveResult
+        What :func:`derive` gave: ``normals``, ``boundary``, ``k1``, ``k2`` and
+        the ``params`` used (recorded in the stage with ``keep_normals``).
+
+    Raises
+    ------
+    InputError
+        When the bundle has no ``depth``, it is not a 2:1 float map, or all of it
+        is unknown.
 
     Examples
     --------

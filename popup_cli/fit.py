@@ -331,29 +331,62 @@ def fit_planes(depth, normals, labels, *, method=FIT_DEFAULTS["method"],
                max_ratio=MAX_DEPTH_RATIO, refine_normal=FIT_DEFAULTS["refine_normal"], rng=0):
     """Fit one plane per segment (splitting leaked segments) and pop pixels onto them.
 
-    depth : (H, W) float32, metres, range along the ray; 0 = unknown.
-    normals : (H, W, 3) float32, unit, facing the camera.
-    labels : (H, W) int32, segments from :func:`popup_cli.segment.segment_planes`.
-    method : a name in :data:`FIT_METHODS`: ``"ransac"`` (median normal +
+    Parameters
+    ----------
+    depth : (H, W) float32
+        Metres, range along the ray; 0 or non-finite = unknown. W = 2H.
+    normals : (H, W, 3) float32
+        Unit, in the camera frame, facing the camera.
+    labels : (H, W) int32
+        Segments from :func:`popup_cli.segment.segment_planes`: 0 = no segment
+        (not fitted), 1..S = segment s.
+    method : str, optional
+        A name in :data:`FIT_METHODS`: ``"ransac"`` (median normal +
         1-parameter RANSAC on d, the paper's) or ``"open3d"`` (Open3D's 3-point
         RANSAC on each segment's points).
-    threshold : inlier tolerance on the plane distance, relative to the distance
-        (0.03 = 3 %): residual ``|n·X + d| ≤ threshold·d``.
-    iterations : RANSAC hypotheses per plane.
-    min_inlier_fraction : a segment whose inliers cover less than this share of
+    threshold : float, optional
+        Inlier tolerance on the plane distance, relative to the distance
+        (0.03 = 3 %): residual ``|n·X + d| ≤ threshold·d``; in (0, 1).
+    iterations : int, optional
+        RANSAC hypotheses per plane.
+    min_inlier_fraction : float, optional
+        A segment whose inliers cover less than this share of
         its solid angle is split.
-    split : False fits exactly one plane per segment, as the paper does.
-    min_area : fraction of the sphere a split-off plane must cover.
-    max_ratio : popped-up / measured depth beyond this (or its inverse) is a jump.
-    refine_normal : after the RANSAC on d, refine n and d together by total least
+    split : bool, optional
+        False fits exactly one plane per segment, as the paper does.
+    min_area : float, optional
+        Fraction of the sphere a split-off plane must cover; in [0, 1).
+    max_ratio : float, optional
+        Popped-up / measured depth beyond this (or its inverse) is a jump: the
+        pixel keeps its measured depth (see :func:`project_to_planes`).
+    refine_normal : bool, optional
+        After the RANSAC on d, refine n and d together by total least
         squares over the inliers' points. Off by default (the paper's median
         normal, refining d alone): on the analytic benchmark it lowers the RMS
-        of the popped-up depth but makes the worst small plane worse.
-    rng : int seed (default 0) or numpy Generator for every random choice: the
+        of the popped-up depth but makes the worst small plane worse. Ignored by
+        methods that do not use normals (``"open3d"``).
+    rng : int or numpy.random.Generator, optional
+        Seed (default 0) or Generator for every random choice: the
         RANSAC sampling, and with ``method="open3d"`` the seed of each segment's
         Open3D RANSAC (the int, or one drawn from the Generator).
 
-    Returns a :class:`FitResult`.
+    Returns
+    -------
+    FitResult
+        ``planes`` (K, 4) float32, row k−1 = plane k ``[nx, ny, nz, d]`` (unit n
+        facing the camera, d the distance in metres); ``labels`` (H, W) int32, 0 = no
+        plane, 1..K = plane k (segments may be split, pixels of no plane 0);
+        ``plane_depth`` (H, W) float32, metres, ``−d / (n·b)`` on planes, the
+        measured depth elsewhere; ``stats``, one dict per plane (``label``,
+        ``segment``, ``n_pixels``, ``n_inliers``, ``rms_m`` in metres, ``area``
+        as a fraction of the sphere); ``info`` (``method``, ``n_segments``,
+        ``n_planes``, ``n_split``, ``n_projected``, ``n_grazing``, ``n_jump``).
+
+    Raises
+    ------
+    InputError
+        When the shapes do not match, a parameter is out of range, ``rng`` is
+        neither an int nor a Generator, or all depth is unknown.
 
     Examples
     --------
@@ -494,9 +527,39 @@ def snap_planes(planes, labels, depth, prior, *, tol_deg=PRIOR_TOLERANCE_DEG, ar
     horizontal directions clustered from the scene (area-weighted, modulo 180°),
     ``manhattan`` to the x and z axes. A plane far from every allowed direction
     keeps its own normal. Each snapped plane's d is re-fitted by least squares on
-    its pixels (``d = −mean(n·X)`` over those within 5 % of the plane).
+    its pixels (``d = −mean(n·X)`` over those within 5 % of the plane); it keeps
+    its old d when it has fewer than 3 pixels of known depth or the new d is not
+    positive.
 
-    Returns (planes (K, 4) float32, number of planes snapped).
+    Parameters
+    ----------
+    planes : (K, 4) float
+        Row k−1 = plane k ``[nx, ny, nz, d]``, unit n facing the camera, d in
+        metres, in the aligned frame. Not modified.
+    labels : (H, W) int
+        0 = no plane, 1..K = plane k.
+    depth : (H, W) float
+        Metres, range along the ray; the pixels with depth > 0 re-fit d.
+    prior : {"none", "gravity", "atlanta", "manhattan"}
+        ``"none"`` returns the planes unchanged; ``"gravity"`` snaps to level and
+        vertical only.
+    tol_deg : float, optional
+        Degrees within which a normal snaps to ±y or to horizontal.
+    areas : (K,) float or None, optional
+        Weights of the planes when clustering wall directions (``atlanta``), e.g.
+        :func:`fit_planes`' ``stats`` areas; None: equal weights.
+
+    Returns
+    -------
+    planes : (K, 4) float32
+        The planes after the priors, in the same ``[nx, ny, nz, d]`` convention.
+    n_snapped : int
+        How many planes were snapped to level or vertical.
+
+    Raises
+    ------
+    InputError
+        When ``prior`` is not one of the four.
 
     Examples
     --------
@@ -580,8 +643,40 @@ def fit_bundle(bundle, *, camera_height=None, prior=DEFAULT_PRIOR, rng=0, **kwar
     Needs 'depth', 'normals' and 'labels'; writes 'planes', 'plane_depth' and the
     updated 'labels', per-plane statistics in ``meta['planes']``, and, with
     ``camera_height`` (metres), rescales depth, plane depth and the planes' d so
-    the floor lies that far below the camera (``meta['scale']``). ``kwargs`` go
-    to :func:`fit_planes`. Returns its :class:`FitResult` (unscaled).
+    the floor lies that far below the camera (``meta['scale']``).
+
+    Parameters
+    ----------
+    bundle : popup_cli.bundle.Bundle
+        Needs ``depth`` ((H, W) float32, metres), ``normals`` ((H, W, 3) float32)
+        and ``labels`` ((H, W) int32, from ``popup segment``). Gets ``planes``
+        ((K, 4) float32), ``plane_depth`` ((H, W) float32, metres) and the new
+        ``labels``.
+    camera_height : float or None, optional
+        Metres from the camera down to the floor (the largest plane facing up,
+        :func:`camera_height_scale`); None leaves the scale as it is.
+    prior : {"gravity", "none", "atlanta", "manhattan"}, optional
+        Snap the fitted planes with :func:`snap_planes` (priors in the aligned
+        frame, DESIGN.md §7), then project the pixels onto them again.
+    rng : int or numpy.random.Generator, optional
+        As in :func:`fit_planes`; an int is also recorded in the stage.
+    **kwargs
+        Go to :func:`fit_planes` (``method``, ``threshold``, ``iterations``, ...).
+
+    Returns
+    -------
+    FitResult
+        As :func:`fit_planes` gives it, with the planes snapped and ``plane_depth``
+        projected again when ``prior`` is not ``"none"`` (``info`` then has
+        ``prior`` and ``n_snapped``); unscaled: before ``camera_height``.
+
+    Raises
+    ------
+    InputError
+        When the bundle lacks a map, a parameter is out of range or
+        ``camera_height`` is not > 0.
+    ProcessingError
+        With ``camera_height``, when no floor plane was found.
     """
     depth, normals, labels = bundle.require("depth", "normals", "labels", stage="fit")
     res = fit_planes(depth, normals, labels, rng=rng, **kwargs)

@@ -32,7 +32,7 @@ import math
 import numpy as np
 
 from popup_cli.errors import InputError, ProcessingError
-from popup_cli.polygon import point_in_polygon, polygon_area, signed_area
+from popup_cli.polygon import point_in_polygon, polygon_area, triangulate
 from popup_cli.sphere import check_equirect_shape, equirect_lonlat, equirect_rays
 
 __all__ = ["room_layout", "layout_bundle", "layout_depth", "plan_svg", "plan_png",
@@ -190,13 +190,51 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
                 scale=1.0, metric=False):
     """The room shell of a fitted panorama.
 
-    depth : (H, W) range; labels : (H, W) plane ids; planes : (K, 4) in the aligned
-    frame (``n·X + d = 0``, n facing the camera); areas : (K,) plane areas
-    (default: pixel counts); mode : auto, manhattan or atlanta; scale : output
-    units per depth unit (metres per unit, or 1/camera height).
+    When the fitted walls do not close a star-shaped polygon around the camera
+    that agrees with the measured wall distances, the polygon is traced from
+    the per-column wall distances instead (``"evidence": "columns"``).
 
-    Returns the DESIGN.md §8 dict (without ``frame`` and ``rotation``) plus
-    ``"unit_scale"`` (= scale).
+    Parameters
+    ----------
+    depth : (H, W) float
+        Range along the ray (metres, or the scene's units); 0 = unknown. W = 2H.
+    labels : (H, W) int
+        Plane ids: 0 = no plane, 1..K = plane k.
+    planes : (K, 4) float
+        In the aligned frame (``n·X + d = 0``, n unit facing the camera, d in
+        depth units).
+    areas : (K,) float or None, optional
+        Plane areas, to pick the floor and the ceiling (default: pixel counts).
+    mode : {"auto", "manhattan", "atlanta"}, optional
+        Wall directions: ``"manhattan"``, every wall along x or z; ``"atlanta"``,
+        walls keep their own directions; ``"auto"``, walls within 25° of x or z
+        snap when ``manhattan_frame``.
+    manhattan_frame : bool, optional
+        Whether the alignment found a Manhattan frame (``meta["align"]``).
+    scale : float, optional
+        Output units per depth unit (metres per unit, or 1/camera height).
+    metric : bool, optional
+        Whether the output units are metres; recorded as ``"metric"``.
+
+    Returns
+    -------
+    dict
+        The DESIGN.md §8 dict without ``frame`` and ``rotation``: ``metric``,
+        ``camera_height``, ``floor_y``, ``ceiling_y``, ``polygon`` ([x, z]
+        corners), ``walls``, ``manhattan``, ``area``, ``perimeter``, in the
+        output units; plus ``mode``, ``ceiling_seen`` (whether a ceiling plane
+        was fitted; without one the ceiling's height comes from the pixels looking
+        steeply up, or is 1.6 camera heights above the camera when none do),
+        ``"unit_scale"`` (= scale) and, for the fallback polygon,
+        ``"evidence": "columns"``.
+
+    Raises
+    ------
+    InputError
+        When ``mode`` is unknown or ``depth`` is not (H, W) with W = 2H.
+    ProcessingError
+        When there are no planes, no walls or no floor in sight, or the walls do
+        not close a polygon around the camera.
     """
     if mode not in MODES:
         raise InputError(f"layout mode must be one of {', '.join(MODES)}, got {mode!r}")
@@ -397,7 +435,7 @@ def _manhattanise(poly):
         return poly
     corners = []
     for i in range(len(edges)):
-        (ax1, c1, _), (ax2, c2, _) = edges[i], edges[(i + 1) % len(edges)]
+        (ax1, c1, _), (_, c2, _) = edges[i], edges[(i + 1) % len(edges)]
         corners.append((c2, c1) if ax1 == 0 else (c1, c2))
     return np.array(corners, float)
 
@@ -453,7 +491,40 @@ def layout_depth(layout, h, w):
 
 def layout_bundle(bundle, *, camera_height=None, mode="auto"):
     """``popup layout`` on a fitted bundle, in place: ``meta["layout"]`` (DESIGN.md
-    §8) and ``layout_depth`` (range in the bundle's depth units). Returns the dict.
+    §8) and ``layout_depth`` (range in the bundle's depth units).
+
+    Lengths in the layout are metres when ``camera_height`` is given or the
+    bundle was already scaled by ``popup fit --camera-height`` (``meta["scale"]``),
+    else units of the camera height (``"metric": false``).
+
+    Parameters
+    ----------
+    bundle : popup_cli.bundle.Bundle
+        Needs ``depth`` ((H, W) float32, metres), ``labels`` ((H, W) int32) and
+        ``planes`` ((K, 4) float32) in the aligned frame; uses the plane areas of
+        ``meta["planes"]`` and ``meta["align"]`` when present. Gets
+        ``layout_depth`` ((H, W) float32, range to the shell along each ray, in
+        the depth's units, 0 where none).
+    camera_height : float or None, optional
+        Metres from the camera down to the floor plane: the layout is scaled to
+        it.
+    mode : {"auto", "manhattan", "atlanta"}, optional
+        As in :func:`room_layout`.
+
+    Returns
+    -------
+    dict
+        The DESIGN.md §8 object (``frame``, ``rotation`` and :func:`room_layout`'s
+        keys), also stored in ``meta["layout"]``.
+
+    Raises
+    ------
+    InputError
+        When the bundle lacks a map, ``mode`` is unknown or ``camera_height`` is
+        not > 0.
+    ProcessingError
+        When no floor is found (or, with ``camera_height``, no floor plane), or
+        :func:`room_layout` cannot close the room.
 
     Examples
     --------
@@ -523,6 +594,25 @@ def _plan_geometry(layout, size=800, margin=90):
 def plan_svg(layout, title=""):
     """The floor plan as an SVG document (text).
 
+    Seen from above, north (−z, the image centre's direction) up, x to the right:
+    the polygon, each wall's length, the camera, a north arrow, a scale bar and a
+    legend (area, ceiling height, camera height).
+
+    Parameters
+    ----------
+    layout : dict
+        A layout (:func:`room_layout` or :func:`layout_bundle`): ``polygon``,
+        ``walls``, ``metric``, ``area``, ``floor_y``, ``ceiling_y``,
+        ``camera_height`` and ``manhattan`` are drawn.
+    title : str, optional
+        A caption under the plan (XML-escaped).
+
+    Returns
+    -------
+    str
+        The SVG document, 800 × 920 user units, lengths in metres (``m``) or in
+        camera heights (``h``).
+
     Examples
     --------
     >>> from popup_cli.analytic import analytic_room
@@ -536,7 +626,7 @@ def plan_svg(layout, title=""):
     pts = " ".join(f"{u:.1f},{v:.1f}" for u, v in (px(p) for p in poly))
     out = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{size}" height="{size + 120}" '
            f'viewBox="0 0 {size} {size + 120}" font-family="Helvetica, Arial, sans-serif">',
-           f'<rect width="100%" height="100%" fill="white"/>',
+           '<rect width="100%" height="100%" fill="white"/>',
            f'<polygon points="{pts}" fill="#f3efe6" stroke="#222" stroke-width="6" '
            f'stroke-linejoin="miter"/>']
     for mid, t, inward, text in _wall_labels(layout, ushort):
@@ -592,7 +682,20 @@ def _xml(text):
 
 
 def plan_png(layout, title=""):
-    """The floor plan as PNG bytes (the same drawing as :func:`plan_svg`)."""
+    """The floor plan as PNG bytes (the same drawing as :func:`plan_svg`).
+
+    Parameters
+    ----------
+    layout : dict
+        A layout, as for :func:`plan_svg`.
+    title : str, optional
+        A caption under the plan.
+
+    Returns
+    -------
+    bytes
+        A colour PNG of 920 rows × 800 columns.
+    """
     import cv2
 
     poly, px, k, span = _plan_geometry(layout)
@@ -637,10 +740,30 @@ def plan_png(layout, title=""):
 # -- the shell mesh --------------------------------------------------------------------
 
 def shell_mesh(layout, rgb=None):
-    """The closed room: floor and ceiling fans and one quad per wall, sharing
+    """The closed room: the floor and the ceiling (the polygon triangulated by ear
+    clipping, :func:`popup_cli.polygon.triangulate`) and one quad per wall, sharing
     their corner vertices (watertight), faces towards the inside, coloured from
-    the panorama by each vertex's direction. Returns a popup Mesh in the
-    layout's units.
+    the panorama by each vertex's direction. (No fan from the camera's foot and
+    head points: a vertex in the camera's own plane is interpolated badly by some
+    renderers, and a fan covers only star-shaped rooms.)
+
+    Parameters
+    ----------
+    layout : dict
+        A layout (:func:`room_layout` or :func:`layout_bundle`): its ``polygon``
+        (N corners [x, z]), ``floor_y`` and ``ceiling_y`` are used.
+    rgb : (H, W, 3) uint8 or None, optional
+        The panorama in the layout's frame, sampled along each vertex's direction;
+        None: grey.
+
+    Returns
+    -------
+    popup_cli.mesh.Mesh
+        In the layout's units and frame: ``vertices`` (2N, 3) float32 (the
+        corners at floor, then at ceiling height), ``faces`` (4N − 4, 3) int32
+        facing the camera, ``colors`` (2N, 3) uint8, ``labels`` all 0, ``info``
+        with ``kind`` ``"shell"``. For a photo texture on these large faces see
+        :func:`popup_cli.atlas.textured_shell`.
 
     Examples
     --------
@@ -657,24 +780,18 @@ def shell_mesh(layout, rgb=None):
     fy, cy = layout["floor_y"], layout["ceiling_y"]
     lower = np.c_[poly[:, 0], np.full(n, fy), poly[:, 1]]
     upper = np.c_[poly[:, 0], np.full(n, cy), poly[:, 1]]
-    verts = np.vstack([lower, upper, [[0, fy, 0]], [[0, cy, 0]]])
-    fc, cc = 2 * n, 2 * n + 1
+    verts = np.vstack([lower, upper])
     faces = []
-    sign = 1.0 if signed_area(poly) > 0 else -1.0
     for i in range(n):
         j = (i + 1) % n
         # walls: (lower i, lower j, upper j), (lower i, upper j, upper i)
         faces += [[i, j, n + j], [i, n + j, n + i]]
-        faces += [[fc, j, i], [cc, n + i, n + j]]
-    faces = np.array(faces, np.int64)
-    if sign < 0:
-        faces = faces[:, ::-1]
+    tris = triangulate(poly)
+    faces = np.vstack([np.array(faces, np.int64), tris, n + tris])
     faces = _face_inwards(verts, faces)
     if rgb is not None:
         from popup_cli.sphere import ray2lonlat, sample_equirect
-        v = verts.copy()
-        v[2 * n:] += [[0, -1e-3 * abs(fy), 0], [0, 1e-3 * abs(cy), 0]]
-        lon, lat = ray2lonlat(v / np.linalg.norm(v, axis=1, keepdims=True))
+        lon, lat = ray2lonlat(verts / np.linalg.norm(verts, axis=1, keepdims=True))
         colors = np.clip(sample_equirect(rgb, lon, lat) + 0.5, 0, 255).astype(np.uint8)
     else:
         colors = np.full((len(verts), 3), 200, np.uint8)

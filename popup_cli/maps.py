@@ -144,7 +144,29 @@ def _decode_quietly(data):
 
 
 def read_image_rgb(path):
-    """An RGB panorama: (H, W, 3) uint8 from 8/16-bit, grey, RGB or RGBA files."""
+    """An RGB panorama: (H, W, 3) uint8 from 8/16-bit, grey, RGB or RGBA files.
+
+    Grey (and grey + alpha) images are repeated into three channels, alpha is
+    dropped, 16-bit values are divided by 257 and float values clipped to [0, 1]
+    and scaled to 0..255 (both rounded).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A PNG, JPEG, TIFF, EXR or ``.npy`` file (see :func:`read_array`); its
+        size is checked against popup's pixel limit before it is decoded.
+
+    Returns
+    -------
+    (H, W, 3) uint8
+        The colours in RGB order, C-contiguous, equirectangular (W = 2H).
+
+    Raises
+    ------
+    InputError
+        When the file is missing, unreadable, over the pixel limit, not 2:1, of
+        an unsupported dtype, or a float image holds NaN or Inf.
+    """
     arr = read_array(path)
     if arr.ndim == 2:
         arr = np.repeat(arr[..., None], 3, axis=2)

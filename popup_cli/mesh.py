@@ -6,7 +6,7 @@ interpolated depth), other vertices at the bilinearly interpolated
 ``plane_depth``. Triangles across an occlusion edge (vertices not all on one
 plane, with a large depth jump) are dropped unless asked to keep them, and faces
 are wound to face the camera at the centre. Exporters return bytes: binary PLY
-(positions, colours, plane label per vertex) and GLB (glTF 2.0, via trimesh).
+(positions, colours, plane label per vertex), GLB (glTF 2.0, popup's own writer) and OBJ.
 """
 
 from __future__ import annotations
@@ -98,20 +98,54 @@ def build_mesh(plane_depth, *, labels=None, planes=None, rgb=None, level=None,
                fill_cracks=True):
     """Mesh the popped-up scene on the icosphere.
 
-    plane_depth : (H, W) float32, metres (``depth`` for a scene without planes).
-    labels : (H, W) int32 or None; planes : (K, 4) float32 or None.
-    rgb : (H, W, 3) uint8 or None (then grey, or plane colours).
-    level : icosphere level, default :func:`~popup_cli.icosphere.level_for_width`.
-    keep_occlusions : keep faces across occlusion edges.
-    color : ``"rgb"`` (the panorama) or ``"planes"`` (one colour per plane).
-    occlusion_ratio : depth ratio (max/min over a face) above which a face whose
+    Parameters
+    ----------
+    plane_depth : (H, W) float32
+        Metres, range along the ray (``depth`` for a scene without planes);
+        0 = unknown. W = 2H.
+    labels : (H, W) int32 or None, optional
+        Plane ids (0 = no plane, 1..K), sampled at the vertices by nearest
+        pixel; used only with ``planes``: a vertex on plane k sits at that
+        plane's exact depth unless its ray grazes the plane or the plane is off
+        the interpolated depth (then it keeps the interpolated one).
+    planes : (K, 4) float32 or None, optional
+        Row k−1 = plane k ``[nx, ny, nz, d]``, unit n facing the camera, d in
+        metres.
+    rgb : (H, W, 3) uint8 or None, optional
+        The panorama, sampled bilinearly at the vertices (None: grey, or plane
+        colours).
+    level : int or None, optional
+        Icosphere level, default :func:`~popup_cli.icosphere.level_for_width`.
+    keep_occlusions : bool, optional
+        Keep faces across occlusion edges.
+    color : {"rgb", "planes"}, optional
+        ``"rgb"`` (the panorama) or ``"planes"`` (one colour per plane,
+        :func:`plane_palette`, grey off planes).
+    occlusion_ratio : float, optional
+        Depth ratio (max/min over a face, > 1) above which a face whose
         vertices are not all on one plane is an occlusion edge.
-    fill_cracks : put a copy of every cut face at its farthest vertex's depth
+    fill_cracks : bool, optional
+        Put a copy of every cut face at its farthest vertex's depth
         (along the same rays, same colours), so that from the camera's position
         the background shows through no crack along an object's outline; seen
-        from elsewhere it is a small patch of the surface behind.
+        from elsewhere it is a small patch of the surface behind. Only when
+        occlusion faces are dropped.
 
-    Returns a :class:`Mesh`.
+    Returns
+    -------
+    Mesh
+        In the camera frame, metres: ``vertices`` (V, 3) float32 (unknown ones at
+        the origin, in no face), ``faces`` (F, 3) int32 wound towards the
+        camera, ``colors`` (V, 3) uint8, ``labels`` (V,) int32 (0 = no plane),
+        ``info`` (``level``, ``n_vertices``, ``n_faces``,
+        ``n_faces_unknown_depth``, ``n_faces_occlusion``, ``n_faces_crack_fill``,
+        ``n_vertices_on_planes``); no ``uv``.
+
+    Raises
+    ------
+    InputError
+        When ``color`` is unknown, ``occlusion_ratio`` is not > 1 or all depth is
+        unknown.
 
     Examples
     --------
@@ -189,9 +223,29 @@ def build_mesh(plane_depth, *, labels=None, planes=None, rgb=None, level=None,
 
 def mesh_bundle(bundle, *, record=True, **kwargs):
     """``popup mesh`` on a :class:`popup_cli.bundle.Bundle`: :func:`build_mesh` of its
-    popped-up depth (or its depth before ``fit``), labels, planes and colours;
-    ``kwargs`` go to :func:`build_mesh`. Records the stage in ``meta`` (unless
-    ``record`` is False: a preview is not a stage). Returns the :class:`Mesh`.
+    popped-up depth (or its depth before ``fit``), labels, planes and colours.
+
+    Parameters
+    ----------
+    bundle : popup_cli.bundle.Bundle
+        Needs ``plane_depth`` or ``depth`` ((H, W) float32, metres); uses
+        ``labels``, ``planes`` and ``rgb`` when present.
+    record : bool, optional
+        Record the stage in ``meta`` (level, vertex and face counts); False for
+        a preview, which is not a stage.
+    **kwargs
+        Go to :func:`build_mesh` (``level``, ``color``, ``keep_occlusions``, ...).
+
+    Returns
+    -------
+    Mesh
+        As :func:`build_mesh` gives it, in the bundle's frame, metres.
+
+    Raises
+    ------
+    InputError
+        When the bundle has neither ``plane_depth`` nor ``depth``, or
+        :func:`build_mesh` refuses its input.
     """
     if "plane_depth" in bundle:
         pd = bundle["plane_depth"]
@@ -208,7 +262,20 @@ def mesh_bundle(bundle, *, record=True, **kwargs):
 
 def export_ply(mesh):
     """Binary little-endian PLY bytes: x, y, z (float), red, green, blue (uchar)
-    and label (int) per vertex; faces as ``vertex_indices`` (uchar count, int)."""
+    and label (int) per vertex; faces as ``vertex_indices`` (uchar count, int).
+
+    Parameters
+    ----------
+    mesh : Mesh
+        ``vertices`` (V, 3) (metres, camera frame), ``colors`` (V, 3) uint8,
+        ``labels`` (V,) int32 and ``faces`` (F, 3) are written; ``uv`` is not.
+
+    Returns
+    -------
+    bytes
+        The PLY file (a header naming popup, the frame and the units, then the
+        binary vertex and face data).
+    """
     v = np.empty(len(mesh.vertices), dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"),
                                             ("red", "u1"), ("green", "u1"), ("blue", "u1"),
                                             ("label", "<i4")])
@@ -232,6 +299,21 @@ def with_texture_coords(mesh):
     seam get copies of their vertices at u + 1 (the texture repeats in u), and a
     vertex at a pole takes, per face, the mean u of the face's other corners, so no
     face stretches across the image.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        A mesh around the camera at the origin; not modified.
+
+    Returns
+    -------
+    Mesh
+        A new mesh with ``uv`` (V', 2) float32: u = (lon + π)/2π in [0, 2)
+        (above 1 only for seam copies), v = (π/2 − lat)/π in [0, 1], from the
+        top row. It has one vertex per vertex and u its faces use: vertices in
+        no face are dropped, those needing more than one u copied (with their
+        colours and labels; V' is ``info["n_vertices_textured"]``); faces
+        (F, 3) int32 renumbered, same winding.
 
     Examples
     --------
@@ -295,7 +377,23 @@ def _sorted_unique(a):
 
 
 def texture_jpeg(image, *, max_width=None, quality=92):
-    """JPEG bytes of an (H, W, 3) uint8 RGB texture, at most ``max_width`` wide."""
+    """JPEG bytes of an (H, W, 3) uint8 RGB texture, at most ``max_width`` wide.
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8
+        RGB order; channels past the third are ignored.
+    max_width : int or None, optional
+        Wider images are shrunk (area interpolation) to this width, the height
+        in proportion; None: full size.
+    quality : int, optional
+        JPEG quality, 0–100.
+
+    Returns
+    -------
+    bytes
+        The JPEG file.
+    """
     import cv2
 
     img = np.ascontiguousarray(image[..., :3])
@@ -322,7 +420,28 @@ def export_glb(mesh, texture=None):
     COLOR_0) or, with ``texture`` (JPEG bytes) and ``mesh.uv``, the photograph as
     an sRGB base-colour texture. The material is unlit (``KHR_materials_unlit``;
     metallic 0 and rough for viewers without it) and double-sided, so viewers show
-    the photo's own colours from inside the room and from outside."""
+    the photo's own colours from inside the room and from outside.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        ``vertices`` (V, 3) float32 (metres), ``faces`` (F, 3) int32, ``colors``
+        (V, 3) uint8 sRGB, and ``uv`` (V, 2) float32 when ``texture`` is given.
+    texture : bytes or None, optional
+        A JPEG (e.g. :func:`texture_jpeg`) embedded as the base-colour texture,
+        repeating in u and clamped in v; None: vertex colours.
+
+    Returns
+    -------
+    bytes
+        The GLB file: one node and one triangle mesh named ``room``, positions
+        and (linear float) colours or texture coordinates, uint32 indices.
+
+    Raises
+    ------
+    ValueError
+        When ``texture`` is given and the mesh has no ``uv``.
+    """
     import json
     import struct
 
@@ -405,7 +524,30 @@ def export_obj(mesh, name, texture=None):
     The material asks to be shown unlit, as the photo: ``illum 0`` (colour without
     lighting) and, with a texture, the photo also as the emission (``Ke``,
     ``map_Ke``), which Blender's importer turns into an emission shader, so a render
-    of the OBJ shows the photo like the GLB's ``KHR_materials_unlit`` material does."""
+    of the OBJ shows the photo like the GLB's ``KHR_materials_unlit`` material does.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        ``vertices`` (V, 3) (metres), ``faces`` (F, 3), ``colors`` (V, 3) uint8,
+        and ``uv`` (V, 2) when ``texture`` is given.
+    name : str
+        The base name of the files, the object and the material.
+    texture : bytes or None, optional
+        A JPEG (e.g. :func:`texture_jpeg`), written as ``NAME.jpg``; None:
+        vertex colours.
+
+    Returns
+    -------
+    dict of str to bytes
+        File name → contents: ``NAME.obj`` and ``NAME.mtl``, plus ``NAME.jpg``
+        with a texture.
+
+    Raises
+    ------
+    ValueError
+        When ``texture`` is given and the mesh has no ``uv``.
+    """
     lines = [f"# popup {__version__}: camera frame y-up, metres", f"mtllib {name}.mtl",
              f"o {name}"]
     v = mesh.vertices.astype(np.float64)

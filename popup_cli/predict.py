@@ -112,7 +112,30 @@ class Model:
 
 @lru_cache(maxsize=2)
 def load_model(path=None, threads=None):
-    """A cached :class:`Model` (the shipped one by default)."""
+    """A cached :class:`Model` (the shipped one by default).
+
+    Parameters
+    ----------
+    path : str or os.PathLike or None, optional
+        The ONNX model; None: :func:`default_model_path` (``$POPUP_MODEL``, else
+        the model shipped in the package).
+    threads : int or None, optional
+        ONNX Runtime's intra-op threads; None: one per CPU.
+
+    Returns
+    -------
+    Model
+        The session and its contract. The last two (path, threads) asked for are
+        cached: the same arguments give the same object.
+
+    Raises
+    ------
+    MissingDependencyError
+        When onnxruntime is not installed.
+    InputError
+        When the file is missing, is not a loadable ONNX model, or states no
+        valid popup contract (DESIGN.md §4).
+    """
     return Model(path or default_model_path(), threads)
 
 
@@ -192,13 +215,52 @@ def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals=
                    align=True, warn=None, return_photo=False):
     """A scene bundle (rgb, depth, normals, boundary) predicted from an image file.
 
-    align : level the panorama first (:func:`popup_cli.align.align_panorama`, at
+    Parameters
+    ----------
+    image_path : str or os.PathLike
+        An equirectangular (W = 2H) colour panorama, read by
+        :func:`popup_cli.maps.read_image_rgb`.
+    model : Model or None, optional
+        The network; None: :func:`load_model` (the shipped model).
+    size : (H, W) tuple of int or None, optional
+        The bundle's working size (W = 2H); None: :func:`default_sizes` (the
+        model's training height, at least 256).
+    run_size : (H, W) tuple of int or None, optional
+        The size the network runs at (H divisible by the model's stride, W = 2H);
+        None: the model's training size.
+    normals : {"auto", "network", "depth"}, optional
+        Where the normals come from: the network's, derived from its depth
+        (:func:`popup_cli.derive.derive` at ``run_size``), or ``"auto"``
+        (:func:`normals_source`).
+    align : bool, optional
+        Level the panorama first (:func:`popup_cli.align.align_panorama`, at
         the image's full resolution) so the network sees it upright; the bundle
         is then in the aligned frame with ``meta["align"]`` (DESIGN.md §7).
-    warn : callable taking one line, told when the alignment was not possible.
-    return_photo : also return the photo at its full resolution, in the bundle's
+    warn : callable or None, optional
+        Taking one line (str), told when the alignment was not possible.
+    return_photo : bool, optional
+        Also return the photo at its full resolution, in the bundle's
         frame (aligned when the bundle is), e.g. to texture the mesh without
         reading and rotating it again: ``(bundle, photo)``.
+
+    Returns
+    -------
+    bundle : popup_cli.bundle.Bundle
+        Validated, at ``size``: ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) float32
+        (metres, range along the ray, at least 1 mm), ``normals`` (H, W, 3)
+        float32 (unit, facing the camera), ``boundary`` (H, W) float32 (≥ 0,
+        1/m); ``meta["model"]`` (name, sha256, file, run size, normals source)
+        and the ``predict`` stage.
+    photo : (H0, W0, 3) uint8
+        Only with ``return_photo``: the image at its own resolution, in the
+        bundle's frame.
+
+    Raises
+    ------
+    InputError
+        When the image, the model or the sizes are not usable.
+    MissingDependencyError
+        When onnxruntime is not installed (loading the default model).
     """
     from popup_cli.bundle import Bundle, new_meta
     from popup_cli.maps import read_image_rgb, resize_map

@@ -99,16 +99,40 @@ def _watershed_wrapped(boundary, markers, fill_mask):
 def segment_planes(boundary, *, valid=None, min_area=MIN_AREA, fill=True, threshold=None):
     """Segment a plane-boundary map into plane segments.
 
-    boundary : (H, W) float, ≥ 0, 1/m; larger = more likely a plane boundary.
-    valid : (H, W) bool or None; pixels with known depth. Invalid pixels get 0.
-    min_area : float, segments covering less than this fraction of the sphere's
-        solid angle (4π sr) are dropped.
-    fill : bool, give boundary pixels and dropped segments to neighbouring
-        segments by a wrap-aware watershed on ``boundary`` (False: leave them 0).
-    threshold : float or None, a fixed boundary threshold instead of Otsu's.
+    Pixels at or below the threshold are plane interior; their 4-connected
+    components, merged across the ±180° seam, are the segments.
 
-    Returns (labels (H, W) int32, 0 = no plane, 1..K; info dict with
-    ``threshold``, ``n_components``, ``n_dropped``, ``n_segments``).
+    Parameters
+    ----------
+    boundary : (H, W) float
+        ≥ 0, 1/m; larger = more likely a plane boundary. Equirectangular (W = 2H).
+    valid : (H, W) bool or None, optional
+        Pixels with known depth; None: all. Invalid pixels get 0 and are left
+        out of Otsu's threshold.
+    min_area : float, optional
+        Segments covering less than this fraction of the sphere's solid angle
+        (4π sr) are dropped; in [0, 1).
+    fill : bool, optional
+        Give boundary pixels and dropped segments to neighbouring
+        segments by a wrap-aware watershed on ``boundary`` (False: leave them 0).
+    threshold : float or None, optional
+        A fixed boundary threshold (1/m) instead of Otsu's.
+
+    Returns
+    -------
+    labels : (H, W) int32
+        0 = no plane, 1..K = segment k.
+    info : dict
+        ``threshold`` (float, the one used; None when the boundary map is
+        constant, with a :class:`SegmentWarning`, and every valid pixel is
+        interior), ``n_components`` (components before dropping), ``n_dropped``
+        (components under ``min_area``) and ``n_segments`` (K).
+
+    Raises
+    ------
+    InputError
+        When ``boundary`` is not (H, W) with W = 2H or ``min_area`` is not in
+        [0, 1).
 
     Examples
     --------
@@ -150,7 +174,32 @@ def segment_bundle(bundle, *, min_area=MIN_AREA, fill=True, threshold=None):
 
     Needs 'boundary' ('depth', when present, marks the valid pixels); writes
     'labels', drops the stale 'planes' and 'plane_depth' and records the stage.
-    Returns the info dict of :func:`segment_planes`.
+
+    Parameters
+    ----------
+    bundle : popup_cli.bundle.Bundle
+        Needs ``boundary`` ((H, W) float32, ≥ 0, 1/m); ``depth`` > 0 (metres),
+        when present, marks the valid pixels. Gets ``labels`` ((H, W) int32,
+        0 = no plane, 1..K).
+    min_area : float, optional
+        As in :func:`segment_planes`: the smallest segment, as a fraction of the
+        sphere.
+    fill : bool, optional
+        As in :func:`segment_planes`: give boundary pixels to their neighbours.
+    threshold : float or None, optional
+        As in :func:`segment_planes`: a fixed threshold (1/m) instead of Otsu's.
+
+    Returns
+    -------
+    dict
+        The info dict of :func:`segment_planes` (``threshold``, ``n_components``,
+        ``n_dropped``, ``n_segments``), also recorded in the stage.
+
+    Raises
+    ------
+    InputError
+        When the bundle has no ``boundary``, all of its depth is unknown, or a
+        parameter is out of range.
 
     Examples
     --------
