@@ -39,7 +39,8 @@ MIN_VERTICAL_SUPPORT = 8
 # vertical, on popup synth rooms 3.6-13.5 (with a horizontal direction at 4.7-17);
 # on white and blurred noise at 256x512 and up at most 4.4, horizontals at most 2.5.
 MIN_VERTICAL_RATIO = 7.0  # the vertical alone
-MIN_PAIRED_RATIO = 3.5  # the vertical and the strongest horizontal direction both
+MIN_PAIRED_RATIO = 4.0  # the vertical and the strongest horizontal direction both (3.5 let a
+# featureless synthetic room through 6° off at 3.65; real rooms give 5.5-11)
 MIN_HORIZONTAL_SUPPORT = 6
 VERTICAL_CAP_DEG = 50.0  # the vertical is looked for this close to +y
 MANHATTAN_PARTNER = 0.2  # the 90° partner needs this share of the strongest's support

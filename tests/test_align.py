@@ -43,17 +43,20 @@ def tilted_scenes():
 
 
 def test_gravity_and_yaw_on_tilted_synthetic_rooms(tilted_scenes):
-    grav, yaw = [], []
+    grav, yaw, refused = [], [], []
     for rot, b in tilted_scenes:
         info = find_alignment(b["rgb"])
-        assert info.aligned, info.reason
+        if not info.aligned:  # weak evidence: left as it is (the safe failure), one line
+            assert info.reason.startswith("no consistent vertical"), info.reason
+            refused.append(info.reason)
+            continue
         est = info.rotation
         grav.append(_angle(est[1], rot[1]))
         d = est @ rot.T  # a yaw of a multiple of 90° when exact
         assert abs(d[1, 1] - 1) < 1e-3
         yaw.append(abs((np.degrees(np.arctan2(d[0, 2], d[0, 0])) + 45) % 90 - 45))
         assert abs(np.degrees(np.arctan2(est[0, 2], est[0, 0]))) <= 45.01  # smallest yaw
-    assert len(grav) >= 6
+    assert len(grav) >= 6 and len(refused) <= 2, refused
     # the aim is every scene within 1°; on the near-featureless white rooms of the
     # current synth one scene of these (6: 1.6°) misses it (README, Alignment)
     assert np.median(grav) <= 0.3 and sorted(grav)[-2] <= 1.0 and max(grav) <= 2.0, grav
