@@ -171,3 +171,27 @@ def test_network_like_maps(seed):
     lay = _through_the_chain(add_network_errors(analytic_room(256, seed=seed), seed=seed),
                              truth)
     assert polygon_iou(lay["polygon"], truth.meta["analytic"]["floor_plan"]) >= 0.89
+
+
+def test_popup_synth_rooms_with_exact_maps():
+    """popup synth rooms (furniture against the walls, doorways, sloped and stepped
+    ceilings) through segment | fit | layout from their exact maps, against their true
+    floor plans: over 16 rooms (benchmarks/bench_layout_synth.py) 14 at 2D IoU ≥ 0.97,
+    median 0.986, worst 0.928 (an L-shaped room); pinned on the first six."""
+    from popup_cli.layout import polygon_iou
+    from popup_cli.polygon import polygon_area
+    from popup_cli.segment import segment_bundle
+    from popup_cli.synth import synth_scene
+    ious = []
+    for i in range(6):
+        b = synth_scene(31, i, size=(256, 512))
+        s = b.meta["synth"]
+        true = np.array(s["floor_plan"])
+        b.arrays.pop("planes")
+        segment_bundle(b)
+        fit_bundle(b, rng=0)
+        lay = layout_bundle(b, camera_height=s["camera_height"])
+        assert lay["metric"] and lay["floor_y"] == pytest.approx(-s["camera_height"])
+        ious.append(polygon_iou(np.array(lay["polygon"]), true))
+        assert lay["area"] == pytest.approx(polygon_area(true), rel=0.05)
+    assert np.median(ious) >= 0.97 and min(ious) >= 0.95, ious

@@ -280,7 +280,10 @@ def random_scene(rng):
                              "colour": np.ones(3)})
     scene.meta = {"plan": plan, "walls": len(poly), "camera_height": float(cam_h),
                   "ceiling": style, "doorway": door_wall >= 0,
-                  "furniture": [p[0] for p in pieces]}
+                  "furniture": [p[0] for p in pieces],
+                  # the true room: its walls' footprint (x, z) around the camera, CCW, m
+                  "floor_plan": [[round(float(x), 6), round(float(z), 6)] for x, z in poly],
+                  "ceiling_y": round(float(y1), 6)}
     return scene
 
 

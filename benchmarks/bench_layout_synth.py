@@ -1,0 +1,73 @@
+"""popup layout on popup synth rooms (4-10 walls, Manhattan or not, furniture against
+the walls, sometimes a doorway, flat, sloped and stepped ceilings) against each room's
+true floor plan (``meta["synth"]["floor_plan"]``).
+
+    python benchmarks/bench_layout_synth.py [--count 12] [--size 256x512]
+
+Two inputs per room: the exact maps (depth, derived normals and boundary) through
+``segment | fit | layout --camera-height``, and the same maps with network-like errors
+(``analytic.add_network_errors``: blur, 6 % low-frequency depth error, ~10° normal
+error, boundary gaps). Prints per room the 2D IoU, the metric area ratio, the corner
+count and whether the fitted walls or the per-column fallback made the polygon.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+
+def one(bundle, camera_height, true):
+    from popup_cli.errors import PopupError
+    from popup_cli.fit import fit_bundle
+    from popup_cli.layout import layout_bundle, polygon_iou
+    from popup_cli.polygon import polygon_area
+    from popup_cli.segment import segment_bundle
+
+    bundle.arrays.pop("planes", None)
+    segment_bundle(bundle)
+    fit_bundle(bundle, rng=0)
+    try:
+        lay = layout_bundle(bundle, camera_height=camera_height)
+    except PopupError as exc:
+        return 0.0, 0.0, 0, str(exc)
+    return (polygon_iou(np.array(lay["polygon"]), true), lay["area"] / polygon_area(true),
+            len(lay["polygon"]), lay.get("evidence", "walls"))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--count", type=int, default=12)
+    ap.add_argument("--size", default="256x512")
+    ap.add_argument("--seed", type=int, default=31)
+    args = ap.parse_args(argv)
+    from popup_cli.analytic import add_network_errors
+    from popup_cli.synth import synth_scene
+
+    size = tuple(int(v) for v in args.size.split("x"))
+    print("| room | plan | walls | doorway | ceiling | exact: 2D IoU | area ratio | corners | "
+          "from | network-like: 2D IoU | area ratio | corners | from |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    res = {"exact": [], "network-like": []}
+    for i in range(args.count):
+        b = synth_scene(args.seed, i, size=size)
+        s = b.meta["synth"]
+        true = np.array(s["floor_plan"])
+        ex = one(b, s["camera_height"], true)
+        nl = one(add_network_errors(synth_scene(args.seed, i, size=size), seed=i),
+                 s["camera_height"], true)
+        res["exact"].append(ex[0])
+        res["network-like"].append(nl[0])
+        print(f"| {i} | {s['plan']} | {s['walls']} | {'yes' if s['doorway'] else ''} | "
+              f"{s['ceiling']} | {ex[0]:.3f} | {ex[1]:.3f} | {ex[2]} | {ex[3]} | {nl[0]:.3f} | "
+              f"{nl[1]:.3f} | {nl[2]} | {nl[3]} |", flush=True)
+    for k, v in res.items():
+        v = np.array(v)
+        print(f"\n{k}: 2D IoU median {np.median(v):.3f}, mean {v.mean():.3f}, worst "
+              f"{v.min():.3f}; ≥ 0.97: {(v >= 0.97).sum()} of {len(v)}, ≥ 0.90: "
+              f"{(v >= 0.90).sum()} of {len(v)}")
+
+
+if __name__ == "__main__":
+    main()
