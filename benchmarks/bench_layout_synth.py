@@ -18,7 +18,7 @@ import argparse
 import numpy as np
 
 
-def one(bundle, camera_height, true):
+def one(bundle, camera_height, true, align=False):
     from popup_cli.errors import PopupError
     from popup_cli.fit import fit_bundle
     from popup_cli.layout import layout_bundle, polygon_iou
@@ -26,6 +26,13 @@ def one(bundle, camera_height, true):
     from popup_cli.segment import segment_bundle
 
     bundle.arrays.pop("planes", None)
+    if align:  # as predict does: level the panorama, find its Manhattan frame
+        from popup_cli.align import align_bundle
+        info = align_bundle(bundle)
+        if info.aligned:  # the plan in the aligned frame (a yaw of the true one)
+            r = np.asarray(bundle.meta["align"]["rotation"])
+            t3 = np.c_[true[:, 0], np.zeros(len(true)), true[:, 1]] @ r.T
+            true = t3[:, [0, 2]]
     segment_bundle(bundle)
     fit_bundle(bundle, rng=0)
     try:
@@ -41,6 +48,8 @@ def main(argv=None):
     ap.add_argument("--count", type=int, default=12)
     ap.add_argument("--size", default="256x512")
     ap.add_argument("--seed", type=int, default=31)
+    ap.add_argument("--align", action="store_true",
+                    help="align each panorama first, as predict does (Manhattan frame)")
     args = ap.parse_args(argv)
     from popup_cli.analytic import add_network_errors
     from popup_cli.synth import synth_scene
@@ -54,9 +63,9 @@ def main(argv=None):
         b = synth_scene(args.seed, i, size=size)
         s = b.meta["synth"]
         true = np.array(s["floor_plan"])
-        ex = one(b, s["camera_height"], true)
+        ex = one(b, s["camera_height"], true, args.align)
         nl = one(add_network_errors(synth_scene(args.seed, i, size=size), seed=i),
-                 s["camera_height"], true)
+                 s["camera_height"], true, args.align)
         res["exact"].append(ex[0])
         res["network-like"].append(nl[0])
         print(f"| {i} | {s['plan']} | {s['walls']} | {'yes' if s['doorway'] else ''} | "

@@ -41,7 +41,7 @@ __all__ = ["room_layout", "layout_bundle", "layout_depth", "plan_svg", "plan_png
 MODES = ("auto", "manhattan", "atlanta")
 LEVEL_COS = math.cos(math.radians(15))  # a horizontal plane's |n_y| at least
 WALL_SIN = math.sin(math.radians(15))  # a vertical plane's |n_y| at most
-SNAP_DEG = 25.0  # auto mode in a Manhattan frame: walls this close to x or z snap
+SNAP_DEG = 15.0  # auto mode in a Manhattan frame: walls this close to x or z snap
 MIN_RUN = 0.01  # narrowest wall run, as a share of the columns
 
 
@@ -335,8 +335,10 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
     approx = cv2.approxPolyDP((pts * scale_px).astype(np.float32).reshape(-1, 1, 2),
                               eps * scale_px, True).reshape(-1, 2) / scale_px
     poly = approx.astype(np.float64)
-    if mode == "manhattan" or (mode == "auto" and manhattan_frame):
+    if mode == "manhattan":
         poly = _manhattanise(poly)
+    elif mode == "auto" and manhattan_frame:  # only the edges near x or z snap
+        poly = _snap_near_axes(poly, SNAP_DEG, min_free=0.5 * float(np.median(dist)))
     if len(poly) < 3 or not point_in_polygon(poly, 0.0, 0.0):
         raise ProcessingError("the walls do not close a polygon around the camera")
     out = _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen)
@@ -407,6 +409,59 @@ def _agrees(poly, measured):
     lr = np.log(ratio)
     return bool(np.median(np.abs(lr)) < 0.15 and np.percentile(lr, 95) < np.log(1.5)
                 and lr.max() < np.log(2.0))
+
+
+def _snap_near_axes(poly, snap_deg, min_free=0.0):
+    """Edges within ``snap_deg`` of x or z snapped to it (at their length-weighted
+    mean coordinate; neighbours on one axis merged), the others kept unless shorter
+    than ``min_free`` (then snapped too: short off-axis edges of a traced outline are
+    noise); corners are the intersections of consecutive lines. The auto mode's
+    polygon in a Manhattan frame: a room with a long 30° wall keeps it
+    (``_manhattanise`` would make it a step)."""
+    n = len(poly)
+    lines = []  # (kind, data, length): kind 0/1 axis (z or x const), 2 a free line
+    for i in range(n):
+        a, b = poly[i], poly[(i + 1) % n]
+        t = b - a
+        length = float(np.linalg.norm(t))
+        if length < 1e-9:
+            continue
+        ang = math.degrees(math.atan2(t[1], t[0])) % 180.0
+        off = min(ang, abs(ang - 90.0), 180.0 - ang)
+        if off <= snap_deg or length < min_free:
+            axis = 0 if min(ang, 180.0 - ang) <= 45.0 else 1  # 0: along x (z const)
+            coord = (a[1] + b[1]) / 2 if axis == 0 else (a[0] + b[0]) / 2
+            if lines and lines[-1][0] == axis:
+                _, pc, pl = lines[-1]
+                lines[-1] = (axis, (pc * pl + coord * length) / (pl + length), pl + length)
+                continue
+            lines.append((axis, coord, length))
+        else:
+            nrm = np.array([-t[1], t[0]]) / length
+            lines.append((2, (nrm, -float(nrm @ a)), length))
+    if len(lines) > 1 and lines[0][0] == lines[-1][0] and lines[0][0] < 2:
+        a0, c0, l0 = lines[0]
+        _, c1, l1 = lines.pop()
+        lines[0] = (a0, (c0 * l0 + c1 * l1) / (l0 + l1), l0 + l1)
+    if len(lines) < 3:
+        return poly
+
+    def as_line(item):
+        kind, data, _ = item
+        if kind == 0:
+            return np.array([0.0, 1.0]), -data  # z = c
+        if kind == 1:
+            return np.array([1.0, 0.0]), -data  # x = c
+        return data
+
+    corners = []
+    for i in range(len(lines)):
+        l1, l2 = as_line(lines[i]), as_line(lines[(i + 1) % len(lines)])
+        p = _intersect(l1, l2)
+        if p is None:  # (nearly) parallel neighbours: keep the original corner
+            return poly
+        corners.append(p)
+    return np.array(corners, float)
 
 
 def _manhattanise(poly):
