@@ -7,6 +7,9 @@ the popped-up depth, predicted vs derived normals, and the plane metrics.
     python models/evaluate_model.py MODEL.onnx DATA_DIR [--count 200] [--out DIR]
         [--run-size HxW]   (run the network at HxW, e.g. its training size, and
                             upsample its maps to the bundles' size)
+    python models/evaluate_model.py MODEL.onnx analytic:HxW [--count 60] [--out DIR]
+        (scenes from another renderer than popup synth: the analytic rooms, flat-shaded
+         with stripes and posters, seeds 1000.., at HxW)
 """
 
 import argparse
@@ -32,12 +35,19 @@ def main():
     args = ap.parse_args()
     model = Model(args.model)
     run_size = tuple(int(v) for v in args.run_size.split("x")) if args.run_size else None
-    files = sorted(Path(args.data).glob("*.npz"))[-args.count:]
+    if args.data.startswith("analytic:"):
+        from popup_cli.analytic import analytic_room
+        ah = int(args.data.split(":")[1].split("x")[0])
+        files = [(f"analytic_{1000 + i}.npz", lambda i=i: analytic_room(ah, seed=1000 + i))
+                 for i in range(args.count)]
+    else:
+        files = [(f.name, lambda f=f: read_bundle(f))
+                 for f in sorted(Path(args.data).glob("*.npz"))[-args.count:]]
     pred_dir = args.out / "pred"
     pred_dir.mkdir(parents=True, exist_ok=True)
     pairs, used = [], []
-    for f in files:
-        gt = read_bundle(f)
+    for name, load in files:
+        gt = load()
         depth, normals, boundary = predict_maps(model, gt["rgb"], size=gt.shape,
                                                 run_size=run_size)
         fit_normals = normals
@@ -48,11 +58,11 @@ def main():
         res = fit_planes(depth, fit_normals, labels)
         b = Bundle({"rgb": gt["rgb"], "depth": depth, "normals": normals, "boundary": boundary,
                     "labels": res.labels, "planes": res.planes,
-                    "plane_depth": res.plane_depth}, new_meta(f.name))
-        write_bundle(b, pred_dir / f.name)
-        pairs.append((f.name, b, gt))
-        used.append((f.name, Bundle({"depth": depth, "normals": fit_normals},
-                                    new_meta(f.name)), gt))
+                    "plane_depth": res.plane_depth}, new_meta(name))
+        write_bundle(b, pred_dir / name)
+        pairs.append((name, b, gt))
+        used.append((name, Bundle({"depth": depth, "normals": fit_normals},
+                                    new_meta(name)), gt))
     out = {}
     for use in ("depth", "plane_depth"):
         r = evaluate(pairs, use=use, derived=(use == "depth"))
