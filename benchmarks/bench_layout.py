@@ -31,21 +31,28 @@ def horizonnet_polygon(path):
     return np.c_[r * np.sin(lon), -r * np.cos(lon)]
 
 
+SEGMENT_NORMALS = "off"
+
+
 def chain(image, camera_height=None):
     from popup_cli.fit import fit_bundle
     from popup_cli.predict import predict_bundle
     from popup_cli.segment import segment_bundle
     b = predict_bundle(image)
-    segment_bundle(b)
+    segment_bundle(b, normals=SEGMENT_NORMALS)
     fit_bundle(b, camera_height=camera_height, rng=0)
     return b
 
 
 def main():
+    global SEGMENT_NORMALS
     ap = argparse.ArgumentParser()
+    ap.add_argument("--segment-normals", default="off", help="segment's --normals: off "
+                    "(the paper's), auto or manhattan")
     ap.add_argument("--real", default=str(Path(__file__).resolve().parents[2] / "shared"
                                           / "real-panos"))
     args = ap.parse_args()
+    SEGMENT_NORMALS = args.segment_normals
     from popup_cli.analytic import add_noise, analytic_room
     from popup_cli.fit import fit_bundle
     from popup_cli.layout import layout_bundle, polygon_iou

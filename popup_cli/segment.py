@@ -96,7 +96,51 @@ def _watershed_wrapped(boundary, markers, fill_mask):
     return np.where(fill_mask, flooded[:, pad:pad + w], markers).astype(np.int32)
 
 
-def segment_planes(boundary, *, valid=None, min_area=MIN_AREA, fill=True, threshold=None):
+NORMAL_MODES = ("off", "auto", "manhattan")
+NORMAL_CLASS_DEG = 20.0  # floor/ceiling within this of ±y, walls within this of level
+WALL_AXIS_DEG = 30.0  # a wall's normal within this of ±x or ±z joins that axis' class
+
+
+def manhattan_classes(normals, valid=None, *, tol_deg=NORMAL_CLASS_DEG,
+                      axis_deg=WALL_AXIS_DEG):
+    """Each pixel's orientation class in a Manhattan frame (an aligned bundle whose
+    alignment found two horizontal vanishing directions, DESIGN.md §7).
+
+    Parameters
+    ----------
+    normals : (H, W, 3) float
+        Unit normals in the aligned frame (+y up), zero where unknown.
+    valid : (H, W) bool or None
+        Pixels to classify (default: all with a normal).
+    tol_deg : float
+        Floor: normal within this of +y; ceiling: of −y; walls: within this of level.
+    axis_deg : float
+        A wall joins the class of the axis (+x, −x, +z, −z) its normal is within
+        this of.
+
+    Returns
+    -------
+    (H, W) int32
+        0 = none (sloped, or a wall between the axes), 1 floor, 2 ceiling, 3..6 the
+        walls facing +z, +x, −z, −x.
+    """
+    n = np.asarray(normals, np.float64)
+    ok = np.linalg.norm(n, axis=-1) > 0.5
+    if valid is not None:
+        ok &= np.asarray(valid, bool)
+    y = n[..., 1]
+    cls = np.zeros(n.shape[:2], np.int32)
+    cls[ok & (y > np.cos(np.radians(tol_deg)))] = 1
+    cls[ok & (y < -np.cos(np.radians(tol_deg)))] = 2
+    az = np.degrees(np.arctan2(n[..., 0], n[..., 2]))  # 0: facing +z, 90: facing +x
+    q = np.round(az / 90.0)
+    wall = ok & (np.abs(y) < np.sin(np.radians(tol_deg))) & (np.abs(az - 90.0 * q) < axis_deg)
+    cls[wall] = 3 + np.mod(q[wall], 4).astype(np.int32)
+    return cls
+
+
+def segment_planes(boundary, *, valid=None, min_area=MIN_AREA, fill=True, threshold=None,
+                   normals=None):
     """Segment a plane-boundary map into plane segments.
 
     Pixels at or below the threshold are plane interior; their 4-connected
@@ -150,7 +194,16 @@ def segment_planes(boundary, *, valid=None, min_area=MIN_AREA, fill=True, thresh
     if threshold is None:
         threshold = otsu_threshold(boundary, valid)
     interior = valid.copy() if threshold is None else valid & (boundary <= threshold)
-    labels, n = label_wrapped(interior)
+    if normals is None:
+        labels, n = label_wrapped(interior)
+    else:  # components of one orientation each: walls split at their corners
+        classes = manhattan_classes(normals, valid)
+        labels = np.zeros((h, w), np.int32)
+        n = 0
+        for c in range(1, 7):
+            lab, k = label_wrapped(interior & (classes == c))
+            labels = np.where(lab > 0, lab + n, labels)
+            n += k
     area = np.bincount(labels.ravel(), weights=solid_angle(h, w).ravel(),
                        minlength=n + 1) / (4 * np.pi)
     small = area < min_area
@@ -169,7 +222,7 @@ def segment_planes(boundary, *, valid=None, min_area=MIN_AREA, fill=True, thresh
     return labels.astype(np.int32), info
 
 
-def segment_bundle(bundle, *, min_area=MIN_AREA, fill=True, threshold=None):
+def segment_bundle(bundle, *, min_area=MIN_AREA, fill=True, threshold=None, normals="off"):
     """``popup segment`` on a :class:`popup_cli.bundle.Bundle`, in place.
 
     Needs 'boundary' ('depth', when present, marks the valid pixels); writes
@@ -214,11 +267,23 @@ def segment_bundle(bundle, *, min_area=MIN_AREA, fill=True, threshold=None):
         valid = bundle["depth"] > 0
         if not valid.any():
             raise InputError("all depth is unknown (0 or non-finite)")
+    if normals not in NORMAL_MODES:
+        raise InputError(f"--normals must be one of {', '.join(NORMAL_MODES)}, got {normals!r}")
+    use = None
+    if normals != "off":
+        al = bundle.meta.get("align") or {}
+        manhattan = bool(al.get("aligned") and al.get("manhattan"))
+        if "normals" in bundle and (manhattan or normals == "manhattan"):
+            use = bundle["normals"]
+        elif normals == "manhattan":
+            raise InputError("--normals manhattan needs the bundle's normals in an aligned "
+                             "Manhattan frame (popup align found none): use --normals auto")
     labels, info = segment_planes(boundary, valid=valid, min_area=min_area, fill=fill,
-                                  threshold=threshold)
+                                  threshold=threshold, normals=use)
+    info["normals"] = "manhattan" if use is not None else "off"
     bundle["labels"] = labels
     for key in ("planes", "plane_depth"):  # stale once the segments change
         bundle.arrays.pop(key, None)
     bundle.add_stage("segment", {"min_area": min_area, "fill": fill, "threshold": threshold,
-                                 **info})
+                                 "normals_mode": normals, **info})
     return info

@@ -81,3 +81,44 @@ def test_bad_min_area():
 def test_labels_are_numbered_consecutively(room):
     labels, info = segment_planes(room["boundary"], min_area=0.01)
     assert set(np.unique(labels)) == set(range(1, info["n_segments"] + 1))
+
+
+def test_manhattan_classes_split_walls_at_corners():
+    """A rectangular analytic room (walls along x and z) whose boundary map is blank:
+    the paper's segmentation sees one segment; by orientation the floor, the ceiling
+    and each wall come out as their own segments (the boxes' faces join the class
+    of their orientation and are cut from the walls where they touch nothing)."""
+    from popup_cli.analytic import analytic_room
+    from popup_cli.segment import manhattan_classes
+    room = analytic_room(128, seed=1, n_walls=4, n_boxes=0)
+    blank = np.zeros_like(room["boundary"])
+    valid = room["depth"] > 0
+    with pytest.warns(SegmentWarning):  # a constant map: no Otsu threshold
+        one, _ = segment_planes(blank, valid=valid)
+    assert one.max() == 1
+    with pytest.warns(SegmentWarning):
+        labels, info = segment_planes(blank, valid=valid, normals=room["normals"])
+    assert info["n_segments"] == 6 == len(room["planes"])
+    truth = room["labels"]
+    for k in range(1, 7):  # each true plane is one segment, all of it
+        got = np.unique(labels[truth == k])
+        assert len(got) == 1
+    cls = manhattan_classes(room["normals"], valid)
+    assert set(np.unique(cls)) == {1, 2, 3, 4, 5, 6}
+
+
+def test_segment_cli_normals_modes(tmp_path):
+    from conftest import run_popup
+    from popup_cli.analytic import analytic_room
+    from popup_cli.bundle import read_bundle, write_bundle
+    room = analytic_room(64, seed=1, n_walls=4, n_boxes=0)
+    write_bundle(room, tmp_path / "r.npz")
+    proc = run_popup("segment", tmp_path / "r.npz", "--normals", "manhattan", "-o",
+                     tmp_path / "s.npz")
+    assert proc.returncode == 0, proc.stderr
+    assert read_bundle(tmp_path / "s.npz").meta["stages"][-1]["params"]["normals"] == "manhattan"
+    proc = run_popup("segment", tmp_path / "r.npz", "--normals", "auto", "-o", tmp_path / "a.npz")
+    assert proc.returncode == 0  # not aligned: auto leaves the paper's segmentation
+    assert read_bundle(tmp_path / "a.npz").meta["stages"][-1]["params"]["normals"] == "off"
+    proc = run_popup("segment", tmp_path / "r.npz", "--normals", "sideways")
+    assert proc.returncode == 2 and "--normals must be one of off, auto, manhattan" in proc.stderr

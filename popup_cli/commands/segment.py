@@ -20,6 +20,11 @@ def segment(
     threshold: Annotated[Optional[float], typer.Option(
         "--threshold", help="Fixed boundary threshold (1/m) instead of Otsu's.",
         show_default=False)] = None,
+    normals: Annotated[str, typer.Option(
+        "--normals", help="off: segments from the boundary map alone (the paper's); auto: "
+                          "also split them by orientation (floor, ceiling, walls along ±x, "
+                          "±z) when the bundle is aligned to a Manhattan frame; manhattan: "
+                          "always (the bundle must be in one).")] = "off",
     debug: Debug = False,
 ):
     """Segment planes: Otsu threshold on the boundary map, connected components
@@ -37,7 +42,8 @@ def segment(
         check_option("--threshold", threshold, low=0, low_open=True)
         check_binary_target(output)
         bundle = read_bundle(input)
-        info = segment_bundle(bundle, min_area=min_area, fill=not no_fill, threshold=threshold)
+        info = segment_bundle(bundle, min_area=min_area, fill=not no_fill, threshold=threshold,
+                              normals=normals)
         write_bundle(bundle, output)
         say("segment", f"{info['n_segments']} segments (threshold "
                        f"{info['threshold'] if info['threshold'] is None else round(info['threshold'], 4)}, "
