@@ -65,6 +65,15 @@ def _pack(sizes, max_side):
     return pos, width, y + shelf
 
 
+def _star_shaped(poly):
+    """Whether every point of the polygon is visible from the origin (the polar angle
+    turns monotonically, once round): then no texel can be hidden."""
+    a = np.unwrap(np.arctan2(poly[:, 1], poly[:, 0]))
+    turn = np.diff(np.r_[a, a[0] + 2 * np.pi * np.sign(a[-1] - a[0] or 1)])
+    return bool((turn > 0).all() or (turn < 0).all()) and \
+        abs(abs(a[-1] - a[0]) + abs(turn[-1]) - 2 * np.pi) < 1e-6
+
+
 def _hidden(poly, pts, tol=1e-3):
     """Whether the camera's view of each 3-D point (M, 3) on the shell is blocked by
     a wall: a wall crossed (in the plan) before the point's horizontal distance."""
@@ -136,6 +145,7 @@ def textured_shell(layout, photo, *, max_side=4096, texel_m=None):
         poly = poly[::-1]
     fy, cy = float(layout["floor_y"]), float(layout["ceiling_y"])
     charts = _charts(poly, fy, cy)
+    star = _star_shaped(poly)
     if texel_m is None:
         r = float(np.median(np.linalg.norm(poly, axis=1)))
         texel_m = 2 * np.pi * r / photo.shape[1]
@@ -165,7 +175,8 @@ def textured_shell(layout, photo, *, max_side=4096, texel_m=None):
         dirs = pts / np.linalg.norm(pts, axis=-1, keepdims=True)
         lon, lat = ray2lonlat(dirs.reshape(-1, 3))
         col = sample_equirect(photo[..., :3], lon, lat).reshape(h, w, 3)
-        hidden = _hidden(poly, pts.reshape(-1, 3)).reshape(h, w)
+        hidden = np.zeros((h, w), bool) if star else \
+            _hidden(poly, pts.reshape(-1, 3)).reshape(h, w)
         if hidden.any() and not hidden.all():
             col[hidden] = col[~hidden].mean(0)
         atlas[y0:y0 + h, x0:x0 + w] = np.clip(col + 0.5, 0, 255).astype(np.uint8)

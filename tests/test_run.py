@@ -64,7 +64,7 @@ def test_run_makes_ten_folders_and_reports_two_failures(first_run, panos):
     for rel in GOOD:
         folder = out / rel
         res = json.loads((folder / "result.json").read_text())
-        shell = ("layout.json", "plan.svg") if res["layout_error"] is None else ()
+        shell = ("layout.json", "plan.svg", "shell.glb") if res["layout_error"] is None else ()
         assert sorted(p.name for p in folder.iterdir()) == sorted(OUTPUTS + shell), rel
         planes = json.loads((folder / "planes.json").read_text())["planes"]
         b = read_bundle(folder / "bundle.npz")
@@ -77,6 +77,7 @@ def test_run_makes_ten_folders_and_reports_two_failures(first_run, panos):
             lay = json.loads((folder / "layout.json").read_text())
             assert lay == b.meta["layout"] and len(lay["polygon"]) >= 3
             assert (folder / "plan.svg").read_text().startswith("<svg")
+            assert (folder / "shell.glb").read_bytes()[:4] == b"glTF"
         assert (folder / "room.glb").read_bytes()[:4] == b"glTF"
         img = cv2.imread(str(folder / "preview.png"))
         assert img is not None and img.shape[1] == 3 * 512
@@ -154,7 +155,7 @@ def test_killed_run_resumes_to_the_same_outputs(first_run, panos, tmp_path):
     assert 3 <= len(done) < 10
     for folder in done:
         assert set(OUTPUTS) <= {p.name for p in folder.iterdir()} <= \
-            set(OUTPUTS) | {"layout.json", "plan.svg"}
+            set(OUTPUTS) | {"layout.json", "plan.svg", "shell.glb"}
     visible = [p for p in out.rglob("*") if p.is_dir() and not p.name.startswith(".")
                and p.name != "floor2" and not any(q.name.startswith(".") for q in p.parents)]
     assert sorted(visible) == sorted(done)

@@ -164,6 +164,15 @@ def _build(path, tmp, opts):
     if lay is not None:
         _write(tmp, "layout.json", (json.dumps(lay, indent=1) + "\n").encode())
         _write(tmp, "plan.svg", plan_svg(lay, bundle.meta.get("source") or "").encode())
+        # the closed room: walls, floor and ceiling, textured from the photo
+        if opts.texture:
+            from popup_cli.atlas import textured_shell
+            from popup_cli.mesh import texture_jpeg
+            shell, atlas = textured_shell(lay, photo, max_side=2048)
+            _write(tmp, "shell.glb", export_glb(shell, texture_jpeg(atlas)))
+        else:
+            from popup_cli.layout import shell_mesh
+            _write(tmp, "shell.glb", export_glb(shell_mesh(lay, bundle["rgb"])))
     if opts.preview:
         from popup_cli.preview import preview_png
         _write(tmp, "preview.png", preview_png(bundle, mesh=mesh, photo=opts.photo,
