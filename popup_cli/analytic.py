@@ -17,7 +17,7 @@ from scipy import ndimage
 
 from popup_cli.bundle import Bundle, new_meta
 from popup_cli.polygon import point_in_polygon
-from popup_cli.sphere import equirect_rays, pad_wrap, wrap_neighbours_differ
+from popup_cli.sphere import equirect_rays, face_camera, pad_wrap, wrap_neighbours_differ
 
 __all__ = ["analytic_room", "add_noise", "add_network_errors", "room_surfaces", "room_depth"]
 
@@ -268,8 +268,7 @@ def add_noise(bundle, *, seed=0, depth_rel=0.02, normal_deg=5.0, boundary_rel=0.
     n = n + np.tan(np.radians(normal_deg)) / np.sqrt(2) * rng.standard_normal(n.shape)
     n /= np.linalg.norm(n, axis=-1, keepdims=True)
     h, w = depth.shape
-    rays = equirect_rays(h, w, np.float64)
-    n = np.where((np.einsum("ijk,ijk->ij", n, rays) > 0)[..., None], -n, n)
+    n = face_camera(n, equirect_rays(h, w, np.float64))[0]
     b = bundle["boundary"].astype(np.float64)
     peak = b.max()
     b = np.abs(b + boundary_rel * peak * rng.standard_normal(b.shape))
