@@ -4,10 +4,13 @@
 // ambient and a directional light in the scene (an unlit material ignores them), the
 // background pure magenta so that any hole or crack is visible.
 //
-// Usage: node render_glb_three.mjs ROOM.glb OUT_DIR [SIZE]
+// Usage: node render_glb_three.mjs ROOM.glb OUT_DIR [SIZE] [VIEWS.json]
 //   writes OUT_DIR/view_<name>.png (SIZE×SIZE, default 128) for
 //   name in px, nx, py, ny, pz, nz, and prints the views as JSON:
 //   [{"name", "dir": [x,y,z], "up": [x,y,z], "file"}].
+//   VIEWS.json replaces the six views: [{"name", "eye": [x,y,z], "dir", "up", "fov",
+//   "clipAbove": y or null}] (clipAbove cuts away everything above height y, to look
+//   into the room from above).
 // The browser: $CHROMIUM, else chromium-headless-shell, chromium or chromium-browser.
 import fs from "node:fs";
 import http from "node:http";
@@ -22,10 +25,11 @@ if (!glbPath || !outDir) {
   process.exit(2);
 }
 const size = Number(sizeArg || 128);
+const viewsArg = process.argv[5];
 const require = createRequire(import.meta.url);
 const threeRoot = path.resolve(path.dirname(require.resolve("three")), "..");  // build/..
 
-const VIEWS = [
+let VIEWS = [
   { name: "pz", dir: [0, 0, 1], up: [0, 1, 0] },
   { name: "nz", dir: [0, 0, -1], up: [0, 1, 0] },
   { name: "px", dir: [1, 0, 0], up: [0, 1, 0] },
@@ -68,9 +72,14 @@ window.renderViews = async (views, size) => {
   const camera = new THREE.PerspectiveCamera(90, 1, 0.01, 1000);
   const out = [];
   for (const v of views) {
-    camera.position.set(0, 0, 0);
+    const eye = v.eye || [0, 0, 0];
+    camera.fov = v.fov || 90;
+    camera.updateProjectionMatrix();
+    camera.position.set(...eye);
     camera.up.set(...v.up);
-    camera.lookAt(...v.dir);
+    camera.lookAt(eye[0] + v.dir[0], eye[1] + v.dir[1], eye[2] + v.dir[2]);
+    renderer.clippingPlanes = v.clipAbove == null ? [] :
+      [new THREE.Plane(new THREE.Vector3(0, -1, 0), v.clipAbove)];
     renderer.render(scene, camera);
     out.push(renderer.domElement.toDataURL("image/png"));
   }
@@ -94,6 +103,7 @@ const server = http.createServer((req, res) => {
   fs.createReadStream(file).pipe(res);
 });
 
+if (viewsArg) VIEWS = JSON.parse(fs.readFileSync(viewsArg, "utf8"));
 let browser;
 try {
   await new Promise((ok) => server.listen(0, "127.0.0.1", ok));
