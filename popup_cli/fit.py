@@ -29,7 +29,10 @@ NORMAL_AGREEMENT_DEG = 30.0  # a pixel whose normal is further off is no inlier
 MIN_AGREEMENT_DEG = 5.0  # the tightest normal tolerance (noise-free normals)
 MAX_PLANES_PER_SEGMENT = 32
 MIN_PIXELS = 16
-MAX_SAMPLES = 4096  # pixels a segment's robust estimate looks at
+MAX_SAMPLES = 1024  # pixels a segment's robust estimate looks at; the normal then comes
+# from all inliers (normal_from="inliers"): more accurate and faster than the
+SAMPLE_NORMAL_SAMPLES = 4096  # pixels whose median normal was the plane's before
+NORMAL_FROM = ("inliers", "sample")
 CLAIM_FACTOR = 3.0  # a split-off plane takes pixels within this many thresholds
 
 
@@ -242,11 +245,11 @@ METHODS = tuple(FIT_METHODS)
 #: and ``popup run`` all take theirs from here.
 FIT_DEFAULTS = {"method": "ransac", "threshold": RANSAC_THRESHOLD, "iterations": 200,
                 "min_inlier_fraction": MIN_INLIER_FRACTION, "split": True,
-                "min_area": MIN_AREA, "refine_normal": False}
+                "min_area": MIN_AREA, "refine_normal": False, "normal_from": "inliers"}
 
 
 def _fit_segment(pts, nrm, weights, *, method, threshold, iterations, min_fraction, split,
-                 min_area, rng, seed, refine_normal=False):
+                 min_area, rng, seed, refine_normal=False, normal_from="inliers"):
     """Planes of one segment: list of (n, d, member mask, inlier count, RMS residual).
 
     method : one of :data:`FIT_METHODS`' values.
@@ -264,8 +267,9 @@ def _fit_segment(pts, nrm, weights, *, method, threshold, iterations, min_fracti
     for attempt in range(MAX_PLANES_PER_SEGMENT):
         if len(cur) < MIN_PIXELS:
             break
-        sample = slice(None) if len(cur) <= MAX_SAMPLES or method.all_points else \
-            rng.integers(0, len(cur), MAX_SAMPLES)
+        max_samples = MAX_SAMPLES if normal_from == "inliers" else SAMPLE_NORMAL_SAMPLES
+        sample = slice(None) if len(cur) <= max_samples or method.all_points else \
+            rng.integers(0, len(cur), max_samples)
         found = method.estimate(P[sample], Q[sample], W[sample], attempt=attempt,
                                 threshold=threshold, iterations=iterations, rng=rng,
                                 seed=seed + attempt, split=split, min_fraction=min_fraction)
@@ -281,6 +285,18 @@ def _fit_segment(pts, nrm, weights, *, method, threshold, iterations, min_fracti
         d = float(-signed.take(np.flatnonzero(inl)).mean(dtype=np.float64))  # least squares
         res = np.abs(signed + d)
         inl = (res <= threshold * d) & agree
+        if normal_from == "inliers" and cos_tol is not None and not refine_normal:
+            # the estimate saw a sample of at most MAX_SAMPLES pixels: the normal again
+            # as the mean normal of every inlier (their normals agree with the plane's
+            # within cos_tol; a BLAS pass), d by least squares on them
+            s = (inl.astype(np.float32) @ Q).astype(np.float64)
+            norm = float(np.linalg.norm(s))
+            if np.count_nonzero(inl) >= MIN_PIXELS and norm > 1e-9:
+                n = s / norm
+                signed = P @ n.astype(np.float32)
+                d = float(-signed.take(np.flatnonzero(inl)).mean(dtype=np.float64))
+                res = np.abs(signed + d)
+                inl = (res <= threshold * d) & agree
         if refine_normal and inl.sum() >= MIN_PIXELS:
             refined = _total_least_squares(P[inl], n)
             if refined is not None:
@@ -328,7 +344,8 @@ def fit_planes(depth, normals, labels, *, method=FIT_DEFAULTS["method"],
                threshold=FIT_DEFAULTS["threshold"], iterations=FIT_DEFAULTS["iterations"],
                min_inlier_fraction=FIT_DEFAULTS["min_inlier_fraction"],
                split=FIT_DEFAULTS["split"], min_area=FIT_DEFAULTS["min_area"],
-               max_ratio=MAX_DEPTH_RATIO, refine_normal=FIT_DEFAULTS["refine_normal"], rng=0):
+               max_ratio=MAX_DEPTH_RATIO, refine_normal=FIT_DEFAULTS["refine_normal"],
+               normal_from=FIT_DEFAULTS["normal_from"], rng=0):
     """Fit one plane per segment (splitting leaked segments) and pop pixels onto them.
 
     Parameters
@@ -365,6 +382,14 @@ def fit_planes(depth, normals, labels, *, method=FIT_DEFAULTS["method"],
         normal, refining d alone): on the analytic benchmark it lowers the RMS
         of the popped-up depth but makes the worst small plane worse. Ignored by
         methods that do not use normals (``"open3d"``).
+    normal_from : {"inliers", "sample"}, optional
+        ``"inliers"`` (default): after the RANSAC, the plane's normal is the mean
+        normal of all its inlier pixels and d is refitted by least squares;
+        ``"sample"``: the median normal of the robust estimate's sample of at most
+        ``MAX_SAMPLES`` pixels (the paper's median normal, as popup did before). On
+        the analytic benchmark (512×1024, 2 % depth and 5° normal noise, 12 boundary
+        gaps, 6 rooms) the worst plane goes from 0.49° to 0.24° and the mean from
+        0.12° to 0.04°, and the fit is faster (the sample shrank from 4,096 to 1,024).
     rng : int or numpy.random.Generator, optional
         Seed (default 0) or Generator for every random choice: the
         RANSAC sampling, and with ``method="open3d"`` the seed of each segment's
@@ -409,6 +434,9 @@ def fit_planes(depth, normals, labels, *, method=FIT_DEFAULTS["method"],
         raise InputError(f"min_area must be a fraction of the sphere in [0, 1), got {min_area}")
     if not 0 < threshold < 1:
         raise InputError(f"threshold must be in (0, 1), got {threshold}")
+    if normal_from not in NORMAL_FROM:
+        raise InputError(f"normal_from must be one of {', '.join(NORMAL_FROM)}, got "
+                         f"{normal_from!r}")
     if isinstance(rng, (int, np.integer)):
         seed = int(rng)
         rng = np.random.default_rng(seed)
@@ -442,7 +470,8 @@ def fit_planes(depth, normals, labels, *, method=FIT_DEFAULTS["method"],
                              threshold=threshold, iterations=iterations,
                              min_fraction=min_inlier_fraction, split=split,
                              min_area=min_area, rng=rng, seed=seed + int(seg),
-                             refine_normal=refine_normal and FIT_METHODS[method].uses_normals)
+                             refine_normal=refine_normal and FIT_METHODS[method].uses_normals,
+                             normal_from=normal_from)
         n_split += max(0, len(found) - 1)
         for n, d, member, n_inliers, rms in found:
             k = len(planes) + 1

@@ -14,7 +14,7 @@ from popup_cli.constants import MIN_AREA, MIN_INLIER_FRACTION, RANSAC_THRESHOLD
 # tests/test_prior.py checks that they agree)
 DEFAULTS = {"method": "ransac", "threshold": RANSAC_THRESHOLD, "iterations": 200,
             "min_inlier_fraction": MIN_INLIER_FRACTION, "split": True, "min_area": MIN_AREA,
-            "refine_normal": False}
+            "refine_normal": False, "normal_from": "inliers"}
 
 
 def fit(
@@ -38,6 +38,11 @@ def fit(
         "--refine-normal", help="Refine each plane's normal by total least squares on its "
                                 "inlier points (default: the median normal, as the paper).")]
     = DEFAULTS["refine_normal"],
+    normal_from: Annotated[str, typer.Option(
+        "--normal-from", help="inliers: each plane's normal is the mean normal of all its "
+                              "inlier pixels; sample: the median normal of the RANSAC's "
+                              "sample (the paper's median normal, popup's earlier "
+                              "default).")] = DEFAULTS["normal_from"],
     camera_height: Annotated[Optional[float], typer.Option(
         "--camera-height", help="Rescale the scene so the floor is this many metres "
                                 "below the camera.", show_default=False)] = None,
@@ -70,6 +75,7 @@ def fit(
         res = fit_bundle(bundle, method=method, threshold=threshold, iterations=iterations,
                          min_inlier_fraction=min_inlier_fraction, split=not no_split,
                          min_area=min_area, refine_normal=refine_normal,
+                         normal_from=normal_from,
                          camera_height=camera_height, rng=seed, prior=prior)
         scale_note = ""
         if camera_height is not None:
