@@ -102,9 +102,22 @@ def _validator_available():
                     not _validator_available(),
                     reason="Khronos glTF Validator (npm gltf-validator) not installed; "
                            ".ci/run installs it and sets POPUP_REQUIRE_GLTF_VALIDATOR=1")
-def test_glb_passes_the_khronos_validator(tmp_path, mesh):
+@pytest.mark.parametrize("kind", ["vertex colours", "texture", "textured shell"])
+def test_glb_passes_the_khronos_validator(tmp_path, mesh, room, kind):
+    from popup_cli.mesh import texture_jpeg, with_texture_coords
     path = tmp_path / "room.glb"
-    path.write_bytes(export_glb(mesh))
+    if kind == "texture":
+        data = export_glb(with_texture_coords(mesh), texture_jpeg(room["rgb"]))
+    elif kind == "textured shell":
+        from popup_cli.atlas import textured_shell
+        from popup_cli.layout import layout_bundle
+        import copy
+        own = type(room)(dict(room.arrays), copy.deepcopy(room.meta))  # the fixture is shared
+        shell, atlas = textured_shell(layout_bundle(own), room["rgb"])
+        data = export_glb(shell, texture_jpeg(atlas))
+    else:
+        data = export_glb(mesh)
+    path.write_bytes(data)
     out = subprocess.run(["node", str(VALIDATOR), str(path)], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     report = json.loads(out.stdout)

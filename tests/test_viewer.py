@@ -75,7 +75,9 @@ def test_three_js_shows_the_panorama_from_the_camera(room, room_mesh, tmp_path, 
     elif kind == "textured shell":  # a few large faces, an atlas of rectified charts
         from popup_cli.atlas import textured_shell
         from popup_cli.layout import layout_bundle
-        shell, atlas = textured_shell(layout_bundle(room), room["rgb"])
+        import copy
+        own = type(room)(dict(room.arrays), copy.deepcopy(room.meta))  # the fixture is shared
+        shell, atlas = textured_shell(layout_bundle(own), room["rgb"])
         glb = export_glb(shell, texture_jpeg(atlas, quality=95))
     else:
         glb = export_glb(room_mesh)
