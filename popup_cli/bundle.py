@@ -395,6 +395,11 @@ def bundle_to_bytes(bundle, *, compress=False):
     return npz_bytes({"meta": np.array(json.dumps(bundle.meta)), **arrays}, compress=compress)
 
 
+# with compress=True these members are still stored: float maps of a network's noise that
+# zlib shrinks by < 10 % at 4-5x the time of the rest of the bundle together
+STORED_WHEN_COMPRESSED = frozenset({"normals", "boundary"})
+
+
 def npz_bytes(arrays, *, compress=False):
     """The bytes of an ``.npz`` archive of ``arrays`` that depend on nothing else:
     fixed member timestamps, so the same arrays always give the same bytes."""
@@ -405,8 +410,9 @@ def npz_bytes(arrays, *, compress=False):
                          compresslevel=1 if compress else None) as zf:
         for key, arr in arrays.items():
             info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = method
-            if compress:  # open(ZipInfo) ignores the archive's level (zlib's 6 otherwise)
+            deflate = compress and key not in STORED_WHEN_COMPRESSED
+            info.compress_type = zipfile.ZIP_DEFLATED if deflate else zipfile.ZIP_STORED
+            if deflate:  # open(ZipInfo) ignores the archive's level (zlib's 6 otherwise)
                 if hasattr(info, "compress_level"):  # Python ≥ 3.13
                     info.compress_level = 1
                 else:
