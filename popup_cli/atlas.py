@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from popup_cli.errors import InputError
-from popup_cli.polygon import triangulate
+from popup_cli.polygon import point_in_polygon, triangulate
 
 __all__ = ["textured_shell"]
 
@@ -68,10 +68,31 @@ def _pack(sizes, max_side):
 def _star_shaped(poly):
     """Whether every point of the polygon is visible from the origin (the polar angle
     turns monotonically, once round): then no texel can be hidden."""
+    keep = np.r_[True, np.linalg.norm(np.diff(poly, axis=0), axis=1) > 1e-9]
+    poly = poly[keep]  # repeated corners: zero turns
+    if len(poly) > 1 and np.linalg.norm(poly[-1] - poly[0]) <= 1e-9:
+        poly = poly[:-1]
+    if len(poly) < 3:
+        return False
     a = np.unwrap(np.arctan2(poly[:, 1], poly[:, 0]))
     turn = np.diff(np.r_[a, a[0] + 2 * np.pi * np.sign(a[-1] - a[0] or 1)])
     return bool((turn > 0).all() or (turn < 0).all()) and \
         abs(abs(a[-1] - a[0]) + abs(turn[-1]) - 2 * np.pi) < 1e-6
+
+
+def _on_edges(corners, s, t, tol):
+    """Texels within ``tol`` of the face's outline (its edge texels count as on it)."""
+    a = np.asarray(corners, np.float64)
+    b = np.roll(a, -1, axis=0)
+    near = np.zeros(np.shape(s), bool)
+    for p, q in zip(a, b):
+        e = q - p
+        ll = float(e @ e)
+        if ll <= 0:
+            continue
+        u = np.clip(((s - p[0]) * e[0] + (t - p[1]) * e[1]) / ll, 0, 1)
+        near |= np.hypot(s - (p[0] + u * e[0]), t - (p[1] + u * e[1])) <= tol
+    return near
 
 
 def _hidden(poly, pts, tol=1e-3):
@@ -175,10 +196,14 @@ def textured_shell(layout, photo, *, max_side=4096, texel_m=None):
         dirs = pts / np.linalg.norm(pts, axis=-1, keepdims=True)
         lon, lat = ray2lonlat(dirs.reshape(-1, 3))
         col = sample_equirect(photo[..., :3], lon, lat).reshape(h, w, 3)
-        hidden = np.zeros((h, w), bool) if star else \
-            _hidden(poly, pts.reshape(-1, 3)).reshape(h, w)
-        if hidden.any() and not hidden.all():
-            col[hidden] = col[~hidden].mean(0)
+        hidden = np.zeros((h, w), bool)
+        if not star:  # only texels on the face itself: the padding is the plane's extension
+            on = point_in_polygon(c, s, t) | _on_edges(c, s, t, texel_m)
+            hidden[on] = _hidden(poly, pts[on])
+        if hidden.any() and not hidden.all():  # the nearest texel the camera does see
+            from scipy import ndimage
+            _, (ii, jj) = ndimage.distance_transform_edt(hidden, return_indices=True)
+            col = col[ii, jj]
         atlas[y0:y0 + h, x0:x0 + w] = np.clip(col + 0.5, 0, 255).astype(np.uint8)
         base = len(verts)
         p3 = o + c[:, :1] * e1 + c[:, 1:] * e2

@@ -32,7 +32,7 @@ import math
 import numpy as np
 
 from popup_cli.errors import InputError, ProcessingError
-from popup_cli.polygon import point_in_polygon, polygon_area, triangulate
+from popup_cli.polygon import is_simple, point_in_polygon, polygon_area, triangulate
 from popup_cli.sphere import check_equirect_shape, equirect_lonlat, equirect_rays
 
 __all__ = ["room_layout", "layout_bundle", "layout_depth", "plan_svg", "plan_png",
@@ -336,7 +336,8 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
                               eps * scale_px, True).reshape(-1, 2) / scale_px
     poly = approx.astype(np.float64)
     if mode == "manhattan":
-        poly = _manhattanise(poly)
+        square = _manhattanise(poly)
+        poly = square if is_simple(square) else poly
     elif mode == "auto" and manhattan_frame:  # only the edges near x or z snap
         poly = _snap_near_axes(poly, SNAP_DEG, min_free=0.5 * float(np.median(dist)))
     if len(poly) < 3 or not point_in_polygon(poly, 0.0, 0.0):
@@ -461,7 +462,10 @@ def _snap_near_axes(poly, snap_deg, min_free=0.0):
         if p is None:  # (nearly) parallel neighbours: keep the original corner
             return poly
         corners.append(p)
-    return np.array(corners, float)
+    out = np.array(corners, float)
+    # a snapped short edge can push a corner past the next line: the outline then
+    # folds over itself; keep the traced polygon instead
+    return out if is_simple(out) else poly
 
 
 def _manhattanise(poly):

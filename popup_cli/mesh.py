@@ -456,7 +456,10 @@ def export_glb(mesh, texture=None):
     end = [0]
 
     def add(data, target=None):
-        data = memoryview(data).cast("B")  # no copy: arrays are written once, at the end
+        if isinstance(data, np.ndarray):  # no copy: arrays are written once, at the end
+            data = memoryview(np.ascontiguousarray(data).reshape(-1).view(np.uint8))
+        else:
+            data = memoryview(data).cast("B")
         offset = end[0]
         parts.append((offset, data))
         end[0] = offset + len(data) + (-len(data) % 4)

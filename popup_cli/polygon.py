@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["signed_area", "polygon_area", "ccw", "point_in_polygon", "edge_distance",
-           "triangulate"]
+           "triangulate", "is_simple"]
 
 
 def signed_area(poly):
@@ -106,3 +106,37 @@ def triangulate(poly):
     for k in range(1, len(idx) - 1):
         tris.append([idx[0], idx[k], idx[k + 1]])
     return np.asarray(tris, np.int64)
+
+
+def is_simple(poly, eps=1e-9):
+    """Whether the polygon's edges meet only at their shared corners (no edge crosses
+    or touches a non-adjacent one) and no edge has zero length.
+
+    >>> is_simple([(0, 0), (2, 0), (2, 2), (0, 2)]), is_simple([(0, 0), (2, 2), (2, 0), (0, 2)])
+    (True, False)
+    """
+    p = np.asarray(poly, np.float64)
+    n = len(p)
+    if n < 3:
+        return False
+    a, b = p, np.roll(p, -1, axis=0)
+    if (np.linalg.norm(b - a, axis=1) <= eps).any():
+        return False
+
+    def orient(o, q, r):
+        return (q[0] - o[0]) * (r[1] - o[1]) - (q[1] - o[1]) * (r[0] - o[0])
+
+    for i in range(n):
+        for j in range(i + 1, n):
+            if j == i + 1 or (i == 0 and j == n - 1):
+                continue  # neighbours share a corner
+            d1, d2 = orient(a[i], b[i], a[j]), orient(a[i], b[i], b[j])
+            d3, d4 = orient(a[j], b[j], a[i]), orient(a[j], b[j], b[i])
+            if (d1 * d2 <= eps) and (d3 * d4 <= eps):
+                # the segments' boxes must overlap too (collinear, apart: no contact)
+                if min(a[i][0], b[i][0]) <= max(a[j][0], b[j][0]) + eps and \
+                        min(a[j][0], b[j][0]) <= max(a[i][0], b[i][0]) + eps and \
+                        min(a[i][1], b[i][1]) <= max(a[j][1], b[j][1]) + eps and \
+                        min(a[j][1], b[j][1]) <= max(a[i][1], b[i][1]) + eps:
+                    return False
+    return True

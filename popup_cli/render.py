@@ -49,10 +49,10 @@ def render_mesh(mesh, eye, target, *, width=640, height=480, fov_deg=90.0,
     scene : a :func:`raycast_scene` of this mesh's vertices and faces, to reuse
         (building one is most of the cost of a render).
     threads : ray-casting threads (0 = all cores; 1 in a batch worker).
-    below : a height y: show only what lies below it, an exact section of the mesh
-        there (each ray starts where it crosses y; rays that stay above see
-        nothing). Used for views from above that cut the room open, without a
-        second scene of the cut mesh.
+    below : a height y, for an eye above it: show only what lies below y, an exact
+        section of the mesh there (each ray starts where it crosses y; rays that stay
+        above see nothing). Used for views from above that cut the room open, without
+        a second scene of the cut mesh. (From an eye below y nothing is cut.)
     """
     import open3d as o3d
 

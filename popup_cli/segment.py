@@ -76,14 +76,14 @@ def _renumber(labels):
 
 def _watershed_wrapped(boundary, markers, fill_mask):
     """Flood ``fill_mask`` pixels from ``markers`` on ``boundary`` with columns
-    wrapping: the map is padded on each side with 1/16 of its width (at least 64
-    columns, at most a quarter): the pixels to fill are plane edges and dropped
-    small segments, far narrower; a quarter of the width cost 1.4× the time for the
-    same labels on the benchmark rooms."""
+    wrapping: the map is padded with a quarter of its width on each side. (A pad
+    of 64 columns was 1.4× faster with the same labels on the benchmark rooms, but a
+    region to fill that crosses the seam wider than the pad is then flooded from one
+    side only: kept at a quarter.)"""
     from skimage.segmentation import watershed
 
     h, w = markers.shape
-    pad = max(1, min(w // 4, max(64, w // 16)))
+    pad = max(1, w // 4)
 
     def wrap(a):
         return pad_wrap(a, 0, pad)

@@ -85,12 +85,17 @@ class ForkServer:
 
     def close(self):
         import shutil
-        if self.proc is not None:
-            self.requests.close()  # the server's loop ends at EOF
-            self.replies.close()
-            if self.proc.poll() is None:
-                self.proc.wait(30)
-        shutil.rmtree(self.tmp, ignore_errors=True)
+        try:
+            if self.proc is not None:
+                self.requests.close()  # the server's loop ends at EOF
+                self.replies.close()
+                if self.proc.poll() is None:
+                    try:
+                        self.proc.wait(30)
+                    except subprocess.TimeoutExpired:
+                        self.proc.kill()
+        finally:
+            shutil.rmtree(self.tmp, ignore_errors=True)
 
 
 _SERVER = None

@@ -116,3 +116,48 @@ def test_cli_textured_shell(tmp_path):
                      "-o", tmp_path / "shell.obj")
     assert proc.returncode == 0, proc.stderr
     assert {"shell.obj", "shell.mtl", "shell.jpg"} <= {p.name for p in tmp_path.iterdir()}
+
+
+def _direction_photo(h=128):
+    """A panorama whose colour is its pixel's direction: any texel that shows the
+    wrong place shows the wrong colour."""
+    from popup_cli.sphere import equirect_rays
+    return np.clip((equirect_rays(h, 2 * h) * 0.5 + 0.5) * 255, 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize("poly", [
+    [[-2, -1.5], [2, -1.5], [2, -1.5], [2, 1.5], [-2, 1.5]],  # a repeated corner
+    [[-3, -2], [3, -2], [3, 3], [1.5, 3], [1.5, -0.5], [-1.5, -0.5], [-1.5, 3], [-3, 3]],  # U
+], ids=["repeated corner", "U room"])
+def test_face_edges_show_the_photo_in_rooms_with_hidden_parts(poly):
+    """Texels the camera cannot see take the nearest visible texel's colour, and the
+    padding around each face stays the plane's own extension, so bilinear filtering
+    along the faces' edges does not blend in another colour (it did: a face's mean
+    colour bled 85-115 grey levels into the edges of non-star-shaped rooms)."""
+    from popup_cli.atlas import _hidden
+    from popup_cli.polygon import ccw
+    from popup_cli.sphere import ray2lonlat, sample_equirect
+    photo = _direction_photo()
+    m, atlas = textured_shell({"polygon": poly, "floor_y": -1.4, "ceiling_y": 1.1}, photo)
+    h, w = atlas.shape[:2]
+    V, F, UV = m.vertices.astype(float), m.faces, m.uv.astype(float)
+    t = np.linspace(0.05, 0.95, 19)[:, None]
+    errs = []
+    for f in F:
+        for a, b in ((0, 1), (1, 2), (2, 0)):
+            p = V[f[a]] * (1 - t) + V[f[b]] * t
+            uv = UV[f[a]] * (1 - t) + UV[f[b]] * t
+            seen = ~_hidden(ccw(np.asarray(poly, float)), p)
+            x, y = uv[:, 0] * w - 0.5, uv[:, 1] * h - 0.5
+            x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+            fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+
+            def at(yy, xx):
+                return atlas[np.clip(yy, 0, h - 1), np.clip(xx, 0, w - 1)].astype(float)
+            got = at(y0, x0) * (1 - fx) * (1 - fy) + at(y0, x0 + 1) * fx * (1 - fy) + \
+                at(y0 + 1, x0) * (1 - fx) * fy + at(y0 + 1, x0 + 1) * fx * fy
+            want = sample_equirect(photo, *ray2lonlat(p / np.linalg.norm(p, axis=1,
+                                                                          keepdims=True)))
+            errs.append(np.abs(got - want).max(1)[seen])
+    e = np.concatenate(errs)
+    assert np.median(e) < 2 and np.percentile(e, 90) < 5, (np.median(e), np.percentile(e, 90))

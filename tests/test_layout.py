@@ -195,3 +195,18 @@ def test_popup_synth_rooms_with_exact_maps():
         ious.append(polygon_iou(np.array(lay["polygon"]), true))
         assert lay["area"] == pytest.approx(polygon_area(true), rel=0.05)
     assert np.median(ious) >= 0.97 and min(ious) >= 0.95, ious
+
+
+def test_snapped_outline_never_folds_over_itself():
+    """A short edge snapped to an axis can push a corner past the next line; the
+    auto mode's snap then keeps the traced outline (it returned a self-intersecting
+    polygon, whose floor triangulated to more than its area)."""
+    from popup_cli.layout import _snap_near_axes
+    from popup_cli.polygon import is_simple, polygon_area, triangulate
+    p = np.array([[-0.76, -1.38], [1.47, -1.48], [1.55, 0.16], [0.3, 0.92], [-0.98, 1.36],
+                  [-0.84, 1.29], [-0.83, 1.24]])
+    assert is_simple(p)
+    out = _snap_near_axes(p, 15.0, min_free=1.0)
+    assert is_simple(out)
+    assert sum(polygon_area(out[t]) for t in triangulate(out)) == pytest.approx(
+        polygon_area(out))

@@ -223,3 +223,12 @@ def test_no_fill_cracks_is_the_papers_cut(tmp_path, room_bytes):
     fb = len(trimesh.load(tmp_path / "b.ply", process=False).faces)
     cut = int(b.stderr.split("level 5, ")[1].split(" occlusion")[0])
     assert cut > 0 and fa == fb + cut, (a.stderr, b.stderr)
+
+
+def test_empty_mesh_exports():
+    """A mesh without vertices (nothing known) still gives a valid, empty GLB."""
+    from popup_cli.mesh import Mesh, with_texture_coords
+    empty = Mesh(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.int32),
+                 np.zeros((0, 3), np.uint8), np.zeros(0, np.int32))
+    for data in (export_glb(empty), export_glb(with_texture_coords(empty), b"\xff\xd8\xff")):
+        assert data[:4] == b"glTF" and int.from_bytes(data[8:12], "little") == len(data)

@@ -187,10 +187,15 @@ def test_interrupted_summary_counts_folders_finished_in_flight(first_run, panos)
     started = {0: (str(panos / "room_00.png"), str(out / "room_00")),
                1: (str(panos / "room_01.png"), str(out / "nowhere"))}
     records = [None, None]
-    _finished_in_flight(records, started)
+    made = (out / "room_00" / "result.json").stat().st_mtime
+    _finished_in_flight(records, started, since=made - 1)
     assert records[0]["status"] == "ok" and records[0]["n_planes"] == json.loads(
         (out / "room_00" / "result.json").read_text())["n_planes"]
     assert records[1] is None
+    # a folder finished before this run started (--overwrite redoing it) is not counted
+    records = [None, None]
+    _finished_in_flight(records, started, since=made + 10)
+    assert records == [None, None]
 
 
 def test_dask_gives_byte_identical_outputs(first_run, panos, tmp_path):

@@ -66,15 +66,21 @@ def _tasks(inputs, out_dir, records, opts, started):
         yield index, item.path, folder
 
 
-def _finished_in_flight(records, started):
+def _finished_in_flight(records, started, since):
     """After an interruption: the tasks handed out whose folder a worker finished
-    before its record came back are counted as done (their result.json says so),
-    so that summary.json tells what is on disk."""
-    from popup_cli.batch.task import is_done
+    before its record came back are counted as done (their result.json says so, and
+    was written by this run: after ``since``, a ``time.time()``; with ``--overwrite``
+    an older finished folder is not this run's work), so that summary.json tells
+    what is on disk."""
+    from popup_cli.batch.task import RESULT_NAME, is_done
     for index, (path, folder) in started.items():
         if records[index] is None:
             prev = is_done(path, folder)
-            if prev is not None:
+            try:
+                fresh = (Path(folder) / RESULT_NAME).stat().st_mtime >= since
+            except OSError:
+                fresh = False
+            if prev is not None and fresh:
                 records[index] = {"input": str(path), "output": str(folder),
                                   "status": "ok", "error": None,
                                   "seconds": prev.get("seconds", 0.0),
@@ -282,6 +288,7 @@ def _run(inputs, out_dir, opts, jobs, engine, client, total, on_start, on_result
         on_start(total)
     on_result = on_result or (lambda rec: None)
     records, t0, interrupted, started = [], time.perf_counter(), False, {}
+    wall0 = time.time() - 1.0  # (a margin for coarse file-system timestamps)
     tasks = _tasks(inputs, out_dir, records, opts, started)
     try:
         if engine == "dask":
@@ -295,7 +302,7 @@ def _run(inputs, out_dir, opts, jobs, engine, client, total, on_start, on_result
         raise
     finally:
         if interrupted:
-            _finished_in_flight(records, started)
+            _finished_in_flight(records, started, wall0)
         summary = _summary(records, out_dir, opts, engine, jobs, t0, interrupted)
         atomic_write(out_dir / SUMMARY_NAME, (json.dumps(summary, indent=1) + "\n").encode())
     return summary

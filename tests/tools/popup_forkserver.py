@@ -76,8 +76,12 @@ def _child(req, fds):
     try:
         from popup_cli.cli import main
         main()
-    except SystemExit as exc:
-        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    except SystemExit as exc:  # as the interpreter does: a message is printed, exit 1
+        if exc.code is None or isinstance(exc.code, int):
+            code = exc.code or 0
+        else:
+            print(exc.code, file=sys.stderr)
+            code = 1
     except BaseException:  # as the interpreter would: the traceback on stderr, exit 1
         import traceback
         traceback.print_exc()
