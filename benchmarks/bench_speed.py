@@ -21,24 +21,14 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bench_geometry import accuracy, open3d_patches  # noqa: E402
-
-
-def median_time(fn, repeat):
-    out, times = None, []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t)
-    return out, statistics.median(times)
+from bench_geometry import timed as median_time  # noqa: E402
 
 
 def geometry(repeat):
