@@ -6,9 +6,10 @@ An equirectangular texture cannot be used on large faces (texture coordinates ar
 interpolated linearly across a triangle, the panorama is not linear in them); a
 planar face's own (s, t) coordinates are, so each face is resampled from the
 panorama into a chart on its plane (texels about one photo pixel in size at the
-room's typical distance), and the charts are packed into one image. Texels that the
-camera cannot see (behind a corner of a non-convex room) take the mean colour of
-the texels of that face it sees.
+room's typical distance), and the charts are packed into one image. Texels of a face
+that the camera cannot see (behind a corner of a non-convex room) take the colour of
+the nearest texel it does see; the padding around each chart is the plane's own
+extension.
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 
 from popup_cli.errors import InputError
-from popup_cli.polygon import point_in_polygon, triangulate
+from popup_cli.polygon import (edge_distance, point_in_polygon, ray_distance, signed_area,
+                               triangulate)
 
 __all__ = ["textured_shell"]
 
@@ -80,38 +82,14 @@ def _star_shaped(poly):
         abs(abs(a[-1] - a[0]) + abs(turn[-1]) - 2 * np.pi) < 1e-6
 
 
-def _on_edges(corners, s, t, tol):
-    """Texels within ``tol`` of the face's outline (its edge texels count as on it)."""
-    a = np.asarray(corners, np.float64)
-    b = np.roll(a, -1, axis=0)
-    near = np.zeros(np.shape(s), bool)
-    for p, q in zip(a, b):
-        e = q - p
-        ll = float(e @ e)
-        if ll <= 0:
-            continue
-        u = np.clip(((s - p[0]) * e[0] + (t - p[1]) * e[1]) / ll, 0, 1)
-        near |= np.hypot(s - (p[0] + u * e[0]), t - (p[1] + u * e[1])) <= tol
-    return near
-
-
 def _hidden(poly, pts, tol=1e-3):
     """Whether the camera's view of each 3-D point (M, 3) on the shell is blocked by
-    a wall: a wall crossed (in the plan) before the point's horizontal distance."""
+    a wall: a wall crossed (in the plan) before the point's horizontal distance
+    (rays grazing a corner do not count)."""
     d2 = pts[:, [0, 2]]
     r = np.linalg.norm(d2, axis=1)
     u = d2 / np.maximum(r, 1e-12)[:, None]
-    a = np.asarray(poly, np.float64)
-    e = np.roll(a, -1, axis=0) - a
-    blocked = np.zeros(len(pts), bool)
-    for k in range(len(a)):  # a loop over walls, vectorised over the points
-        cross = u[:, 0] * e[k, 1] - u[:, 1] * e[k, 0]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (a[k, 0] * e[k, 1] - a[k, 1] * e[k, 0]) / cross
-            s = (a[k, 0] * u[:, 1] - a[k, 1] * u[:, 0]) / cross
-        hit = np.isfinite(t) & (t > 0) & (s > 1e-6) & (s < 1 - 1e-6)
-        blocked |= hit & (t < r * (1 - tol) - tol)
-    return blocked
+    return ray_distance(poly, u, margin=1e-6) < r * (1 - tol) - tol
 
 
 def textured_shell(layout, photo, *, max_side=4096, texel_m=None):
@@ -154,7 +132,6 @@ def textured_shell(layout, photo, *, max_side=4096, texel_m=None):
     """
     from popup_cli.layout import _face_inwards
     from popup_cli.mesh import Mesh
-    from popup_cli.polygon import signed_area
     from popup_cli.sphere import ray2lonlat, sample_equirect
 
     photo = np.asarray(photo)
@@ -198,7 +175,7 @@ def textured_shell(layout, photo, *, max_side=4096, texel_m=None):
         col = sample_equirect(photo[..., :3], lon, lat).reshape(h, w, 3)
         hidden = np.zeros((h, w), bool)
         if not star:  # only texels on the face itself: the padding is the plane's extension
-            on = point_in_polygon(c, s, t) | _on_edges(c, s, t, texel_m)
+            on = point_in_polygon(c, s, t) | (edge_distance(c, s, t) <= texel_m)
             hidden[on] = _hidden(poly, pts[on])
         if hidden.any() and not hidden.all():  # the nearest texel the camera does see
             from scipy import ndimage

@@ -32,7 +32,8 @@ import math
 import numpy as np
 
 from popup_cli.errors import InputError, ProcessingError
-from popup_cli.polygon import is_simple, point_in_polygon, polygon_area, triangulate
+from popup_cli.polygon import (is_simple, point_in_polygon, polygon_area, ray_distance,
+                               triangulate)
 from popup_cli.sphere import check_equirect_shape, equirect_lonlat, equirect_rays
 
 __all__ = ["room_layout", "layout_bundle", "layout_depth", "plan_svg", "plan_png",
@@ -389,15 +390,7 @@ def _column_wall_distance(depth, labels, is_w, lat):
 def _reach(poly, w):
     """Horizontal distance from the camera to the polygon along each of W columns."""
     col_lon = (np.arange(w) + 0.5) / w * 2 * np.pi - np.pi
-    u = np.stack([np.sin(col_lon), -np.cos(col_lon)], 1)  # (W, 2)
-    a = np.asarray(poly, np.float64)
-    e = np.roll(a, -1, axis=0) - a  # (E, 2)
-    cross = u[:, None, 0] * e[None, :, 1] - u[:, None, 1] * e[None, :, 0]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (a[None, :, 0] * e[None, :, 1] - a[None, :, 1] * e[None, :, 0]) / cross
-        s = (a[None, :, 0] * u[:, None, 1] - a[None, :, 1] * u[:, None, 0]) / cross
-    ok = (t > 0) & (s >= -1e-9) & (s <= 1 + 1e-9) & np.isfinite(t)
-    return np.where(ok, t, np.inf).min(1)
+    return ray_distance(poly, np.stack([np.sin(col_lon), -np.cos(col_lon)], 1))
 
 
 def _agrees(poly, measured):

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["signed_area", "polygon_area", "ccw", "point_in_polygon", "edge_distance",
-           "triangulate", "is_simple"]
+           "triangulate", "is_simple", "ray_distance"]
 
 
 def signed_area(poly):
@@ -50,12 +50,45 @@ def point_in_polygon(poly, x, z):
 
 
 def edge_distance(poly, x, z):
-    """Distance from the point (x, z) to the polygon's nearest edge, metres."""
+    """Distance from (x, z) to the polygon's nearest edge, metres: a float for a
+    point, an array for arrays ``x``, ``z`` of one shape. Zero-length edges count as
+    their corner.
+
+    >>> edge_distance([(0, 0), (2, 0), (2, 1), (0, 1)], 1.0, 0.25)
+    0.25
+    """
     a = np.asarray(poly, np.float64)
     b = np.roll(a, -1, axis=0)
-    ab = b - a
-    t = np.clip(((np.array([x, z]) - a) * ab).sum(1) / (ab ** 2).sum(1), 0, 1)
-    return float(np.min(np.linalg.norm(a + t[:, None] * ab - [x, z], axis=1)))
+    x, z = np.asarray(x, np.float64), np.asarray(z, np.float64)
+    best = np.full(np.broadcast(x, z).shape, np.inf)
+    for p, e in zip(a, b - a):  # a loop over edges, vectorised over the points
+        ll = float(e @ e)
+        u = np.clip(((x - p[0]) * e[0] + (z - p[1]) * e[1]) / ll, 0, 1) if ll > 0 else 0.0
+        best = np.minimum(best, np.hypot(x - (p[0] + u * e[0]), z - (p[1] + u * e[1])))
+    return float(best) if best.ndim == 0 else best
+
+
+def ray_distance(poly, u, *, margin=-1e-9):
+    """Distance from the origin along each unit direction ``u`` (M, 2) to the first
+    edge of the polygon it crosses (inf where none): an edge counts where the ray
+    meets it between ``margin`` and ``1 − margin`` of its length (a small negative
+    margin includes the corners, a positive one ignores rays grazing them).
+
+    >>> ray_distance([(-1, -1), (1, -1), (1, 1), (-1, 1)], [[1.0, 0.0], [0.0, -1.0]]).tolist()
+    [1.0, 1.0]
+    """
+    u = np.asarray(u, np.float64)
+    a = np.asarray(poly, np.float64)
+    e = np.roll(a, -1, axis=0) - a
+    best = np.full(len(u), np.inf)
+    for k in range(len(a)):  # a loop over edges, vectorised over the rays
+        cross = u[:, 0] * e[k, 1] - u[:, 1] * e[k, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (a[k, 0] * e[k, 1] - a[k, 1] * e[k, 0]) / cross
+            s = (a[k, 0] * u[:, 1] - a[k, 1] * u[:, 0]) / cross
+        ok = (t > 0) & (s >= margin) & (s <= 1 - margin) & np.isfinite(t)
+        best = np.where(ok, np.minimum(best, t), best)
+    return best
 
 
 def triangulate(poly):
