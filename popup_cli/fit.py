@@ -457,9 +457,11 @@ def fit_planes(depth, normals, labels, *, method=FIT_DEFAULTS["method"],
     bounds = bounds - bounds[0]
     seg_ids = np.flatnonzero(counts[1:]) + 1
     bounds = np.r_[0, bounds[1:]]
-    pts_all = depth.ravel()[order, None].astype(np.float32) * rays.reshape(-1, 3)[order]
-    nrm_all = normals.reshape(-1, 3)[order].astype(np.float32)
-    wts_all = solid_angle(h, w).ravel()[order] / (4 * np.pi)
+    # take() rather than fancy indexing: the same values, 2-4x faster gathers
+    pts_all = depth.ravel().take(order).astype(np.float32)[:, None] \
+        * rays.reshape(-1, 3).take(order, axis=0)
+    nrm_all = normals.reshape(-1, 3).take(order, axis=0).astype(np.float32, copy=False)
+    wts_all = solid_angle(h, w).ravel().take(order) / (4 * np.pi)
     planes, stats = [], []
     new_labels = np.zeros(h * w, dtype=np.int32)
     n_split = 0
@@ -475,11 +477,11 @@ def fit_planes(depth, normals, labels, *, method=FIT_DEFAULTS["method"],
         n_split += max(0, len(found) - 1)
         for n, d, member, n_inliers, rms in found:
             k = len(planes) + 1
-            new_labels[order[a:b][member]] = k
+            new_labels[order[a:b].take(np.flatnonzero(member))] = k
             planes.append(np.r_[n, d])
             stats.append({"label": k, "segment": int(seg), "n_pixels": int(member.sum()),
                           "n_inliers": n_inliers, "rms_m": rms,
-                          "area": float(wts_all[a:b][member].sum())})
+                          "area": float(wts_all[a:b].take(np.flatnonzero(member)).sum())})
     planes = np.array(planes, dtype=np.float32).reshape(-1, 4)
     new_labels = new_labels.reshape(h, w)
     plane_depth, proj = project_to_planes(depth, new_labels, planes, max_ratio=max_ratio)
@@ -506,12 +508,12 @@ def project_to_planes(depth, labels, planes, *, max_ratio=MAX_DEPTH_RATIO):
     table = np.vstack([np.zeros((1, 4), np.float32), planes.astype(np.float32)])
     lab = np.where(depth > 0, labels, 0)
     rays = equirect_rays(h, w)
-    nb = (rays[..., 0] * table[:, 0][lab] + rays[..., 1] * table[:, 1][lab]
-          + rays[..., 2] * table[:, 2][lab])
+    rows = table.take(lab.ravel(), axis=0).reshape(h, w, 4)  # one gather of the planes
+    nb = rays[..., 0] * rows[..., 0] + rays[..., 1] * rows[..., 1] + rays[..., 2] * rows[..., 2]
     labelled = lab > 0
     grazing = labelled & (nb > -GRAZING_COS)
     with np.errstate(divide="ignore", invalid="ignore"):
-        pd = -table[:, 3][lab] / nb
+        pd = -rows[..., 3] / nb
         ratio = pd / depth
     jump = labelled & ~grazing & ((ratio > max_ratio) | (ratio < 1 / max_ratio))
     ok = labelled & ~grazing & ~jump
