@@ -304,7 +304,7 @@ def _fit_segment(pts, nrm, weights, *, method, threshold, iterations, min_fracti
                 signed = P @ n.astype(np.float32)
                 res = np.abs(signed + d)
                 inl = (res <= threshold * d) & agree
-        n_inl = int(inl.sum())
+        n_inl = int(np.count_nonzero(inl))
         rms = float(np.sqrt(np.mean(np.square(res.take(np.flatnonzero(inl)), dtype=np.float64)))) \
             if n_inl else 0.0
         if not split or (attempt == 0 and _share(W, inl) >= min_fraction):
@@ -479,7 +479,7 @@ def fit_planes(depth, normals, labels, *, method=FIT_DEFAULTS["method"],
             k = len(planes) + 1
             new_labels[order[a:b].take(np.flatnonzero(member))] = k
             planes.append(np.r_[n, d])
-            stats.append({"label": k, "segment": int(seg), "n_pixels": int(member.sum()),
+            stats.append({"label": k, "segment": int(seg), "n_pixels": int(np.count_nonzero(member)),
                           "n_inliers": n_inliers, "rms_m": rms,
                           "area": float(wts_all[a:b].take(np.flatnonzero(member)).sum())})
     planes = np.array(planes, dtype=np.float32).reshape(-1, 4)
@@ -517,9 +517,9 @@ def project_to_planes(depth, labels, planes, *, max_ratio=MAX_DEPTH_RATIO):
         ratio = pd / depth
     jump = labelled & ~grazing & ((ratio > max_ratio) | (ratio < 1 / max_ratio))
     ok = labelled & ~grazing & ~jump
-    out[ok] = pd[ok]
-    counts.update(n_projected=int(ok.sum()), n_grazing=int(grazing.sum()),
-                  n_jump=int(jump.sum()))
+    out = np.where(ok, pd, out)  # one pass (a masked get and set are two slower ones)
+    counts.update(n_projected=int(np.count_nonzero(ok)), n_grazing=int(np.count_nonzero(grazing)),
+                  n_jump=int(np.count_nonzero(jump)))
     return out, counts
 
 
@@ -630,12 +630,16 @@ def snap_planes(planes, labels, depth, prior, *, tol_deg=PRIOR_TOLERANCE_DEG, ar
                 cand = np.array([np.cos(t), 0.0, np.sin(t)])
                 n[i] = cand if cand @ n[i] >= 0 else -cand
     h, w = depth.shape
-    rays = equirect_rays(h, w)
+    rays = equirect_rays(h, w).reshape(-1, 3)
+    # pixels grouped by plane once (a stable sort keeps each plane's pixel order)
+    lab = np.where(depth > 0, labels, 0).ravel()
+    order = np.argsort(lab, kind="stable")
+    bounds = np.cumsum(np.bincount(lab, minlength=len(planes) + 1))
     for k in np.flatnonzero(snapped):
-        m = (labels == k + 1) & (depth > 0)
-        if m.sum() < 3:
+        idx = order[bounds[k]:bounds[k + 1]] if k + 1 < len(bounds) else order[:0]
+        if len(idx) < 3:
             continue
-        pts = depth[m, None] * rays[m]
+        pts = depth.ravel().take(idx)[:, None] * rays.take(idx, axis=0)
         proj = pts @ n[k]
         d = -np.median(proj)
         inl = np.abs(proj + d) <= 0.05 * max(d, 1e-9)

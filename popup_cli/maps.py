@@ -36,7 +36,8 @@ except AttributeError:  # pragma: no cover - older OpenCV builds
     pass
 
 from popup_cli.errors import InputError  # noqa: E402
-from popup_cli.sphere import check_equirect_shape, equirect_rays, pad_wrap  # noqa: E402
+from popup_cli.sphere import (check_equirect_shape, equirect_rays, pad_wrap,  # noqa: E402
+                              vector_length)
 
 __all__ = ["read_image_rgb", "read_array", "read_depth", "read_normals", "read_boundary",
            "resize_map", "encode_png", "encode_exr", "orient_normals", "parse_size"]
@@ -225,7 +226,7 @@ def orient_normals(normals):
     """
     h, w = normals.shape[:2]
     n = normals.astype(np.float32)
-    norm = np.linalg.norm(n, axis=-1, keepdims=True)
+    norm = vector_length(n)[..., None]
     known = norm[..., 0] > 1e-6
     n = np.where(known[..., None], n / np.where(norm > 1e-6, norm, 1.0), 0.0)
     from popup_cli.sphere import face_camera

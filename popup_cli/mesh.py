@@ -20,6 +20,7 @@ from popup_cli import __version__
 from popup_cli.constants import GRAZING_COS, OCCLUSION_RATIO, VERTEX_SNAP_RATIO
 from popup_cli.errors import InputError
 from popup_cli.icosphere import icosphere, level_for_width, sample_at_vertices
+from popup_cli.sphere import vector_length
 
 __all__ = ["Mesh", "build_mesh", "mesh_bundle", "export_ply", "export_glb", "export_obj", "EXPORTERS",
            "COLORINGS", "to_input_frame", "with_texture_coords", "texture_jpeg",
@@ -82,8 +83,8 @@ def _vertex_depths(dirs, labels_v, planes, interp):
     r = interp.copy()
     on = np.flatnonzero(labels_v > 0)
     if on.size and len(planes):
-        p = planes[labels_v[on] - 1].astype(np.float64)
-        nb = np.einsum("ij,ij->i", dirs[on], p[:, :3])
+        p = planes.take(labels_v.take(on) - 1, axis=0).astype(np.float64)
+        nb = np.einsum("ij,ij->i", dirs.take(on, axis=0), p[:, :3])
         with np.errstate(divide="ignore", invalid="ignore"):
             exact = np.where(nb < -GRAZING_COS, -p[:, 3] / nb, 0.0)
             ratio = exact / interp[on]
@@ -182,13 +183,13 @@ def build_mesh(plane_depth, *, labels=None, planes=None, rgb=None, level=None,
     good = r > 0
     verts = (dirs * np.where(good, r, 0.0)[:, None]).astype(np.float32)
     tri = _camera_faces(level)  # icosphere faces point outward; face the camera instead
-    g3 = good[tri]
+    g3 = good.take(tri)  # (take(): fancy indexing is 2-4x slower, the same values)
     keep = g3[:, 0] & g3[:, 1] & g3[:, 2]  # (column-wise: reductions along rows of 3 are slow)
     n_unknown = int((~keep).sum())
     n_occ = 0
     if not keep_occlusions:
-        rt = r[tri]
-        lt = labels_v[tri]
+        rt = r.take(tri)
+        lt = labels_v.take(tri)
         one_plane = (lt[:, 0] > 0) & (lt[:, 0] == lt[:, 1]) & (lt[:, 1] == lt[:, 2])
         with np.errstate(divide="ignore", invalid="ignore"):
             hi = np.maximum(np.maximum(rt[:, 0], rt[:, 1]), rt[:, 2])
@@ -203,7 +204,7 @@ def build_mesh(plane_depth, *, labels=None, planes=None, rgb=None, level=None,
         colors = np.clip(sample_at_vertices(rgb, dirs) + 0.5, 0, 255).astype(np.uint8)
     else:
         colors = np.full((len(dirs), 3), 200, np.uint8)
-    out_faces = tri[keep]
+    out_faces = tri.take(np.flatnonzero(keep), axis=0)
     n_fill = 0
     if fill_cracks and not keep_occlusions and n_occ:
         cut = tri[occ]
@@ -324,19 +325,22 @@ def with_texture_coords(mesh):
     """
     import dataclasses
 
+    # (take() with index arrays instead of boolean masks and fancy indexing, and
+    # vector_length: the same numbers, several times faster)
     v = mesh.vertices.astype(np.float64)
-    r = np.linalg.norm(v, axis=1)
+    r = vector_length(v)
     d = v / np.where(r > 0, r, 1.0)[:, None]
     lon = np.arctan2(d[:, 0], -d[:, 2])
     lat = np.arcsin(np.clip(d[:, 1], -1, 1))
     u0 = (lon + np.pi) / (2 * np.pi)
     v0 = (np.pi / 2 - lat) / np.pi
     f = mesh.faces.astype(np.int64)
-    cu = u0[f]
-    seam = np.maximum(np.maximum(cu[:, 0], cu[:, 1]), cu[:, 2]) - \
-        np.minimum(np.minimum(cu[:, 0], cu[:, 1]), cu[:, 2]) > 0.5
-    cu = np.where(seam[:, None] & (cu < 0.5), cu + 1.0, cu)
-    pole = np.cos(lat)[f] < 1e-6
+    cu = u0.take(f)
+    seam = np.flatnonzero(np.maximum(np.maximum(cu[:, 0], cu[:, 1]), cu[:, 2]) -
+                          np.minimum(np.minimum(cu[:, 0], cu[:, 1]), cu[:, 2]) > 0.5)
+    cs = cu.take(seam, axis=0)
+    cu[seam] = np.where(cs < 0.5, cs + 1.0, cs)
+    pole = (np.cos(lat) < 1e-6).take(f)
     at_pole = np.flatnonzero(pole[:, 0] | pole[:, 1] | pole[:, 2])  # a handful of faces
     if at_pole.size:
         pp, pc = pole[at_pole], cu[at_pole]
@@ -350,21 +354,24 @@ def with_texture_coords(mesh):
     flat = f.ravel()
     code = np.round(cu.ravel() * 2 ** 20).astype(np.int64)
     base = np.round(u0 * 2 ** 20).astype(np.int64)
-    special = code != base[flat]
+    special = code != base.take(flat)
+    plain = np.flatnonzero(~special)
+    flat_plain = flat.take(plain)
     has_base = np.zeros(len(v), bool)
-    has_base[flat[~special]] = True
+    has_base[flat_plain] = True
     base_keys = np.flatnonzero(has_base) * (1 << 22) + base[has_base]
     uniq = _sorted_unique(np.concatenate([base_keys, flat[special] * (1 << 22) +
                                           code[special]]))
     inverse = np.empty(len(flat), np.int64)
     slot = np.zeros(len(v), np.int64)
     slot[has_base] = np.searchsorted(uniq, base_keys)
-    inverse[~special] = slot[flat[~special]]
+    inverse[plain] = slot.take(flat_plain)
     inverse[special] = np.searchsorted(uniq, flat[special] * (1 << 22) + code[special])
     src = uniq >> 22
-    uv = np.stack([(uniq & ((1 << 22) - 1)) / 2 ** 20, v0[src]], 1).astype(np.float32)
-    return dataclasses.replace(mesh, vertices=mesh.vertices[src], colors=mesh.colors[src],
-                               labels=mesh.labels[src],
+    uv = np.stack([(uniq & ((1 << 22) - 1)) / 2 ** 20, v0.take(src)], 1).astype(np.float32)
+    return dataclasses.replace(mesh, vertices=mesh.vertices.take(src, axis=0),
+                               colors=mesh.colors.take(src, axis=0),
+                               labels=mesh.labels.take(src, axis=0),
                                faces=inverse.reshape(-1, 3).astype(np.int32), uv=uv,
                                info={**mesh.info, "n_vertices_textured": int(len(src))})
 

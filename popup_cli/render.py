@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from popup_cli.sphere import vector_length
+
 __all__ = ["look_at_rays", "raycast_scene", "render_mesh"]
 
 
@@ -26,9 +28,11 @@ def look_at_rays(eye, target, *, width=640, height=480, fov_deg=90.0, up=(0.0, 1
     xs = (np.arange(width) + 0.5 - width / 2) / f
     ys = (height / 2 - np.arange(height) - 0.5) / f
     d = fwd + xs[None, :, None] * right + ys[:, None, None] * true_up
-    d /= np.linalg.norm(d, axis=-1, keepdims=True)
-    o = np.broadcast_to(eye, d.shape)
-    return np.concatenate([o, d], axis=-1).astype(np.float32)
+    d /= vector_length(d)[..., None]
+    out = np.empty((height, width, 6), np.float32)  # cast on assignment, as astype does
+    out[..., :3] = eye
+    out[..., 3:] = d
+    return out
 
 
 def raycast_scene(mesh, *, threads=0):
@@ -78,12 +82,15 @@ def render_mesh(mesh, eye, target, *, width=640, height=480, fov_deg=90.0,
     img = np.empty((height, width, 3), np.float64)
     img[:] = background
     if ok.any():
-        tri = mesh.faces[prim[ok]]
-        u, v = uv[ok, 0], uv[ok, 1]
+        hits = np.flatnonzero(ok)  # take() with indices: boolean masks are ~5x slower
+        tri = mesh.faces.take(prim.ravel().take(hits), axis=0)
+        uvs = uv.reshape(-1, 2).take(hits, axis=0)
+        u, v = uvs[:, 0], uvs[:, 1]
         col = mesh.colors.astype(np.float64)
-        c = (1 - u - v)[:, None] * col[tri[:, 0]] + u[:, None] * col[tri[:, 1]] + \
-            v[:, None] * col[tri[:, 2]]
-        n = hit["primitive_normals"].numpy()[ok]
-        shade = 0.35 + 0.65 * np.abs(np.einsum("ij,ij->i", n, rays[ok][:, 3:]))
-        img[ok] = c * shade[:, None]
+        c = (1 - u - v)[:, None] * col.take(tri[:, 0], axis=0) + \
+            u[:, None] * col.take(tri[:, 1], axis=0) + v[:, None] * col.take(tri[:, 2], axis=0)
+        n = hit["primitive_normals"].numpy().reshape(-1, 3).take(hits, axis=0)
+        shade = 0.35 + 0.65 * np.abs(np.einsum("ij,ij->i", n,
+                                               rays.reshape(-1, 6)[:, 3:].take(hits, axis=0)))
+        img.reshape(-1, 3)[hits] = c * shade[:, None]
     return np.clip(img, 0, 255).astype(np.uint8)

@@ -61,7 +61,7 @@ def label_wrapped(mask):
         rank = np.empty(len(first), np.int32)
         rank[np.argsort(first)] = np.arange(1, len(first) + 1, dtype=np.int32)
         table = np.concatenate([[0], rank[inverse.reshape(-1)]]).astype(np.int32)
-        lab, n = table[lab], len(first)
+        lab, n = table.take(lab), len(first)
     return lab.astype(np.int32), int(n)
 
 
@@ -71,7 +71,7 @@ def _renumber(labels):
     present = np.flatnonzero(counts[1:]) + 1
     table = np.zeros(len(counts), dtype=np.int32)
     table[present] = np.arange(1, len(present) + 1, dtype=np.int32)
-    return table[labels], len(present)
+    return table.take(labels), len(present)  # take(): fancy indexing is ~3x slower
 
 
 def _watershed_wrapped(boundary, markers, fill_mask):
@@ -213,7 +213,7 @@ def segment_planes(boundary, *, valid=None, min_area=MIN_AREA, fill=True, thresh
     small[0] = False
     n_dropped = int(small[1:].sum())
     if n_dropped:
-        labels = np.where(small[labels], 0, labels).astype(np.int32)
+        labels = np.where(small.take(labels), 0, labels).astype(np.int32)
     if fill:
         todo = valid & (labels == 0)
         if todo.any() and labels.max() > 0:

@@ -94,3 +94,16 @@ def test_wrap_aware_neighbourhoods():
     padded = pad_wrap(np.arange(8)[None, :].repeat(2, 0), 1, 2)
     assert padded.shape == (4, 12)
     assert padded[0, :2].tolist() == [6, 7] and padded[0, -2:].tolist() == [0, 1]
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_vector_length_is_numpys_norm_to_the_bit(dtype):
+    from popup_cli.sphere import vector_length
+
+    rng = np.random.default_rng(3)
+    for shape in [(1000, 3), (17, 33, 3), (3,)]:
+        v = (rng.standard_normal(shape) * rng.choice([1e-3, 1.0, 1e3], shape[:-1] + (1,))
+             ).astype(dtype)
+        got, want = vector_length(v), np.linalg.norm(v, axis=-1)
+        assert got.dtype == want.dtype and got.shape == want.shape
+        assert np.array_equal(got, want)
