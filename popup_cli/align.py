@@ -39,8 +39,10 @@ MIN_VERTICAL_SUPPORT = 8
 # vertical, on popup synth rooms 3.6-13.5 (with a horizontal direction at 4.7-17);
 # on white and blurred noise at 256x512 and up at most 4.4, horizontals at most 2.5.
 MIN_VERTICAL_RATIO = 7.0  # the vertical alone
-MIN_PAIRED_RATIO = 4.0  # the vertical and the strongest horizontal direction both (3.5 let a
-# featureless synthetic room through 6° off at 3.65; real rooms give 5.5-11)
+MIN_PAIRED_RATIO = 3.5  # the vertical and the strongest horizontal direction both. (4.0 while
+# CLAHE made a false edge at the seam: a featureless synthetic room came through 6° off at
+# 3.65. Without it every one of 24 tilted synth rooms aligns within 0.51° even at 3.0, and
+# images of drawn noise, lines, ellipses and textures are refused or left within 0.4°.)
 MIN_HORIZONTAL_SUPPORT = 6
 VERTICAL_CAP_DEG = 50.0  # the vertical is looked for this close to +y
 MANHATTAN_PARTNER = 0.2  # the 90° partner needs this share of the strongest's support
@@ -111,8 +113,14 @@ def line_normals(image, *, width=ALIGN_WIDTH, min_length_deg=1.5):
     if w > width:
         gray = cv2.resize(gray, (width, width // 2), interpolation=cv2.INTER_AREA)
     h, w = gray.shape
-    # local contrast: dim rooms and flat paint still give their edges
-    gray = cv2.createCLAHE(clipLimit=3.0, tileGridSize=(4, 8)).apply(gray)
+    # local contrast: dim rooms and flat paint still give their edges. CLAHE on the
+    # panorama padded by one tile of its own columns each side: its tiles then repeat
+    # with the period of the panorama, so no edge is made at the ±180° seam (equalised
+    # alone, the first and last tile columns differ and LSD found long false segments
+    # along the seam: a vertical 1.6° off in a featureless synthetic room)
+    tile = w // 8
+    gray = cv2.createCLAHE(clipLimit=3.0, tileGridSize=(4, 10)).apply(
+        pad_wrap(gray, 0, tile))[:, tile:tile + w]
     face = max(64, w // 4)
     f = face / 2.0  # focal length of a 90° face
     u = (np.arange(face) + 0.5 - face / 2) / f

@@ -56,11 +56,12 @@ def test_gravity_and_yaw_on_tilted_synthetic_rooms(tilted_scenes):
         assert abs(d[1, 1] - 1) < 1e-3
         yaw.append(abs((np.degrees(np.arctan2(d[0, 2], d[0, 0])) + 45) % 90 - 45))
         assert abs(np.degrees(np.arctan2(est[0, 2], est[0, 0]))) <= 45.01  # smallest yaw
-    assert len(grav) >= 6 and len(refused) <= 2, refused
-    # the aim is every scene within 1°; on the near-featureless white rooms of the
-    # current synth one scene of these (6: 1.6°) misses it (README, Alignment)
-    assert np.median(grav) <= 0.3 and sorted(grav)[-2] <= 1.0 and max(grav) <= 2.0, grav
-    assert np.median(yaw) <= 0.5 and sorted(yaw)[-2] <= 1.0 and max(yaw) <= 1.5, yaw
+    assert len(grav) >= 6 and len(refused) <= 1, refused
+    # the issue's aims: gravity median ≤ 0.3°, worst ≤ 1°; yaw median ≤ 0.5°, worst ≤ 1°
+    # (scene 6, a near-featureless white room, was 1.6° off while CLAHE made a false
+    # edge along the ±180° seam)
+    assert np.median(grav) <= 0.3 and max(grav) <= 1.0, grav
+    assert np.median(yaw) <= 0.5 and max(yaw) <= 1.0, yaw
 
 
 def test_rotation_is_proper_and_recorded(tilted_scenes):
@@ -161,3 +162,35 @@ def test_mesh_back_in_the_input_frame(tmp_path):
     assert np.array_equal(a.faces, b.faces)
     proc = run_popup("mesh", tmp_path / "a.npz", "-o", tmp_path / "x.ply", "--frame", "cam")
     assert proc.returncode == 2 and "--frame must be aligned or input" in proc.stderr
+
+
+def _drawn(kind, rng, h=512, w=1024):
+    """A panorama with no 3D structure: blurred noise, straight lines, ellipses drawn in
+    the image. Whatever lines it has were not made by a tilted camera, so an alignment
+    may leave it (refused) or level it within 1°, never tilt it further."""
+    if kind == "noise":
+        img = cv2.GaussianBlur(rng.normal(128, 60, (h, w)).astype(np.float32), (0, 0),
+                               float(rng.choice([1, 3, 8])))
+    else:
+        img = np.full((h, w), 128, np.float32)
+        for _ in range(int(rng.integers(20, 150))):
+            p = tuple(int(v) for v in rng.integers(0, [w, h]))
+            if kind == "lines":
+                q = tuple(int(a + b) for a, b in zip(p, rng.integers(-200, 200, 2)))
+                cv2.line(img, p, q, float(rng.uniform(0, 255)), int(rng.integers(1, 4)))
+            else:
+                axes = tuple(int(v) for v in rng.integers(5, 120, 2))
+                cv2.ellipse(img, p, axes, float(rng.uniform(0, 180)), 0, 360,
+                            float(rng.uniform(0, 255)), int(rng.integers(1, 5)))
+    return np.repeat(np.clip(img, 0, 255).astype(np.uint8)[..., None], 3, 2)
+
+
+@pytest.mark.parametrize("kind", ["noise", "lines", "ellipses"])
+def test_no_confident_wrong_rotation_from_drawn_images(kind):
+    rng = np.random.default_rng(7)
+    for _ in range(6):
+        info = find_alignment(_drawn(kind, rng))
+        if info.aligned:
+            assert np.degrees(np.arccos(np.clip(info.rotation[1, 1], -1, 1))) <= 1.0
+        else:
+            assert info.reason.startswith(("no consistent vertical", "too few line")), info.reason
