@@ -18,7 +18,7 @@ import argparse
 import numpy as np
 
 
-def one(bundle, camera_height, true, align=False):
+def one(bundle, camera_height, true, align=False, outline="lines"):
     from popup_cli.errors import PopupError
     from popup_cli.fit import fit_bundle
     from popup_cli.layout import layout_bundle, polygon_iou
@@ -36,7 +36,7 @@ def one(bundle, camera_height, true, align=False):
     segment_bundle(bundle)
     fit_bundle(bundle, rng=0)
     try:
-        lay = layout_bundle(bundle, camera_height=camera_height)
+        lay = layout_bundle(bundle, camera_height=camera_height, outline=outline)
     except PopupError as exc:
         return 0.0, 0.0, 0, str(exc)
     return (polygon_iou(np.array(lay["polygon"]), true), lay["area"] / polygon_area(true),
@@ -48,6 +48,8 @@ def main(argv=None):
     ap.add_argument("--count", type=int, default=12)
     ap.add_argument("--size", default="256x512")
     ap.add_argument("--seed", type=int, default=31)
+    ap.add_argument("--outline", default="lines", help="the column fallback's outline: "
+                    "lines (default) or trace (Douglas-Peucker, as before)")
     ap.add_argument("--align", action="store_true",
                     help="align each panorama first, as predict does (Manhattan frame)")
     args = ap.parse_args(argv)
@@ -63,9 +65,9 @@ def main(argv=None):
         b = synth_scene(args.seed, i, size=size)
         s = b.meta["synth"]
         true = np.array(s["floor_plan"])
-        ex = one(b, s["camera_height"], true, args.align)
+        ex = one(b, s["camera_height"], true, args.align, args.outline)
         nl = one(add_network_errors(synth_scene(args.seed, i, size=size), seed=i),
-                 s["camera_height"], true, args.align)
+                 s["camera_height"], true, args.align, args.outline)
         res["exact"].append(ex[0])
         res["network-like"].append(nl[0])
         print(f"| {i} | {s['plan']} | {s['walls']} | {'yes' if s['doorway'] else ''} | "

@@ -17,9 +17,13 @@ image column:
    Consecutive walls meet at the intersection of their lines; two parallel ones
    (a wall hidden behind a nearer corner) are joined along the ray between them.
 4. ``manhattan``: every wall along x or z; ``atlanta``: walls keep their own
-   directions; ``auto``: walls within 25° of x or z snap when the alignment
+   directions; ``auto``: walls within 15° of x or z snap when the alignment
    found a Manhattan frame. Snapped walls' distances are re-fitted on their
    pixels (median).
+5. When the fitted walls do not close a room that agrees with the measured
+   per-column wall distances (a network's rough planes, the usual case on
+   photos), the room is outlined from those distances: the fewest straight
+   walls that explain them (:func:`_line_polygon`), doorways bridged.
 
 Lengths come out in metres when the camera height is known, else in units of
 the camera height (``"metric": false``).
@@ -40,6 +44,7 @@ __all__ = ["room_layout", "layout_bundle", "layout_depth", "plan_svg", "plan_png
            "shell_mesh", "polygon_iou", "MODES"]
 
 MODES = ("auto", "manhattan", "atlanta")
+OUTLINES = ("lines", "trace")
 LEVEL_COS = math.cos(math.radians(15))  # a horizontal plane's |n_y| at least
 WALL_SIN = math.sin(math.radians(15))  # a vertical plane's |n_y| at most
 SNAP_DEG = 15.0  # auto mode in a Manhattan frame: walls this close to x or z snap
@@ -188,7 +193,7 @@ def _snap(lines, mode, manhattan_frame):
 
 
 def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_frame=False,
-                scale=1.0, metric=False):
+                scale=1.0, metric=False, outline="lines"):
     """The room shell of a fitted panorama.
 
     When the fitted walls do not close a star-shaped polygon around the camera
@@ -216,6 +221,12 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         Output units per depth unit (metres per unit, or 1/camera height).
     metric : bool, optional
         Whether the output units are metres; recorded as ``"metric"``.
+    outline : {"lines", "trace"}, optional
+        How the per-column fallback outlines the room: ``"lines"`` (default), the
+        fewest straight walls that explain the columns' wall distances (dynamic
+        programming; openings in a wall bridged, furniture in front of it
+        discounted); ``"trace"``, the distances traced and simplified by
+        Douglas-Peucker (popup's earlier fallback, which follows every bend).
 
     Returns
     -------
@@ -239,6 +250,8 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
     """
     if mode not in MODES:
         raise InputError(f"layout mode must be one of {', '.join(MODES)}, got {mode!r}")
+    if outline not in OUTLINES:
+        raise InputError(f"outline must be one of {', '.join(OUTLINES)}, got {outline!r}")
     h, w = check_equirect_shape(depth.shape, "depth")
     planes = np.asarray(planes, np.float64).reshape(-1, 4)
     if len(planes) == 0:
@@ -273,7 +286,7 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
     runs = [r for r in runs if r[0] >= 0]
     if len(runs) < 2:
         return _column_polygon(measured, fy, cy, scale, metric, mode, manhattan_frame,
-                               ceiling is not None)
+                               ceiling is not None, outline)
     # the walls' lines in output order; snapped ones re-fitted on their pixels
     seq = [lines[r[0]] for r in runs]
     snapped = _snap(seq, mode, manhattan_frame)
@@ -309,7 +322,7 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         # the fitted walls do not close a room (typical of a network's rough planes):
         # the polygon of the columns' wall distances instead
         return _column_polygon(measured, fy, cy, scale, metric, mode, manhattan_frame,
-                               ceiling is not None)
+                               ceiling is not None, outline)
     return _result(poly, fy, cy, scale, metric, mode, manhattan_frame,
                    ceiling is not None)
 
@@ -321,21 +334,205 @@ def _star_shaped(poly):
     return bool((steps > 0).all() or (steps < 0).all())
 
 
-def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen):
-    """Fallback: per column the horizontal distance of its wall pixels between the
-    floor and ceiling edges (their upper quartile, so furniture in front counts
-    little), smoothed, traced as a star-shaped polygon and simplified."""
+def _trace_polygon(dist):
+    """The columns' outline simplified by Douglas-Peucker (tolerance 3 % of the
+    median distance): popup's earlier fallback, which follows every bend of a
+    network's wavy depth (a rectangular room of network-like maps: 17-27 corners)."""
     import cv2
 
     w = len(dist)
-    cols = np.arange(w)
-    lon = (cols + 0.5) / w * 2 * np.pi - np.pi
+    lon = (np.arange(w) + 0.5) / w * 2 * np.pi - np.pi
     pts = np.c_[dist * np.sin(lon), -dist * np.cos(lon)]
     eps = 0.03 * float(np.median(dist))
     scale_px = 1000.0 / float(dist.max())
     approx = cv2.approxPolyDP((pts * scale_px).astype(np.float32).reshape(-1, 1, 2),
                               eps * scale_px, True).reshape(-1, 2) / scale_px
-    poly = approx.astype(np.float64)
+    return approx.astype(np.float64)
+
+
+LINE_PENALTY = 0.1  # a new wall must explain this much relative squared residual (see below)
+MAX_OUTLINE_POINTS = 256
+
+
+OPENING_RATIO = 1.25  # points this much farther than the nearest around them ...
+OPENING_MAX_SHARE = 1 / 8  # ... over at most this share of the circle, in one wall line
+OPENING_FLANK_RMS = 0.02  # (its two flanks on one line within this relative RMS): an opening
+
+
+def _opening_free(x, y, d):
+    """Mask of the outline points (x, y; distances d; in column order around the
+    camera) that are not seen through an opening: a doorway or window in a straight
+    wall shows the space behind it as a narrow run of points much farther than the
+    wall; when the points flanking the run lie on one line (the wall) and the run is
+    behind it, the run is dropped, so the wall is continued across the opening. A
+    corner (flanks on two walls) or a wide view into another part of an L-shaped room
+    is kept."""
+    n = len(d)
+    keep = np.ones(n, bool)
+    half = max(2, n // 16)
+    near = np.min(np.stack([np.roll(d, s) for s in range(-half, half + 1)]), axis=0)
+    far = d > OPENING_RATIO * near
+    if not far.any() or far.all():
+        return keep
+    start = int(np.flatnonzero(~far)[0])  # walk the circle from a point that is not far
+    order = (start + np.arange(n)) % n
+    runs, cur = [], []
+    for i in order:
+        if far[i]:
+            cur.append(i)
+        elif cur:
+            runs.append(cur)
+            cur = []
+    if cur:
+        runs.append(cur)
+    k = max(3, n // 64)
+    for run in runs:
+        if len(run) > OPENING_MAX_SHARE * n:
+            continue
+        a, b = run[0], run[-1]
+        flank = np.r_[(a - 1 - np.arange(k)) % n, (b + 1 + np.arange(k)) % n]
+        if far[flank].any():
+            continue
+        wt = 1.0 / d[flank] ** 2
+        c = np.array([np.sum(wt * x[flank]), np.sum(wt * y[flank])]) / wt.sum()
+        q = np.c_[x[flank] - c[0], y[flank] - c[1]]
+        ev, vec = np.linalg.eigh((q * wt[:, None]).T @ q)
+        if math.sqrt(max(ev[0], 0.0) / wt.sum()) > OPENING_FLANK_RMS:
+            continue  # the flanks are not one wall (a corner)
+        nrm = vec[:, 0]
+        dd = -float(nrm @ c)
+        if dd < 0:
+            nrm, dd = -nrm, -dd
+        run = np.array(run)
+        behind = (x[run] * nrm[0] + y[run] * nrm[1] + dd) < 0  # past the wall line
+        if behind.mean() >= 0.8:
+            keep[run] = False
+    return keep
+
+
+CORNER_REACH = 0.35  # lines meet within this share of the distance of the points between runs
+ENVELOPE_TOL = 0.03
+ENVELOPE_ITERATIONS = 3
+
+
+def _line_polygon(dist, penalty=LINE_PENALTY, envelope=True):
+    """The columns' outline as the fewest straight walls that explain it: the
+    circular sequence of wall points (one per column, or the median of a few) cut
+    by dynamic programming into runs, each a weighted total-least-squares line
+    (weights 1/distance², so residuals count relative to the distance, as the
+    depth error does), minimising the residuals plus ``penalty`` per wall;
+    consecutive lines meet at their intersection, or, when nearly parallel (a wall
+    hidden behind a nearer corner), are joined along the ray between the runs.
+    None when the lines do not close a simple polygon around the camera."""
+    w = len(dist)
+    g = max(1, -(-w // MAX_OUTLINE_POINTS))
+    n = w // g
+    d = np.median(dist[:n * g].reshape(n, g), axis=1)
+    lon = (np.arange(n) + 0.5) / n * 2 * np.pi - np.pi
+    x, y = d * np.sin(lon), -d * np.cos(lon)
+    keep = _opening_free(x, y, d)
+    x, y, d, lon = x[keep], y[keep], d[keep], lon[keep]
+    n = len(d)
+    if n < 12:
+        return None
+    wt = 1.0 / np.maximum(d, 1e-9) ** 2
+    # prefix sums over the sequence taken twice (runs may cross the start)
+    cols = [np.r_[0.0, np.cumsum(np.tile(a, 2))] for a in
+            (wt, wt * x, wt * y, wt * x * x, wt * x * y, wt * y * y)]
+
+    def cost(i, j):  # runs [i, j) of the doubled sequence, i and j arrays or ints
+        sw, sx, sy, sxx, sxy, syy = (c[j] - c[i] for c in cols)
+        sw = np.maximum(sw, 1e-300)
+        a, b, cc = sxx - sx * sx / sw, sxy - sx * sy / sw, syy - sy * sy / sw
+        lam = (a + cc) / 2 - np.sqrt(((a - cc) / 2) ** 2 + b * b)
+        return np.maximum(lam, 0.0) / np.mean(wt)  # relative squared residuals, summed
+
+    min_run = 3
+    pen = penalty * n / 256  # residuals are summed over points: scale with their count
+
+    def segment(start):
+        best = np.full(n + 1, np.inf)
+        prev = np.zeros(n + 1, np.int64)
+        best[0] = 0.0
+        for j in range(min_run, n + 1):
+            i = np.arange(0, j - min_run + 1)
+            tot = best[i] + cost(start + i, start + j) + pen
+            k = int(np.argmin(tot))
+            best[j], prev[j] = tot[k], i[k]
+        cuts, j = [], int(prev[n])
+        while j > 0:
+            cuts.append(j)
+            j = int(prev[j])
+        return best[n], sorted((start + c) % n for c in [0] + cuts)
+
+    total, cuts = segment(0)
+    for s in cuts[:2]:  # the optimum from a start on one of its own cuts
+        t2, c2 = segment(s)
+        if t2 < total - 1e-12:
+            total, cuts = t2, c2
+    cuts = sorted(set(cuts))
+    if len(cuts) < 3:
+        return None
+    runs = [(cuts[k], cuts[(k + 1) % len(cuts)] + (n if k == len(cuts) - 1 else 0))
+            for k in range(len(cuts))]
+    def tls(idx):
+        ww = wt[idx]
+        c = np.array([np.sum(ww * x[idx]), np.sum(ww * y[idx])]) / ww.sum()
+        q = np.c_[x[idx] - c[0], y[idx] - c[1]]
+        _, vec = np.linalg.eigh((q * ww[:, None]).T @ q)
+        nrm = vec[:, 0]
+        dd = -float(nrm @ c)
+        return (-nrm, -dd) if dd < 0 else (nrm, dd)
+
+    lines = []
+    for i, j in runs:
+        idx = np.arange(i, j) % n
+        nrm, dd = tls(idx)
+        for _ in range(ENVELOPE_ITERATIONS if envelope else 0):
+            # furniture stands in front of a wall: refit on the points not nearer the
+            # camera than the line by more than ENVELOPE_TOL of their distance
+            front = (x[idx] * nrm[0] + y[idx] * nrm[1] + dd) > ENVELOPE_TOL * d[idx]
+            keep = idx[~front]
+            if len(keep) < max(min_run, len(idx) // 2) or len(keep) == len(idx):
+                break
+            nrm, dd = tls(keep)
+        lines.append((nrm, dd))
+    corners = []
+    for k, (_, j) in enumerate(runs):
+        a, b = lines[k], lines[(k + 1) % len(lines)]
+        p = _intersect(a, b) if abs(a[0][0] * b[0][1] - a[0][1] * b[0][0]) > \
+            math.sin(math.radians(10)) else None
+        la, lb = lon[(j - 1) % n], lon[j % n]  # the ray between the runs
+        ray_lon = la + ((lb - la) % (2 * np.pi)) / 2
+        seen = np.array([x[(j - 1) % n] + x[j % n], y[(j - 1) % n] + y[j % n]]) / 2
+        # a corner is where the points pass from one wall to the next: lines that meet
+        # far from there (two walls of a smooth bulge) are joined along the ray instead
+        reach = CORNER_REACH * np.linalg.norm(seen)
+        if p is None or np.linalg.norm(p - seen) > reach:
+            pa, pb = _ray_point(a, ray_lon), _ray_point(b, ray_lon)
+            if pa is None or pb is None or max(np.linalg.norm(pa - seen),
+                                               np.linalg.norm(pb - seen)) > reach:
+                # lines nearly along the ray: the feet of the seen point on each
+                pa, pb = (seen - (ln[0] @ seen + ln[1]) * ln[0] for ln in (a, b))
+            corners.extend([pa, pb])
+        else:
+            corners.append(p)
+    poly = _drop_duplicates(np.array(corners, float), 1e-6 * float(np.median(d)))
+    if len(poly) < 3 or polygon_area(poly) <= 0 or not is_simple(poly) or \
+            not point_in_polygon(poly, 0.0, 0.0):
+        return None
+    return poly
+
+
+def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen,
+                    outline="lines"):
+    """Fallback: per column the horizontal distance of its wall pixels between the
+    floor and ceiling edges (their upper quartile, so furniture in front counts
+    little), smoothed, and its outline as straight walls (``outline="lines"``,
+    :func:`_line_polygon`; ``"trace"``: Douglas-Peucker, as before)."""
+    poly = _line_polygon(dist) if outline == "lines" else None
+    if poly is None:
+        poly = _trace_polygon(dist)
     if mode == "manhattan":
         square = _manhattanise(poly)
         poly = square if is_simple(square) else poly
@@ -541,7 +738,7 @@ def layout_depth(layout, h, w):
     return np.where(np.isfinite(out), out, 0).astype(np.float32)
 
 
-def layout_bundle(bundle, *, camera_height=None, mode="auto"):
+def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines"):
     """``popup layout`` on a fitted bundle, in place: ``meta["layout"]`` (DESIGN.md
     §8) and ``layout_depth`` (range in the bundle's depth units).
 
@@ -561,6 +758,8 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto"):
         Metres from the camera down to the floor plane: the layout is scaled to
         it.
     mode : {"auto", "manhattan", "atlanta"}, optional
+        As in :func:`room_layout`.
+    outline : {"lines", "trace"}, optional
         As in :func:`room_layout`.
 
     Returns
@@ -610,12 +809,14 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto"):
             raise ProcessingError("no floor in sight: cannot make a layout")
         scale, metric = 1.0 / fy, False
     lay = room_layout(depth, labels, planes, areas=areas, mode=mode,
-                      manhattan_frame=bool(align.get("manhattan")), scale=scale, metric=metric)
+                      manhattan_frame=bool(align.get("manhattan")), scale=scale, metric=metric,
+                      outline=outline)
     rot = align.get("rotation") or np.eye(3).tolist()
     lay = {"frame": bundle.meta.get("frame"), "rotation": rot, **lay}
     bundle["layout_depth"] = layout_depth(lay, *depth.shape) / np.float32(lay["unit_scale"])
     bundle.meta["layout"] = lay
-    bundle.add_stage("layout", {"mode": mode, "camera_height": camera_height})
+    bundle.add_stage("layout", {"mode": mode, "camera_height": camera_height,
+                                "outline": outline})
     return lay
 
 

@@ -44,9 +44,10 @@ def _through_the_chain(b, truth):
 
 
 def _corner_error(lay, truth):
-    """Largest distance from a true corner to the nearest layout corner (m)."""
-    t = np.array(truth.meta["analytic"]["floor_plan"])
-    p = np.array(lay["polygon"])
+    """Largest distance from a true corner to the nearest layout corner (m); lay and
+    truth: a layout dict and an analytic room, or two polygons."""
+    t = np.array(truth.meta["analytic"]["floor_plan"] if hasattr(truth, "meta") else truth)
+    p = np.array(lay["polygon"] if isinstance(lay, dict) else lay)
     return float(np.linalg.norm(t[:, None] - p[None], axis=-1).min(1).max())
 
 
@@ -210,3 +211,40 @@ def test_snapped_outline_never_folds_over_itself():
     assert is_simple(out)
     assert sum(polygon_area(out[t]) for t in triangulate(out)) == pytest.approx(
         polygon_area(out))
+
+
+def _column_distances(poly, w=512):
+    """The horizontal distance from the camera to ``poly`` along each of w columns."""
+    from popup_cli.layout import _reach
+    return _reach(np.asarray(poly, float), w)
+
+
+RECT = [[-2.0, -3.0], [2.5, -3.0], [2.5, 1.5], [-2.0, 1.5]]
+
+
+def test_outline_lines_find_the_walls_of_exact_distances():
+    from popup_cli.layout import _line_polygon
+    poly = _line_polygon(_column_distances(RECT))
+    assert len(poly) == 4 and _corner_error(poly, RECT) < 0.01
+
+
+def test_outline_lines_bridge_a_doorway():
+    from popup_cli.layout import _line_polygon, _trace_polygon
+    w = 512
+    dist = _column_distances(RECT, w)
+    lon = (np.arange(w) + 0.5) / w * 2 * np.pi - np.pi
+    door = np.abs(np.degrees(lon) - 20) < 6  # a doorway in the wall at z = -3, 6 m deep
+    dist[door] = 6.0 / np.cos(lon[door])
+    poly = _line_polygon(dist)
+    assert len(poly) == 4 and _corner_error(poly, RECT) < 0.02, poly
+    assert len(_trace_polygon(dist)) > 4  # the earlier outline went through the door
+
+
+def test_outline_lines_smooth_a_wavy_network_depth():
+    from popup_cli.layout import _line_polygon, _trace_polygon
+    w = 512
+    lon = (np.arange(w) + 0.5) / w * 2 * np.pi - np.pi
+    wavy = _column_distances(RECT, w) * (1 + 0.04 * np.sin(3 * lon + 1) + 0.02 * np.sin(7 * lon))
+    lines, trace = _line_polygon(wavy), _trace_polygon(wavy)
+    assert len(lines) <= 8 < len(trace) and polygon_iou(lines, RECT) > 0.93, (len(lines),
+                                                                               len(trace))
