@@ -427,7 +427,8 @@ def _line_polygon(dist, penalty=LINE_PENALTY, envelope=True):
     w = len(dist)
     g = max(1, -(-w // MAX_OUTLINE_POINTS))
     n = w // g
-    d = np.median(dist[:n * g].reshape(n, g), axis=1)
+    s = np.sort(dist[:n * g].reshape(n, g), axis=1)
+    d = (s[:, (g - 1) // 2] + s[:, g // 2]) / 2  # the median of each group
     lon = (np.arange(n) + 0.5) / n * 2 * np.pi - np.pi
     x, y = d * np.sin(lon), -d * np.cos(lon)
     keep = _opening_free(x, y, d)
@@ -450,15 +451,22 @@ def _line_polygon(dist, penalty=LINE_PENALTY, envelope=True):
     min_run = 3
     pen = penalty * n / 256  # residuals are summed over points: scale with their count
 
+    # the cost of every run the passes below can ask for, by its end j and its length m
+    # (reversed, so that for an end the runs from starts 0, 1, ... are one slice)
+    ends = np.arange(2 * n + 1)[:, None]
+    first = ends - np.arange(n, -1, -1)[None, :]  # run [first, end): lengths n .. 0
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        band = np.where(first >= 0, cost(np.maximum(first, 0), ends), np.inf)
+
     def segment(start):
         best = np.full(n + 1, np.inf)
         prev = np.zeros(n + 1, np.int64)
         best[0] = 0.0
         for j in range(min_run, n + 1):
-            i = np.arange(0, j - min_run + 1)
-            tot = best[i] + cost(start + i, start + j) + pen
+            # runs [start + i, start + j) for i = 0 .. j - min_run: lengths j .. min_run
+            tot = best[:j - min_run + 1] + band[start + j, n - j:n - min_run + 1]
             k = int(np.argmin(tot))
-            best[j], prev[j] = tot[k], i[k]
+            best[j], prev[j] = tot[k] + pen, k
         cuts, j = [], int(prev[n])
         while j > 0:
             cuts.append(j)
@@ -466,7 +474,7 @@ def _line_polygon(dist, penalty=LINE_PENALTY, envelope=True):
         return best[n], sorted((start + c) % n for c in [0] + cuts)
 
     total, cuts = segment(0)
-    for s in cuts[:2]:  # the optimum from a start on one of its own cuts
+    for s in cuts[1:2]:  # the optimum again from a start on one of its own cuts
         t2, c2 = segment(s)
         if t2 < total - 1e-12:
             total, cuts = t2, c2
