@@ -56,6 +56,7 @@ def main():
     from popup_cli.analytic import add_noise, analytic_room
     from popup_cli.fit import fit_bundle
     from popup_cli.layout import layout_bundle, polygon_iou
+    from popup_cli.polygon import ray_distance
     from popup_cli.segment import segment_bundle
 
     truth = analytic_room(512, seed=0)
@@ -93,10 +94,11 @@ def main():
     for mode in ("auto", "manhattan"):
         b = chain(real / "EVL_360_B.jpg")
         lay = layout_bundle(b, camera_height=1.535, mode=mode)
-        def longest(axis):  # the longest wall facing the camera along +axis
-            ws = [w for w in lay["walls"] if w["normal"][axis] > 0.9]
-            return max(ws, key=lambda w: w["length"])["d"] if ws else float("nan")
-        print(f"| EVL_360_B | {mode} | {longest(2):.2f} m | {longest(0):.2f} m |")
+        # what the tape measured: the distance from the camera to the wall straight
+        # ahead along -z (the TV wall) and along -x (the whiteboard wall)
+        tv, wb = ray_distance(np.array(lay["polygon"]), np.array([[0.0, -1.0], [-1.0, 0.0]]))
+        print(f"| EVL_360_B | {mode} | {tv:.2f} m ({tv / 2.03 - 1:+.0%}) | "
+              f"{wb:.2f} m ({wb / 0.71 - 1:+.0%}) |")
 
 
 if __name__ == "__main__":
