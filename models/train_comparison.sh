@@ -10,7 +10,7 @@
 set -euo pipefail
 data="${1:-data/synth128v2}"
 out="${2:-runs/comparison_v2}"
-popup synth "$data" --count 2400 --seed 2027 --size 128x256 --jobs "${JOBS:-2}"
+popup synth "$data" --count 2400 --seed 2027 --size 128x256 --rooms large --jobs "${JOBS:-2}"
 common=(--data "$data" --size 128x256 --width 0.25 --normals-frame local --epochs 18
         --batch 8 --lr 1e-3 --lr-step 6 --val-count 200 --seed 0)
 run() {  # NAME ARGS...

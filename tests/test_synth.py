@@ -67,3 +67,27 @@ def test_same_seed_same_bytes(tmp_path):
 def test_synth_bad_size(tmp_path):
     proc = run_popup("synth", tmp_path / "x", "--size", "100x150")
     assert proc.returncode == 2 and "W = 2H" in proc.stderr
+
+
+def test_room_sizes_home_and_large():
+    """--rooms home (the default) makes rooms of real homes' sizes; large, popup synth's
+    until v3 (popup-small v2's data): the same plan kind for the same scene, other sizes."""
+    from popup_cli.polygon import polygon_area
+    areas = {"home": [], "large": []}
+    for i in range(8):
+        home, large = (synth_scene(11, i, size=(32, 64), rooms=r) for r in ("home", "large"))
+        mh, ml = home.meta["synth"], large.meta["synth"]
+        assert mh["rooms"] == "home" and ml["rooms"] == "large"
+        assert mh["plan"] == ml["plan"]
+        areas["home"].append(polygon_area(np.array(mh["floor_plan"])))
+        areas["large"].append(polygon_area(np.array(ml["floor_plan"])))
+        assert 2.3 - 1.7 <= mh["ceiling_y"] <= 3.1 - 1.2
+    assert 8 <= np.median(areas["home"]) <= 25 < 30 <= np.median(areas["large"]), areas
+    assert synth_scene(11, 0, size=(32, 64)).meta["synth"]["rooms"] == "home"
+
+
+def test_synth_bad_rooms(tmp_path):
+    proc = run_popup("synth", tmp_path / "x", "--rooms", "castle", "--size", "32x64")
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == "popup synth: error: --rooms must be one of home, large, " \
+                                  "got 'castle'"

@@ -14,6 +14,7 @@ if not os.environ.get("POPUP_REQUIRE_TORCH"):
 import torch  # noqa: E402
 
 from conftest import run_popup  # noqa: E402
+from popup_cli.errors import InputError  # noqa: E402
 from popup_cli.train.loss import (LossConfig, berhu, plane_weight, rays_like,  # noqa: E402
                                   scale_terms, total_loss)
 from popup_cli.train.net import PlaneAwareNet, wrap_pad  # noqa: E402
@@ -110,6 +111,24 @@ def test_resume_continues_where_it_stopped(tiny_run, tmp_path):
     b = load_checkpoint(tmp_path / "run" / "last.pt")["model"]
     for k in a:
         torch.testing.assert_close(a[k], b[k])  # same batches, same seeds: same weights
+
+
+def test_init_starts_from_the_weights_with_a_fresh_schedule(tiny_run, tmp_path):
+    from popup_cli.train.loop import TrainConfig, load_checkpoint, train
+    root, cfg = tiny_run
+    start = root / "run" / "epoch_003.pt"
+    cfg2 = TrainConfig(**{**cfg.__dict__, "out": str(tmp_path / "ft"), "epochs": 1,
+                          "max_steps": 0, "lr": 1e-12, "init": str(start)})
+    train(cfg2, log=lambda m: None)
+    got = load_checkpoint(tmp_path / "ft" / "last.pt")
+    a = load_checkpoint(start)["model"]
+    for k in a:  # a learning rate of 1e-12 keeps the weights where they started
+        torch.testing.assert_close(got["model"][k], a[k], rtol=0, atol=1e-6)
+    assert got["epoch"] == 1 and len(got["history"]) == 1  # its own, fresh history
+    assert got["config"]["init"] == str(start)
+    wide = TrainConfig(**{**cfg2.__dict__, "out": str(tmp_path / "w"), "width": 0.25})
+    with pytest.raises(InputError, match="is not this run's"):
+        train(wide, log=lambda m: None)
 
 
 def test_export_parity_and_predict(tiny_run, tmp_path):

@@ -17,6 +17,10 @@ def synth(
     size: Annotated[str, typer.Option("--size", help="Working size HxW (W = 2H).")] = "256x512",
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="Worker processes.", min=1)] = 1,
     start: Annotated[int, typer.Option("--start", help="Index of the first scene.", min=0)] = 0,
+    rooms: Annotated[str, typer.Option(
+        "--rooms", help="Room sizes: home (real homes' rooms, 17 m² median) or large "
+                        "(popup synth's until v3, 39 m² median; popup-small v2's data).")]
+    = "home",
     debug: Debug = False,
 ):
     """Render synthetic indoor panoramas: rooms (rectangles, L/T/U, polygons,
@@ -36,6 +40,11 @@ def synth(
         h, w = parse_size(size)
         from pathlib import Path
 
+        from popup_cli.synth.layout import ROOMS
+        if rooms not in ROOMS:
+            from popup_cli.errors import InputError
+            raise InputError(f"--rooms must be one of {', '.join(ROOMS)}, got {rooms!r}")
+
         from popup_cli.errors import InputError
         if Path(out_dir).exists() and not Path(out_dir).is_dir():
             raise InputError(f"output must be a folder, got a file: {out_dir}")
@@ -49,5 +58,5 @@ def synth(
                 say("synth", f"{done[0]}/{count} scenes ({rate:.1f}/s)")
 
         made = synth_many(out_dir, count, seed=seed, size=(h, w), jobs=jobs, start=start,
-                          progress=progress)
+                          progress=progress, rooms=rooms)
         say("synth", f"wrote {made} new scenes to {out_dir} ({count - made} already there)")

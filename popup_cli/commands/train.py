@@ -44,6 +44,10 @@ def train(
         "--max-steps", help="Stop after this many steps (0: none).")] = 0,
     resume: Annotated[bool, typer.Option("--resume", help="Continue from OUT/last.pt.")]
     = False,
+    init: Annotated[Optional[str], typer.Option(
+        "--init", help="Start from this checkpoint's weights (fine-tuning: a new schedule "
+                       "and history; the network must match --width and --channels).",
+        show_default=False)] = None,
     seed: Seed = 0,
     debug: Debug = False,
 ):
@@ -70,6 +74,7 @@ def train(
         cfg = TrainConfig(data=data, out=out, size=parse_size(size), width=width,
                           channels=channels, epochs=epochs, batch=batch, lr=lr,
                           lr_step=lr_step, val_count=val_count, seed=seed, max_steps=max_steps,
+                          init=init or "",
                           loss={"kind": loss.replace("-", "_"), "berhu": not no_berhu,
                                 "curvature_weight": not no_curvature_weight,
                                 "plane_loss": not no_plane_loss,

@@ -18,22 +18,28 @@ __all__ = ["synth_scene", "synth_many", "scene_preview"]
 MAX_TRIES = 20
 
 
-def synth_scene(seed, index=0, *, size=(256, 512), rotation=None):
+def synth_scene(seed, index=0, *, size=(256, 512), rotation=None, rooms="home"):
     """Scene ``index`` of the set made with ``seed``: a validated Bundle with
     rgb, depth, normals, boundary, labels (plane ids; 0 on curved surfaces) and
     planes (K, 4). The same (seed, index, size) always gives the same arrays.
 
     rotation : optional (3, 3) R of DESIGN.md §7: the scene as a tilted camera
         sees it (rendered so, not resampled); normals and planes in that camera's
-        frame, ``meta["synth"]["rotation"]`` records R (aligned = R · camera)."""
+        frame, ``meta["synth"]["rotation"]`` records R (aligned = R · camera).
+    rooms : ``"home"`` (sizes of real homes' rooms, the default) or ``"large"`` (popup
+        synth's until v3, on which popup-small v2 was trained); see
+        :data:`popup_cli.synth.layout.ROOM_SIZES`."""
     from popup_cli.derive import derive
-    from popup_cli.synth.layout import random_scene
+    from popup_cli.errors import InputError
+    from popup_cli.synth.layout import ROOMS, random_scene
     from popup_cli.synth.render import OpenSceneError, cast_scene, shade
 
+    if rooms not in ROOMS:
+        raise InputError(f"rooms must be one of {', '.join(ROOMS)}, got {rooms!r}")
     h, w = size
     for attempt in range(MAX_TRIES):
         rng = np.random.default_rng([int(seed), int(index), attempt])
-        scene = random_scene(rng)
+        scene = random_scene(rng, rooms)
         try:
             geo = cast_scene(scene, h, w, rotation)
         except OpenSceneError:
@@ -100,25 +106,26 @@ def _one(args):
     from popup_cli.fileio import atomic_write
     from popup_cli.maps import encode_png
 
-    out_dir, seed, index, size = args
+    out_dir, seed, index, size, rooms = args
     name = f"scene_{index:06d}"
     target = Path(out_dir) / f"{name}.npz"
     if target.exists():
         return name, False
-    b = synth_scene(seed, index, size=size)
+    b = synth_scene(seed, index, size=size, rooms=rooms)
     atomic_write(Path(out_dir) / f"{name}.png", encode_png(scene_preview(b)))
     atomic_write(target, bundle_to_bytes(b, compress=True))
     return name, True
 
 
-def synth_many(out_dir, count, *, seed=0, size=(256, 512), jobs=1, start=0, progress=None):
+def synth_many(out_dir, count, *, seed=0, size=(256, 512), jobs=1, start=0, progress=None,
+               rooms="home"):
     """Write scenes ``start .. start+count−1`` of ``seed`` to ``out_dir`` as
     ``scene_NNNNNN.npz`` (+ ``.png`` preview), skipping those already there.
     Returns the number written."""
     from pathlib import Path
 
     Path(out_dir).mkdir(parents=True, exist_ok=True)
-    tasks = [(str(out_dir), seed, i, tuple(size)) for i in range(start, start + count)]
+    tasks = [(str(out_dir), seed, i, tuple(size), rooms) for i in range(start, start + count)]
     written = 0
     if jobs <= 1:
         results = map(_one, tasks)

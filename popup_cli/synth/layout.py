@@ -95,10 +95,26 @@ class Scene:
         return np.concatenate(self.tris), np.concatenate(self.owner)
 
 
-def floor_plan(rng):
+#: Room size distributions (``popup synth --rooms``), each a uniform range: the half-extents
+#: of the room's bounding rectangle (x, z), the radius of free polygons' corners and the
+#: ceiling height, in metres. "home": the sizes of real homes' rooms (bathrooms of 2.4 ×
+#: 2.2 m to living rooms of 6.8 × 6 m, 17 m² median; ceilings 2.3-3.1 m); "large": popup
+#: synth's until v3 (4.4-9 × 4-7.6 m across, 39 m² median; ceilings 2.2-3.5 m), which made
+#: the v2 network see real rooms too large. Scene i of a seed has the same plan kind in
+#: both (drawn first); what follows depends on the sizes (furniture fits the walls).
+ROOM_SIZES = {
+    "home": {"a": (1.2, 3.4), "b": (1.1, 3.0), "radius": (1.3, 3.3), "ceiling": (2.3, 3.1)},
+    "large": {"a": (2.2, 4.5), "b": (2.0, 3.8), "radius": (2.0, 4.5), "ceiling": (2.2, 3.5)},
+}
+ROOMS = tuple(ROOM_SIZES)
+
+
+def floor_plan(rng, rooms="home"):
     """A floor polygon (N, 2), counter-clockwise in x-z, metres, and its kind."""
+    size = ROOM_SIZES[rooms]
     kind = rng.choice(["rect", "rect", "L", "T", "U", "chamfer", "polygon"])
-    a, b = rng.uniform(2.2, 4.5), rng.uniform(2.0, 3.8)
+    a, b = rng.uniform(*size["a"]), rng.uniform(*size["b"])
+    cut = 1.0 if rooms == "large" else min(1.0, min(a, b) / 2.5)  # chamfers fit the room
     if kind == "rect":
         poly = [(-a, -b), (a, -b), (a, b), (-a, b)]
     elif kind == "L":
@@ -115,7 +131,7 @@ def floor_plan(rng):
         poly = []
         for k, (x, z) in enumerate([(-a, -b), (a, -b), (a, b), (-a, b)]):
             if rng.random() < 0.6:
-                s, t = rng.uniform(0.4, 1.2), rng.uniform(0.4, 1.2)
+                s, t = rng.uniform(0.4, 1.2) * cut, rng.uniform(0.4, 1.2) * cut
                 nx, nz = [(-a, -b), (a, -b), (a, b), (-a, b)][(k + 1) % 4]
                 px, pz = [(-a, -b), (a, -b), (a, b), (-a, b)][k - 1]
                 poly.append((x + np.sign(px - x) * s if px != x else x,
@@ -129,7 +145,7 @@ def floor_plan(rng):
         ang = np.sort(rng.uniform(0, 2 * np.pi, n))
         while np.min(np.diff(np.r_[ang, ang[0] + 2 * np.pi])) < 0.25:
             ang = np.sort(rng.uniform(0, 2 * np.pi, n))
-        rad = rng.uniform(2.0, 4.5, n)
+        rad = rng.uniform(*size["radius"], n)
         poly = np.stack([rad * np.cos(ang), rad * np.sin(ang)], 1)
     return ccw(poly), str(kind)
 
@@ -182,12 +198,13 @@ def _material(rng, role):
             "scale": rng.uniform(0.08, 0.6), "phase": rng.uniform(0, 100, 4)}
 
 
-def random_scene(rng):
-    """A random room around a camera at the origin, as a :class:`Scene`."""
+def random_scene(rng, rooms="home"):
+    """A random room around a camera at the origin, as a :class:`Scene`; ``rooms``
+    names its size distribution in :data:`ROOM_SIZES`."""
     scene = Scene()
-    poly, plan = floor_plan(rng)
+    poly, plan = floor_plan(rng, rooms)
     cam_h = rng.uniform(1.2, 1.7)  # a tripod or a hand-held 360° camera
-    ceil = rng.uniform(2.2, 3.5)
+    ceil = rng.uniform(*ROOM_SIZES[rooms]["ceiling"])
     # furniture footprints first (in floor-plan coordinates), then the camera
     pieces, blocked = [], []
     for _ in range(int(rng.integers(2, 9))):
@@ -278,7 +295,7 @@ def random_scene(rng):
     if not scene.lights:
         scene.lights.append({"pos": np.array([0.0, y1 - 0.15, 0.0]), "power": 8.0,
                              "colour": np.ones(3)})
-    scene.meta = {"plan": plan, "walls": len(poly), "camera_height": float(cam_h),
+    scene.meta = {"plan": plan, "rooms": rooms, "walls": len(poly), "camera_height": float(cam_h),
                   "ceiling": style, "doorway": door_wall >= 0,
                   "furniture": [p[0] for p in pieces],
                   # the true room: its walls' footprint (x, z) around the camera, CCW, m

@@ -39,6 +39,7 @@ class TrainConfig:
     loss: dict = field(default_factory=dict)
     checkpoint_minutes: float = 5.0
     max_steps: int = 0  # stop after this many steps in total (0: no limit)
+    init: str = ""  # a checkpoint whose weights start the run (fine-tuning); "" = random
 
 
 def _torch():
@@ -167,6 +168,15 @@ def train(cfg, *, resume=False, log=print):
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=cfg.lr_step, gamma=0.5)
     loss_cfg = LossConfig(**cfg.loss)
     epoch, start_batch, step, history, wall = 0, 0, 0, [], 0.0
+    if state is None and cfg.init:  # fine-tuning: the weights only, a fresh schedule
+        start = load_checkpoint(cfg.init)
+        theirs = start["config"]
+        if theirs.get("width") != cfg.width or theirs.get("channels") != cfg.channels:
+            raise InputError(f"--init {cfg.init}: its network (width {theirs.get('width')}, "
+                             f"channels {theirs.get('channels')}) is not this run's (width "
+                             f"{cfg.width}, channels {cfg.channels})")
+        net.load_state_dict(start["model"])
+        log(f"weights from {cfg.init} (step {start.get('step')} of its run)")
     if state is not None:
         net.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
