@@ -18,6 +18,8 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--count", type=int, default=24)
     ap.add_argument("--size", default="512x1024")
+    ap.add_argument("--rooms", default="home", help="popup synth's room sizes: home (default) "
+                    "or large (popup synth's until v3)")
     args = ap.parse_args()
     from popup_cli.align import _rodrigues, find_alignment
     from popup_cli.synth import synth_scene
@@ -33,7 +35,7 @@ def main():
         yw = rng.uniform(-np.pi, np.pi)
         rot = _rodrigues(np.array([np.cos(az), 0, np.sin(az)]) * tilt) @ _rodrigues(
             np.array([0, yw, 0]))
-        b = synth_scene(5, i, size=(h, w), rotation=rot)
+        b = synth_scene(5, i, size=(h, w), rotation=rot, rooms=args.rooms)
         plan = b.meta["synth"]["plan"]
         info = find_alignment(b["rgb"])
         if not info.aligned:

@@ -50,6 +50,8 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=31)
     ap.add_argument("--outline", default="lines", help="the column fallback's outline: "
                     "lines (default) or trace (Douglas-Peucker, as before)")
+    ap.add_argument("--rooms", default="home", help="popup synth's room sizes: home "
+                    "(default) or large (popup synth's until v3)")
     ap.add_argument("--align", action="store_true",
                     help="align each panorama first, as predict does (Manhattan frame)")
     args = ap.parse_args(argv)
@@ -62,11 +64,11 @@ def main(argv=None):
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     res = {"exact": [], "network-like": []}
     for i in range(args.count):
-        b = synth_scene(args.seed, i, size=size)
+        b = synth_scene(args.seed, i, size=size, rooms=args.rooms)
         s = b.meta["synth"]
         true = np.array(s["floor_plan"])
         ex = one(b, s["camera_height"], true, args.align, args.outline)
-        nl = one(add_network_errors(synth_scene(args.seed, i, size=size), seed=i),
+        nl = one(add_network_errors(synth_scene(args.seed, i, size=size, rooms=args.rooms), seed=i),
                  s["camera_height"], true, args.align, args.outline)
         res["exact"].append(ex[0])
         res["network-like"].append(nl[0])

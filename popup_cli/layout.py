@@ -356,7 +356,9 @@ MAX_OUTLINE_POINTS = 256
 
 OPENING_RATIO = 1.25  # points this much farther than the nearest around them ...
 OPENING_MAX_SHARE = 1 / 8  # ... over at most this share of the circle, in one wall line
-OPENING_FLANK_RMS = 0.02  # (its two flanks on one line within this relative RMS): an opening
+OPENING_FLANK_RMS = 0.02  # (its two flanks on one line within this relative RMS, each
+OPENING_FLANK_DEG = 8.0  # along the line between them within this angle), its points at
+OPENING_DEPTH = 1.4  # least this much farther than the wall line along their rays: an opening
 
 
 def _opening_free(x, y, d):
@@ -385,13 +387,29 @@ def _opening_free(x, y, d):
             cur = []
     if cur:
         runs.append(cur)
-    k = max(3, n // 64)
+    k = max(4, n // 32)
+
+    def direction(idx):  # the principal direction of a few points
+        q = np.c_[x[idx] - x[idx].mean(), y[idx] - y[idx].mean()]
+        return np.linalg.eigh(q.T @ q)[1][:, 1]
+
     for run in runs:
         if len(run) > OPENING_MAX_SHARE * n:
             continue
         a, b = run[0], run[-1]
-        flank = np.r_[(a - 1 - np.arange(k)) % n, (b + 1 + np.arange(k)) % n]
-        if far[flank].any():
+        left, right = (a - 1 - np.arange(k)) % n, (b + 1 + np.arange(k)) % n
+        # (up to the next far run, e.g. a corner: flank points are the wall's own)
+        left = left[:np.argmax(far[left])] if far[left].any() else left
+        right = right[:np.argmax(far[right])] if far[right].any() else right
+        if len(left) < 3 or len(right) < 3:
+            continue
+        flank = np.r_[left, right]
+        # one wall on both sides: each flank runs along the chord between them (two
+        # compact clusters fit any line: a corner must not pass for a wall)
+        chord = np.array([x[right].mean() - x[left].mean(), y[right].mean() - y[left].mean()])
+        chord /= max(np.linalg.norm(chord), 1e-12)
+        if min(abs(direction(left) @ chord), abs(direction(right) @ chord)) < \
+                math.cos(math.radians(OPENING_FLANK_DEG)):
             continue
         wt = 1.0 / d[flank] ** 2
         c = np.array([np.sum(wt * x[flank]), np.sum(wt * y[flank])]) / wt.sum()
@@ -404,8 +422,13 @@ def _opening_free(x, y, d):
         if dd < 0:
             nrm, dd = -nrm, -dd
         run = np.array(run)
-        behind = (x[run] * nrm[0] + y[run] * nrm[1] + dd) < 0  # past the wall line
-        if behind.mean() >= 0.8:
+        # the run's points well behind the wall line (a doorway opens onto another space;
+        # a shallow recess of the room itself is kept): the distance along each ray to
+        # the line against the point's own
+        along = -(x[run] * nrm[0] + y[run] * nrm[1]) / np.maximum(d[run], 1e-12)
+        with np.errstate(divide="ignore"):
+            to_line = np.where(along > 1e-9, dd / np.maximum(along, 1e-12), np.inf)
+        if np.median(d[run] / to_line) >= OPENING_DEPTH:
             keep[run] = False
     return keep
 

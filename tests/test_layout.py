@@ -177,15 +177,17 @@ def test_network_like_maps(seed):
 def test_popup_synth_rooms_with_exact_maps():
     """popup synth rooms (furniture against the walls, doorways, sloped and stepped
     ceilings) through segment | fit | layout from their exact maps, against their true
-    floor plans: over 16 rooms (benchmarks/bench_layout_synth.py) 14 at 2D IoU ≥ 0.97,
-    median 0.986, worst 0.928 (an L-shaped room); pinned on the first six."""
+    floor plans: over 16 rooms of the "large" sizes (benchmarks/bench_layout_synth.py
+    --rooms large) 13 at 2D IoU ≥ 0.97, median 0.995, worst 0.958; pinned on the first
+    six. (Home-sized rooms hide more of themselves behind their corners and furniture:
+    a T-shaped room seen from its foot shows a third of its bar; see the README.)"""
     from popup_cli.layout import polygon_iou
     from popup_cli.polygon import polygon_area
     from popup_cli.segment import segment_bundle
     from popup_cli.synth import synth_scene
     ious = []
     for i in range(6):
-        b = synth_scene(31, i, size=(256, 512))
+        b = synth_scene(31, i, size=(256, 512), rooms="large")
         s = b.meta["synth"]
         true = np.array(s["floor_plan"])
         b.arrays.pop("planes")
