@@ -99,6 +99,28 @@ def main():
         tv, wb = ray_distance(np.array(lay["polygon"]), np.array([[0.0, -1.0], [-1.0, 0.0]]))
         print(f"| EVL_360_B | {mode} | {tv:.2f} m ({tv / 2.03 - 1:+.0%}) | "
               f"{wb:.2f} m ({wb / 0.71 - 1:+.0%}) |")
+    print()
+    print("| EVL camera B, planes after fit --camera-height 1.535 | prior | TV wall's largest "
+          "plane (tape 2.03 m) | whiteboard wall's (tape 0.71 m) |")
+    print("|---|---|---|---|")
+    for prior in ("gravity", "manhattan"):
+        from popup_cli.fit import fit_bundle
+        from popup_cli.predict import predict_bundle
+        b = predict_bundle(real / "EVL_360_B.jpg")
+        segment_bundle(b, normals=SEGMENT_NORMALS)
+        fit_bundle(b, camera_height=1.535, prior=prior, rng=0)
+        planes = np.asarray(b["planes"], float)
+        areas = np.array([s["area"] for s in b.meta["planes"]])
+
+        def wall(n_true, tape):  # the largest plane within 30° of the wall's orientation
+            cos = planes[:, :3] @ np.asarray(n_true, float)
+            ok = np.flatnonzero(cos > np.cos(np.radians(30)))
+            if not len(ok):
+                return "none within 30°"
+            k = ok[np.argmax(areas[ok])]
+            ang = np.degrees(np.arccos(np.clip(cos[k], -1, 1)))
+            return f"{ang:.1f}° off, {planes[k, 3]:.2f} m ({planes[k, 3] / tape - 1:+.0%})"
+        print(f"| EVL_360_B | {prior} | {wall((0, 0, 1), 2.03)} | {wall((1, 0, 0), 0.71)} |")
 
 
 if __name__ == "__main__":
