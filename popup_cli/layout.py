@@ -361,26 +361,19 @@ OPENING_FLANK_DEG = 8.0  # along the line between them within this angle), its p
 OPENING_DEPTH = 1.4  # least this much farther than the wall line along their rays: an opening
 
 
-def _opening_free(x, y, d):
-    """Mask of the outline points (x, y; distances d; in column order around the
-    camera) that are not seen through an opening: a doorway or window in a straight
-    wall shows the space behind it as a narrow run of points much farther than the
-    wall; when the points flanking the run lie on one line (the wall) and the run is
-    behind it, the run is dropped, so the wall is continued across the opening. A
-    corner (flanks on two walls) or a wide view into another part of an L-shaped room
-    is kept."""
+def _wall_runs(x, y, d, odd, depth_ok):
+    """Runs of ``odd`` outline points (narrow, at most OPENING_MAX_SHARE of the circle)
+    whose two flanks lie on one straight wall line and for which ``depth_ok(ratio)``
+    holds, ratio = each point's distance over the wall line's along its ray (median):
+    the mask of those runs' points."""
     n = len(d)
-    keep = np.ones(n, bool)
-    half = max(2, n // 16)
-    near = np.min(np.stack([np.roll(d, s) for s in range(-half, half + 1)]), axis=0)
-    far = d > OPENING_RATIO * near
-    if not far.any() or far.all():
-        return keep
-    start = int(np.flatnonzero(~far)[0])  # walk the circle from a point that is not far
-    order = (start + np.arange(n)) % n
+    out = np.zeros(n, bool)
+    if not odd.any() or odd.all():
+        return out
+    start = int(np.flatnonzero(~odd)[0])  # walk the circle from a point that is not odd
     runs, cur = [], []
-    for i in order:
-        if far[i]:
+    for i in (start + np.arange(n)) % n:
+        if odd[i]:
             cur.append(i)
         elif cur:
             runs.append(cur)
@@ -398,9 +391,9 @@ def _opening_free(x, y, d):
             continue
         a, b = run[0], run[-1]
         left, right = (a - 1 - np.arange(k)) % n, (b + 1 + np.arange(k)) % n
-        # (up to the next far run, e.g. a corner: flank points are the wall's own)
-        left = left[:np.argmax(far[left])] if far[left].any() else left
-        right = right[:np.argmax(far[right])] if far[right].any() else right
+        # (up to the next odd run, e.g. a corner: flank points are the wall's own)
+        left = left[:np.argmax(odd[left])] if odd[left].any() else left
+        right = right[:np.argmax(odd[right])] if odd[right].any() else right
         if len(left) < 3 or len(right) < 3:
             continue
         flank = np.r_[left, right]
@@ -422,15 +415,32 @@ def _opening_free(x, y, d):
         if dd < 0:
             nrm, dd = -nrm, -dd
         run = np.array(run)
-        # the run's points well behind the wall line (a doorway opens onto another space;
-        # a shallow recess of the room itself is kept): the distance along each ray to
-        # the line against the point's own
         along = -(x[run] * nrm[0] + y[run] * nrm[1]) / np.maximum(d[run], 1e-12)
         with np.errstate(divide="ignore"):
             to_line = np.where(along > 1e-9, dd / np.maximum(along, 1e-12), np.inf)
-        if np.median(d[run] / to_line) >= OPENING_DEPTH:
-            keep[run] = False
-    return keep
+        if depth_ok(float(np.median(d[run] / to_line))):
+            out[run] = True
+    return out
+
+
+def _opening_free(x, y, d):
+    """Mask of the outline points (x, y; distances d; in column order around the
+    camera) that belong to the room's walls. A doorway or window in a straight wall
+    shows the space behind it as a narrow run of points much farther than the wall;
+    furniture standing in front of a wall (a wardrobe, a bed's headboard, a lamp)
+    as a narrow run much nearer. When the points flanking such a run lie on one line
+    (the wall) and the run is well behind it (1.4×: a shallow recess of the room is
+    kept) or well in front of it, the run is dropped and the wall continued across
+    it. A corner (flanks on two walls), an L-shaped room's inner corner or a wide view
+    into its other arm is kept."""
+    n = len(d)
+    half = max(2, n // 16)
+    window = np.stack([np.roll(d, s) for s in range(-half, half + 1)])
+    far = d > OPENING_RATIO * window.min(axis=0)
+    near = d < window.max(axis=0) / OPENING_RATIO
+    drop = _wall_runs(x, y, d, far, lambda r: r >= OPENING_DEPTH)
+    drop |= _wall_runs(x, y, d, near, lambda r: r <= 1 / OPENING_DEPTH)
+    return ~drop
 
 
 CORNER_REACH = 0.35  # lines meet within this share of the distance of the points between runs

@@ -242,6 +242,17 @@ def test_outline_lines_bridge_a_doorway():
     assert len(_trace_polygon(dist)) > 4  # the earlier outline went through the door
 
 
+def test_outline_lines_continue_a_wall_behind_a_wardrobe():
+    from popup_cli.layout import _line_polygon
+    w = 512
+    dist = _column_distances(RECT, w)
+    lon = (np.arange(w) + 0.5) / w * 2 * np.pi - np.pi
+    tall = np.abs(np.degrees(lon) - 100) < 7  # in front of the x = 2.5 wall, 1.5 m out
+    dist[tall] = 1.0 / np.sin(lon[tall])
+    poly = _line_polygon(dist)
+    assert len(poly) == 4 and _corner_error(poly, RECT) < 0.02, poly
+
+
 def test_outline_lines_smooth_a_wavy_network_depth():
     from popup_cli.layout import _line_polygon, _trace_polygon
     w = 512
