@@ -8,7 +8,7 @@
 set -euo pipefail
 data="${1:-data/synth128v2}"
 run="${2:-runs/shipped_v2}"
-popup synth "$data" --count 2400 --seed 2027 --size 128x256 --jobs "${JOBS:-2}"
+popup synth "$data" --count 2400 --seed 2027 --size 128x256 --rooms large --jobs "${JOBS:-2}"
 mkdir -p "$run"
 if [ ! -f "$run/last.pt" ] && [ -f models/checkpoints/popup-small.last.pt ]; then
   cp models/checkpoints/popup-small.last.pt "$run/last.pt"
