@@ -1,21 +1,42 @@
 #!/usr/bin/env bash
-# The whole recipe of the shipped model, on a CPU (one thread; a GPU only makes it faster).
-# Usage: bash models/train_shipped.sh [DATA_DIR] [RUN_DIR]
+# The whole recipe of the shipped model, popup-small v3, on a CPU (one thread; a GPU only
+# makes it faster). Two stages:
+#   1. popup-small v2: 18 epochs on 2,400 popup synth rooms of the large sizes (seed 2027);
+#   2. v3: v2's weights fine-tuned for 1 epoch on those rooms together with 2,400 rooms of
+#      real homes' sizes (--rooms home, seed 2028): v2 had learned the large rooms' sizes
+#      and saw real rooms too large (models/MODEL_CARD.md). The held-out scenes are the home
+#      set's last 200; the large set's last 200 (v2's held-out) stay out of training.
+# Usage: bash models/train_shipped.sh
 # Resumable from anywhere: rerun it after an interruption (synth skips finished scenes,
-# train resumes from RUN_DIR/last.pt), and on a new machine it resumes from the
-# checkpoint committed in models/checkpoints/ (copy back there with
-# `cp RUN_DIR/last.pt models/checkpoints/popup-small.last.pt` before committing).
+# train resumes from RUN/last.pt), and on a new machine each stage resumes from its
+# checkpoint committed in models/checkpoints/ (copy back there before committing:
+# `cp runs/shipped_v2/last.pt models/checkpoints/popup-small-v2.last.pt`,
+# `cp runs/shipped_mix/last.pt models/checkpoints/popup-small.last.pt`).
 set -euo pipefail
-data="${1:-data/synth128v2}"
-run="${2:-runs/shipped_v2}"
-popup synth "$data" --count 2400 --seed 2027 --size 128x256 --rooms large --jobs "${JOBS:-2}"
-mkdir -p "$run"
-if [ ! -f "$run/last.pt" ] && [ -f models/checkpoints/popup-small.last.pt ]; then
-  cp models/checkpoints/popup-small.last.pt "$run/last.pt"
-fi
-resume=""
-[ -f "$run/last.pt" ] && resume="--resume"
-OMP_NUM_THREADS="${THREADS:-1}" popup train --data "$data" --out "$run" --size 128x256 \
-  --width 0.25 --channels none --normals-frame local --epochs 18 --batch 8 --lr 1e-3 \
-  --lr-step 6 --val-count 200 --seed 0 $resume
-popup export-onnx "$run/last.pt" -o popup_cli/models/popup-small.onnx --name popup-small
+common=(--size 128x256 --width 0.25 --channels none --normals-frame local --batch 8
+        --val-count 200 --seed 0)
+stage() {  # RUN SAVED ARGS...: train RUN, starting from SAVED when RUN has no checkpoint
+  local run="runs/$1" saved="$2"; shift 2
+  mkdir -p "$run"
+  if [ ! -f "$run/last.pt" ] && [ -f "$saved" ]; then cp "$saved" "$run/last.pt"; fi
+  local resume=""
+  [ -f "$run/last.pt" ] && resume="--resume"
+  OMP_NUM_THREADS="${THREADS:-1}" popup train --out "$run" "${common[@]}" "$@" $resume
+}
+popup synth data/synth128v2 --count 2400 --seed 2027 --size 128x256 --rooms large \
+  --jobs "${JOBS:-2}"
+stage shipped_v2 models/checkpoints/popup-small-v2.last.pt --data data/synth128v2 \
+  --epochs 18 --lr 1e-3 --lr-step 6
+popup synth data/synth128v3 --count 2400 --seed 2028 --size 128x256 --rooms home \
+  --jobs "${JOBS:-2}"
+mkdir -p data/synth128mix  # both sets in one folder, v2's held-out scenes left out
+for i in $(seq -f "%06g" 0 2199); do
+  ln -sf ../synth128v2/scene_$i.npz data/synth128mix/v2_scene_$i.npz
+done
+for i in $(seq -f "%06g" 0 2399); do
+  ln -sf ../synth128v3/scene_$i.npz data/synth128mix/v3_scene_$i.npz
+done
+stage shipped_mix models/checkpoints/popup-small.last.pt --data data/synth128mix \
+  --epochs 1 --lr 2.5e-4 --lr-step 1 --init runs/shipped_v2/last.pt
+popup export-onnx runs/shipped_mix/last.pt -o popup_cli/models/popup-small.onnx \
+  --name popup-small
