@@ -12,6 +12,7 @@ from __future__ import annotations
 import io
 import json
 import struct
+import tokenize
 import zipfile
 import zlib
 from dataclasses import dataclass, field
@@ -279,10 +280,12 @@ def _read_member(zf, info, key, limit, name):
                 shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
             else:
                 raise ValueError(f"unsupported .npy version {version}")
-        except ValueError as exc:
+        except (ValueError, SyntaxError, TypeError, tokenize.TokenError) as exc:
+            # (numpy parses the header with ast, and on a syntax error retokenises it:
+            # an unclosed bracket then raises tokenize's own error)
+            msg = str(exc).splitlines()[0] if str(exc) else ""
             raise InputError(f"{name}: {key!r} is not a readable .npy member "
-                             f"({str(exc).splitlines()[0] if str(exc) else 'bad header'})") \
-                from None
+                             f"({msg[:120] or 'bad header'})") from None
         if dtype.hasobject or dtype.fields is not None or dtype.subdtype is not None:
             raise InputError(f"{name}: {key!r} holds a pickled object; popup never unpickles "
                              f"and reads plain numeric arrays only")

@@ -106,3 +106,27 @@ def test_require_names_missing_keys():
     with pytest.raises(InputError, match=r"bundle has no 'normals' \(needed by fit\); "
                                          r"it holds: boundary, depth"):
         b.require("depth", "normals", stage="fit")
+
+
+@pytest.mark.parametrize("header", [
+    "{'descr': '<f4', 'fortran_order': False, 'shape': (2, 2",  # unclosed: tokenize's error
+    "{'descr': '<f4', 'fortran_order': False, 'shape': (2, 2)}}",  # ast's SyntaxError
+    "[1, 2, 3]",  # not a dict
+])
+def test_npy_member_with_a_broken_header_is_one_clear_error(header):
+    """Found by the fuzzer in CI: a header numpy's parser rejects with an error of
+    tokenize's own, which reached the user as a traceback."""
+    import io
+    import struct
+    import zipfile
+
+    from popup_cli.bundle import bundle_from_bytes
+    from popup_cli.errors import InputError
+    text = header.encode("latin1")
+    text += b" " * (-(10 + len(text) + 1) % 64) + b"\n"
+    npy = b"\x93NUMPY\x01\x00" + struct.pack("<H", len(text)) + text + b"\0" * 16
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        zf.writestr("depth.npy", npy)
+    with pytest.raises(InputError, match="'depth' is not a readable .npy member"):
+        bundle_from_bytes(buf.getvalue())
