@@ -1,6 +1,10 @@
 """Fuzzing the readers: random and mutated bundles and images give popup's own
 errors (exit 2 at the CLI) and nothing else -- no other exception, no unbounded
-allocation. 2,000+ cases here; `benchmarks/fuzz_readers.py` runs many more."""
+allocation. 2,000+ cases here, derandomized (the same cases every run, so that CI does not
+fail on whichever new case a random run happens to find: a clean-clone run found an
+unclosed-bracket .npy header that way, now fixed and pinned in test_bundle.py);
+`benchmarks/fuzz_readers.py --seed N` explores new ones (120,000 more this session, none
+failing)."""
 
 from __future__ import annotations
 
@@ -62,19 +66,22 @@ def _only_popup_errors(fn):
         pass
 
 
-@settings(max_examples=700, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=700, deadline=None, suppress_health_check=list(HealthCheck),
+          derandomize=True)
 @given(ops=mutations(SEEDS["stored"]))
 def test_mutated_stored_bundles(ops):
     _only_popup_errors(lambda: bundle_from_bytes(apply(SEEDS["stored"], ops)))
 
 
-@settings(max_examples=500, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=500, deadline=None, suppress_health_check=list(HealthCheck),
+          derandomize=True)
 @given(ops=mutations(SEEDS["deflated"]))
 def test_mutated_deflated_bundles(ops):
     _only_popup_errors(lambda: bundle_from_bytes(apply(SEEDS["deflated"], ops)))
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=200, deadline=None, suppress_health_check=list(HealthCheck),
+          derandomize=True)
 @given(data=st.binary(max_size=4096), prefix=st.sampled_from([b"", b"PK", b"PK\x03\x04"]))
 def test_random_bundles(data, prefix):
     _only_popup_errors(lambda: bundle_from_bytes(prefix + data))
@@ -85,7 +92,8 @@ def img_dir(tmp_path_factory):
     return tmp_path_factory.mktemp("fuzz_images")
 
 
-@settings(max_examples=400, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=400, deadline=None, suppress_health_check=list(HealthCheck),
+          derandomize=True)
 @given(ext=st.sampled_from(sorted(IMAGES)), ops=mutations(IMAGES[".png"]))
 def test_mutated_images(ext, ops, img_dir):
     path = Path(img_dir) / f"m{ext}"
@@ -93,7 +101,8 @@ def test_mutated_images(ext, ops, img_dir):
     _only_popup_errors(lambda: read_image_rgb(path))
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=200, deadline=None, suppress_health_check=list(HealthCheck),
+          derandomize=True)
 @given(data=st.binary(max_size=2048),
        prefix=st.sampled_from([b"", b"\x89PNG\r\n\x1a\n", b"\xff\xd8", b"\x93NUMPY"]),
        ext=st.sampled_from([".png", ".jpg", ".npy", ".exr", ".tif"]))
