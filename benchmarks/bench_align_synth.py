@@ -19,7 +19,7 @@ def main():
     ap.add_argument("--count", type=int, default=24)
     ap.add_argument("--size", default="512x1024")
     ap.add_argument("--rooms", default="home", help="popup synth's room sizes: home (default) "
-                    "or large (popup synth's until v3)")
+                    "or large (popup synth's earlier default)")
     args = ap.parse_args()
     from popup_cli.align import _rodrigues, find_alignment
     from popup_cli.synth import synth_scene

@@ -51,7 +51,7 @@ def main(argv=None):
     ap.add_argument("--outline", default="lines", help="the column fallback's outline: "
                     "lines (default) or trace (Douglas-Peucker, as before)")
     ap.add_argument("--rooms", default="home", help="popup synth's room sizes: home "
-                    "(default) or large (popup synth's until v3)")
+                    "(default) or large (popup synth's earlier default)")
     ap.add_argument("--align", action="store_true",
                     help="align each panorama first, as predict does (Manhattan frame)")
     args = ap.parse_args(argv)

@@ -19,7 +19,7 @@ def synth(
     start: Annotated[int, typer.Option("--start", help="Index of the first scene.", min=0)] = 0,
     rooms: Annotated[str, typer.Option(
         "--rooms", help="Room sizes: home (real homes' rooms, 17 m² median) or large "
-                        "(popup synth's until v3, 39 m² median; popup-small v2's data).")]
+                        "(popup synth's earlier default, 39 m² median; popup-small v2's data).")]
     = "home",
     debug: Debug = False,
 ):

@@ -27,7 +27,7 @@ def synth_scene(seed, index=0, *, size=(256, 512), rotation=None, rooms="home"):
         sees it (rendered so, not resampled); normals and planes in that camera's
         frame, ``meta["synth"]["rotation"]`` records R (aligned = R · camera).
     rooms : ``"home"`` (sizes of real homes' rooms, the default) or ``"large"`` (popup
-        synth's until v3, on which popup-small v2 was trained); see
+        synth's earlier default, on which popup-small v2 was trained); see
         :data:`popup_cli.synth.layout.ROOM_SIZES`."""
     from popup_cli.derive import derive
     from popup_cli.errors import InputError

@@ -99,7 +99,7 @@ class Scene:
 #: of the room's bounding rectangle (x, z), the radius of free polygons' corners and the
 #: ceiling height, in metres. "home": the sizes of real homes' rooms (bathrooms of 2.4 ×
 #: 2.2 m to living rooms of 6.8 × 6 m, 17 m² median; ceilings 2.3-3.1 m); "large": popup
-#: synth's until v3 (4.4-9 × 4-7.6 m across, 39 m² median; ceilings 2.2-3.5 m), which made
+#: synth's earlier default (4.4-9 × 4-7.6 m across, 39 m² median; ceilings 2.2-3.5 m), which made
 #: the v2 network see real rooms too large. Scene i of a seed has the same plan kind in
 #: both (drawn first); what follows depends on the sizes (furniture fits the walls).
 ROOM_SIZES = {
