@@ -479,7 +479,8 @@ def fit_planes(depth, normals, labels, *, method=FIT_DEFAULTS["method"],
             k = len(planes) + 1
             new_labels[order[a:b].take(np.flatnonzero(member))] = k
             planes.append(np.r_[n, d])
-            stats.append({"label": k, "segment": int(seg), "n_pixels": int(np.count_nonzero(member)),
+            stats.append({"label": k, "segment": int(seg),
+                          "n_pixels": int(np.count_nonzero(member)),
                           "n_inliers": n_inliers, "rms_m": rms,
                           "area": float(wts_all[a:b].take(np.flatnonzero(member)).sum())})
     planes = np.array(planes, dtype=np.float32).reshape(-1, 4)
