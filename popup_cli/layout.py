@@ -334,14 +334,32 @@ def _star_shaped(poly):
     return bool((steps > 0).all() or (steps < 0).all())
 
 
+def _column_lon(w):
+    """Longitude of each of W columns' centres (radians, −π..π)."""
+    return (np.arange(w) + 0.5) / w * 2 * np.pi - np.pi
+
+
+def _fit_line(x, y, wt):
+    """The weighted total-least-squares line through points (x, y): (n, d, rms) with
+    n·p + d = 0, n unit, d ≥ 0 (the camera on the line's positive side), rms the
+    weighted RMS of the orthogonal residuals."""
+    c = np.array([np.sum(wt * x), np.sum(wt * y)]) / wt.sum()
+    q = np.c_[x - c[0], y - c[1]]
+    ev, vec = np.linalg.eigh((q * wt[:, None]).T @ q)
+    nrm = vec[:, 0]
+    dd = -float(nrm @ c)
+    if dd < 0:
+        nrm, dd = -nrm, -dd
+    return nrm, dd, math.sqrt(max(ev[0], 0.0) / wt.sum())
+
+
 def _trace_polygon(dist):
     """The columns' outline simplified by Douglas-Peucker (tolerance 3 % of the
     median distance): popup's earlier fallback, which follows every bend of a
     network's wavy depth (a rectangular room of network-like maps: 17-27 corners)."""
     import cv2
 
-    w = len(dist)
-    lon = (np.arange(w) + 0.5) / w * 2 * np.pi - np.pi
+    lon = _column_lon(len(dist))
     pts = np.c_[dist * np.sin(lon), -dist * np.cos(lon)]
     eps = 0.03 * float(np.median(dist))
     scale_px = 1000.0 / float(dist.max())
@@ -382,9 +400,9 @@ def _wall_runs(x, y, d, odd, depth_ok):
         runs.append(cur)
     k = max(4, n // 32)
 
-    def direction(idx):  # the principal direction of a few points
-        q = np.c_[x[idx] - x[idx].mean(), y[idx] - y[idx].mean()]
-        return np.linalg.eigh(q.T @ q)[1][:, 1]
+    def direction(idx):  # the direction of a few points' line (unweighted)
+        nrm = _fit_line(x[idx], y[idx], np.ones(len(idx)))[0]
+        return np.array([-nrm[1], nrm[0]])
 
     for run in runs:
         if len(run) > OPENING_MAX_SHARE * n:
@@ -404,16 +422,9 @@ def _wall_runs(x, y, d, odd, depth_ok):
         if min(abs(direction(left) @ chord), abs(direction(right) @ chord)) < \
                 math.cos(math.radians(OPENING_FLANK_DEG)):
             continue
-        wt = 1.0 / d[flank] ** 2
-        c = np.array([np.sum(wt * x[flank]), np.sum(wt * y[flank])]) / wt.sum()
-        q = np.c_[x[flank] - c[0], y[flank] - c[1]]
-        ev, vec = np.linalg.eigh((q * wt[:, None]).T @ q)
-        if math.sqrt(max(ev[0], 0.0) / wt.sum()) > OPENING_FLANK_RMS:
+        nrm, dd, rms = _fit_line(x[flank], y[flank], 1.0 / d[flank] ** 2)
+        if rms > OPENING_FLANK_RMS:
             continue  # the flanks are not one wall (a corner)
-        nrm = vec[:, 0]
-        dd = -float(nrm @ c)
-        if dd < 0:
-            nrm, dd = -nrm, -dd
         run = np.array(run)
         along = -(x[run] * nrm[0] + y[run] * nrm[1]) / np.maximum(d[run], 1e-12)
         with np.errstate(divide="ignore"):
@@ -448,7 +459,7 @@ ENVELOPE_TOL = 0.03
 ENVELOPE_ITERATIONS = 3
 
 
-def _line_polygon(dist, penalty=LINE_PENALTY, envelope=True):
+def _line_polygon(dist, penalty=LINE_PENALTY):
     """The columns' outline as the fewest straight walls that explain it: the
     circular sequence of wall points (one per column, or the median of a few) cut
     by dynamic programming into runs, each a weighted total-least-squares line
@@ -462,7 +473,7 @@ def _line_polygon(dist, penalty=LINE_PENALTY, envelope=True):
     n = w // g
     s = np.sort(dist[:n * g].reshape(n, g), axis=1)
     d = (s[:, (g - 1) // 2] + s[:, g // 2]) / 2  # the median of each group
-    lon = (np.arange(n) + 0.5) / n * 2 * np.pi - np.pi
+    lon = _column_lon(n)
     x, y = d * np.sin(lon), -d * np.cos(lon)
     keep = _opening_free(x, y, d)
     x, y, d, lon = x[keep], y[keep], d[keep], lon[keep]
@@ -517,19 +528,13 @@ def _line_polygon(dist, penalty=LINE_PENALTY, envelope=True):
     runs = [(cuts[k], cuts[(k + 1) % len(cuts)] + (n if k == len(cuts) - 1 else 0))
             for k in range(len(cuts))]
     def tls(idx):
-        ww = wt[idx]
-        c = np.array([np.sum(ww * x[idx]), np.sum(ww * y[idx])]) / ww.sum()
-        q = np.c_[x[idx] - c[0], y[idx] - c[1]]
-        _, vec = np.linalg.eigh((q * ww[:, None]).T @ q)
-        nrm = vec[:, 0]
-        dd = -float(nrm @ c)
-        return (-nrm, -dd) if dd < 0 else (nrm, dd)
+        return _fit_line(x[idx], y[idx], wt[idx])[:2]
 
     lines = []
     for i, j in runs:
         idx = np.arange(i, j) % n
         nrm, dd = tls(idx)
-        for _ in range(ENVELOPE_ITERATIONS if envelope else 0):
+        for _ in range(ENVELOPE_ITERATIONS):
             # furniture stands in front of a wall: refit on the points not nearer the
             # camera than the line by more than ENVELOPE_TOL of their distance
             front = (x[idx] * nrm[0] + y[idx] * nrm[1] + dd) > ENVELOPE_TOL * d[idx]
@@ -627,7 +632,7 @@ def _column_wall_distance(depth, labels, is_w, lat):
 
 def _reach(poly, w):
     """Horizontal distance from the camera to the polygon along each of W columns."""
-    col_lon = (np.arange(w) + 0.5) / w * 2 * np.pi - np.pi
+    col_lon = _column_lon(w)
     return ray_distance(poly, np.stack([np.sin(col_lon), -np.cos(col_lon)], 1))
 
 
