@@ -330,6 +330,17 @@ def _fit_segment(pts, nrm, weights, *, method, threshold, iterations, min_fracti
     return out
 
 
+def _pixels_by_label(flat, count=0):
+    """The pixels of labels 1.. grouped by label, each group in pixel order (a stable
+    radix sort), and where the groups start: label k's pixels are
+    ``order[bounds[k - 1]:bounds[k]]``; ``counts`` per label, 0 included, at least
+    ``count + 1`` of them."""
+    keys = flat.astype(np.uint16) if flat.max(initial=0) < 2 ** 16 else flat
+    counts = np.bincount(flat, minlength=count + 1)
+    order = np.argsort(keys, kind="stable")[counts[0]:]  # label 0 dropped
+    return order, np.r_[0, np.cumsum(counts[1:])], counts
+
+
 def _share(weights, mask):
     """The share of the solid angle (not of the pixels) that ``mask`` covers."""
     return float(weights.take(np.flatnonzero(mask)).sum() / max(weights.sum(), 1e-300))
@@ -449,14 +460,8 @@ def fit_planes(depth, normals, labels, *, method=FIT_DEFAULTS["method"],
         raise InputError("all depth is unknown (0 or non-finite): nothing to fit")
     rays = equirect_rays(h, w)
     flat = np.where(valid, labels, 0).ravel()
-    keys = flat.astype(np.uint16) if flat.max() < 2 ** 16 else flat
-    order = np.argsort(keys, kind="stable")  # radix sort: pixels grouped by segment
-    counts = np.bincount(flat, minlength=1)
-    bounds = np.cumsum(counts)
-    order = order[bounds[0]:]  # drop label 0
-    bounds = bounds - bounds[0]
+    order, bounds, counts = _pixels_by_label(flat)
     seg_ids = np.flatnonzero(counts[1:]) + 1
-    bounds = np.r_[0, bounds[1:]]
     # take() rather than fancy indexing: the same values, 2-4x faster gathers
     pts_all = depth.ravel().take(order).astype(np.float32)[:, None] \
         * rays.reshape(-1, 3).take(order, axis=0)
@@ -632,12 +637,9 @@ def snap_planes(planes, labels, depth, prior, *, tol_deg=PRIOR_TOLERANCE_DEG, ar
                 n[i] = cand if cand @ n[i] >= 0 else -cand
     h, w = depth.shape
     rays = equirect_rays(h, w).reshape(-1, 3)
-    # pixels grouped by plane once (a stable sort keeps each plane's pixel order)
-    lab = np.where(depth > 0, labels, 0).ravel()
-    order = np.argsort(lab, kind="stable")
-    bounds = np.cumsum(np.bincount(lab, minlength=len(planes) + 1))
-    for k in np.flatnonzero(snapped):
-        idx = order[bounds[k]:bounds[k + 1]] if k + 1 < len(bounds) else order[:0]
+    order, bounds, _ = _pixels_by_label(np.where(depth > 0, labels, 0).ravel(), len(planes))
+    for k in np.flatnonzero(snapped):  # plane k is label k + 1
+        idx = order[bounds[k]:bounds[k + 1]]
         if len(idx) < 3:
             continue
         pts = depth.ravel().take(idx)[:, None] * rays.take(idx, axis=0)
