@@ -34,13 +34,13 @@ def horizonnet_polygon(path):
 SEGMENT_NORMALS = "off"
 
 
-def chain(image, camera_height=None):
+def chain(image, camera_height=None, **fit):
     from popup_cli.fit import fit_bundle
     from popup_cli.predict import predict_bundle
     from popup_cli.segment import segment_bundle
     b = predict_bundle(image)
     segment_bundle(b, normals=SEGMENT_NORMALS)
-    fit_bundle(b, camera_height=camera_height, rng=0)
+    fit_bundle(b, camera_height=camera_height, rng=0, **fit)  # fit's defaults unless given
     return b
 
 
@@ -104,11 +104,7 @@ def main():
           "plane (tape 2.03 m) | whiteboard wall's (tape 0.71 m) |")
     print("|---|---|---|---|")
     for prior in ("gravity", "manhattan"):
-        from popup_cli.fit import fit_bundle
-        from popup_cli.predict import predict_bundle
-        b = predict_bundle(real / "EVL_360_B.jpg")
-        segment_bundle(b, normals=SEGMENT_NORMALS)
-        fit_bundle(b, camera_height=1.535, prior=prior, rng=0)
+        b = chain(real / "EVL_360_B.jpg", camera_height=1.535, prior=prior)
         planes = np.asarray(b["planes"], float)
         areas = np.array([s["area"] for s in b.meta["planes"]])
 
