@@ -13,6 +13,7 @@ jumps, where the measured depth is kept (and counted).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -26,6 +27,7 @@ __all__ = ["fit_planes", "fit_bundle", "project_to_planes", "camera_height_scale
            "PaperPlanes"]
 
 NORMAL_AGREEMENT_DEG = 30.0  # a pixel whose normal is further off is no inlier
+COS_AGREEMENT = float(np.cos(np.radians(NORMAL_AGREEMENT_DEG)))
 MIN_AGREEMENT_DEG = 5.0  # the tightest normal tolerance (noise-free normals)
 MAX_PLANES_PER_SEGMENT = 32
 MIN_PIXELS = 16
@@ -34,6 +36,7 @@ MAX_SAMPLES = 1024  # pixels a segment's robust estimate looks at; the normal th
 SAMPLE_NORMAL_SAMPLES = 4096  # pixels whose median normal was the plane's before
 NORMAL_FROM = ("inliers", "sample")
 CLAIM_FACTOR = 3.0  # a split-off plane takes pixels within this many thresholds
+FEW_LABELS = 8  # _pixels_by_label: up to this many labels, one pass each; more: a sort
 
 
 @dataclass
@@ -70,7 +73,9 @@ def _dominant_normal(nrm, rng, samples=64, cos_tol=np.cos(np.radians(15))):
     several planes, where the plain median is a mixture)."""
     pick = nrm[rng.choice(len(nrm), size=min(samples, len(nrm)), replace=False)]
     # a contiguous right operand: float32 matmul with a transposed one is ~30x slower
-    support = np.count_nonzero(nrm @ np.ascontiguousarray(pick.T) > cos_tol, axis=0)
+    # (counted by a matrix product: count_nonzero along axis 0 is ~4x slower)
+    support = np.ones(len(nrm), np.float32) @ (nrm @ np.ascontiguousarray(pick.T) > cos_tol
+                                               ).astype(np.float32)
     best = pick[int(np.argmax(support))]
     return _median_normal(nrm[nrm @ best > cos_tol])
 
@@ -96,23 +101,25 @@ def _ransac_distance(dvals, threshold, iterations, rng):
 def _estimate_ransac(pts, nrm, normal, *, threshold, iterations, rng):
     """Plane (n, d) from a starting normal: 1-parameter RANSAC on d among the
     pixels whose normals agree, then the median normal of its inliers, twice."""
-    cos_agree = np.cos(np.radians(NORMAL_AGREEMENT_DEG))
     d = None
     for _ in range(2):
         if normal is None:
             return None
-        agree = nrm @ normal > cos_agree
-        if agree.sum() < MIN_PIXELS:
+        cos = nrm @ normal
+        agree = np.flatnonzero(cos > COS_AGREEMENT)
+        if len(agree) < MIN_PIXELS:
             return None
-        if ((pts[agree] @ normal) > 0).mean() > 0.5:  # face the camera: n·X < 0 on the plane
-            normal = -normal
-            agree = nrm @ normal > cos_agree
-            if agree.sum() < MIN_PIXELS:
+        signed = pts.take(agree, axis=0) @ normal
+        if 2 * np.count_nonzero(signed > 0) > len(agree):  # face the camera: n·X < 0 on it
+            normal = -normal  # (negation is exact: nrm @ -n == -(nrm @ n))
+            agree = np.flatnonzero(-cos > COS_AGREEMENT)
+            if len(agree) < MIN_PIXELS:
                 return None
-        d, inl = _ransac_distance(-(pts[agree] @ normal), threshold, iterations, rng)
+            signed = pts.take(agree, axis=0) @ normal
+        d, inl = _ransac_distance(-signed, threshold, iterations, rng)
         if d is None:
             return None
-        normal = _median_normal(nrm[agree][inl])
+        normal = _median_normal(nrm.take(agree[inl], axis=0))
     return (normal, d) if normal is not None else None
 
 
@@ -204,16 +211,22 @@ class PaperPlanes:
         kw = dict(threshold=threshold, iterations=iterations, rng=rng)
         start = _median_normal(nrm) if attempt == 0 else _dominant_normal(nrm, rng)
         est = _estimate_ransac(pts, nrm, start, **kw)
+        if est is None and not (attempt == 0 and split):
+            return None
+        tol = None if est is None else _normal_tolerance(pts, nrm, *est, threshold)
         if attempt == 0 and split:
-            frac = 0.0 if est is None else _inlier_fraction(pts, nrm, weights, *est, threshold)
+            frac = 0.0 if est is None else _inlier_fraction(pts, nrm, weights, *est, tol,
+                                                            threshold)
             if frac < min_fraction:  # the median normal is a mixture: try the dominant one
                 alt = _estimate_ransac(pts, nrm, _dominant_normal(nrm, rng), **kw)
-                if alt is not None and (est is None or _inlier_fraction(
-                        pts, nrm, weights, *alt, threshold) > frac):
-                    est = alt
+                if alt is not None:
+                    alt_tol = _normal_tolerance(pts, nrm, *alt, threshold)
+                    if est is None or _inlier_fraction(pts, nrm, weights, *alt, alt_tol,
+                                                       threshold) > frac:
+                        est, tol = alt, alt_tol
         if est is None:
             return None
-        return PlaneEstimate(est[0], est[1], _normal_tolerance(pts, nrm, *est, threshold))
+        return PlaneEstimate(est[0], est[1], tol)
 
 
 class Open3DPlanes:
@@ -250,9 +263,13 @@ FIT_DEFAULTS = {"method": "ransac", "threshold": RANSAC_THRESHOLD, "iterations":
 
 def _fit_segment(pts, nrm, weights, *, method, threshold, iterations, min_fraction, split,
                  min_area, rng, seed, refine_normal=False, normal_from="inliers"):
-    """Planes of one segment: list of (n, d, member mask, inlier count, RMS residual).
+    """Planes of one segment: list of (n, d, members, inlier count, RMS residual), the
+    members the ascending indices (into the segment) of the plane's pixels, or None for
+    all of them.
 
-    method : one of :data:`FIT_METHODS`' values.
+    pts, nrm : (3, N) float32, the segment's points (metres) and normals a row per axis;
+    weights : (N,) their solid angles. method : one of :data:`FIT_METHODS`' values
+    (whose ``estimate`` gets (N, 3) arrays).
     Robust estimates run on at most MAX_SAMPLES random pixels (unless the method
     wants them all); the least-squares refinement of d and the inlier
     and member sets use every pixel. The first plane starts from the median
@@ -262,71 +279,103 @@ def _fit_segment(pts, nrm, weights, *, method, threshold, iterations, min_fracti
     ``min_area``; leftovers join the plane that explains them best, if any.
     """
     out = []
-    cur = np.arange(len(pts))  # indices (into the segment) of the pixels left
-    P, Q, W = pts, nrm, weights
+    size = pts.shape[1]
+    cur = np.arange(size)  # indices (into the segment) of the pixels left
+    P, Q, W = pts, nrm, weights  # (3, N): a row per axis, see fit_planes
+    buf_signed, buf_res = np.empty(size, np.float32), np.empty(size, np.float32)
+    buf_agree, buf_inl = np.empty(size, bool), np.empty(size, bool)
     for attempt in range(MAX_PLANES_PER_SEGMENT):
         if len(cur) < MIN_PIXELS:
             break
         max_samples = MAX_SAMPLES if normal_from == "inliers" else SAMPLE_NORMAL_SAMPLES
-        sample = slice(None) if len(cur) <= max_samples or method.all_points else \
-            rng.integers(0, len(cur), max_samples)
-        found = method.estimate(P[sample], Q[sample], W[sample], attempt=attempt,
-                                threshold=threshold, iterations=iterations, rng=rng,
-                                seed=seed + attempt, split=split, min_fraction=min_fraction)
+        if len(cur) <= max_samples or method.all_points:
+            ps, qs, ws = P.T, Q.T, W
+        else:
+            sample = rng.integers(0, len(cur), max_samples)
+            ps, qs, ws = P.take(sample, axis=1).T, Q.take(sample, axis=1).T, W.take(sample)
+        found = method.estimate(np.ascontiguousarray(ps), np.ascontiguousarray(qs), ws,
+                                attempt=attempt, threshold=threshold, iterations=iterations,
+                                rng=rng, seed=seed + attempt, split=split,
+                                min_fraction=min_fraction)
         if found is None:
             break
         n, d, cos_tol = found
-        signed = P @ n.astype(np.float32)  # n·X; the plane has n·X + d = 0
-        agree = np.ones(len(P), bool) if cos_tol is None else Q @ n.astype(np.float32) > cos_tol
-        inl = (np.abs(signed + d) <= threshold * d) & agree
-        if not inl.any():
-            break
+        m = len(cur)
+        # n·X (the plane has n·X + d = 0), |n·X + d| and the masks in buffers allocated
+        # once per segment: fresh temporaries of this size cost ~3x as much (page faults)
+        signed = np.matmul(n.astype(np.float32), P, out=buf_signed[:m])
+        res = buf_res[:m]
+        agree = None if cos_tol is None else np.greater(
+            np.matmul(n.astype(np.float32), Q, out=res), cos_tol, out=buf_agree[:m])
+
+        def inliers(d):  # |n·X + d| ≤ threshold·d (into res) and the normal agrees
+            np.abs(np.add(signed, d, out=res), out=res)
+            inl = np.less_equal(res, threshold * d, out=buf_inl[:m])
+            return inl if agree is None else np.logical_and(inl, agree, out=inl)
+
         # (index arrays and take(): boolean indexing of large arrays is ~5x slower)
-        d = float(-signed.take(np.flatnonzero(inl)).mean(dtype=np.float64))  # least squares
-        res = np.abs(signed + d)
-        inl = (res <= threshold * d) & agree
+        idx = np.flatnonzero(inliers(d))
+        if not len(idx):
+            break
+        d = float(-signed.take(idx).mean(dtype=np.float64))  # least squares
+        inl = inliers(d)
         if normal_from == "inliers" and cos_tol is not None and not refine_normal:
             # the estimate saw a sample of at most MAX_SAMPLES pixels: the normal again
             # as the mean normal of every inlier (their normals agree with the plane's
             # within cos_tol; a BLAS pass), d by least squares on them
-            s = (inl.astype(np.float32) @ Q).astype(np.float64)
+            s = (Q @ inl.astype(np.float32)).astype(np.float64)
             norm = float(np.linalg.norm(s))
-            if np.count_nonzero(inl) >= MIN_PIXELS and norm > 1e-9:
+            idx = np.flatnonzero(inl)
+            if len(idx) >= MIN_PIXELS and norm > 1e-9:
                 n = s / norm
-                signed = P @ n.astype(np.float32)
-                d = float(-signed.take(np.flatnonzero(inl)).mean(dtype=np.float64))
-                res = np.abs(signed + d)
-                inl = (res <= threshold * d) & agree
+                signed = np.matmul(n.astype(np.float32), P, out=signed)
+                d = float(-signed.take(idx).mean(dtype=np.float64))
+                inl = inliers(d)
         if refine_normal and inl.sum() >= MIN_PIXELS:
-            refined = _total_least_squares(P[inl], n)
+            refined = _total_least_squares(np.ascontiguousarray(P.T[inl]), n)
             if refined is not None:
                 n, d = refined
-                signed = P @ n.astype(np.float32)
-                res = np.abs(signed + d)
-                inl = (res <= threshold * d) & agree
-        n_inl = int(np.count_nonzero(inl))
-        rms = float(np.sqrt(np.mean(np.square(res.take(np.flatnonzero(inl)), dtype=np.float64)))) \
+                signed = np.matmul(n.astype(np.float32), P, out=signed)
+                inl = inliers(d)
+        idx = np.flatnonzero(inl)
+        n_inl = len(idx)
+        rms = float(np.sqrt(np.mean(np.square(res.take(idx), dtype=np.float64)))) \
             if n_inl else 0.0
-        if not split or (attempt == 0 and _share(W, inl) >= min_fraction):
-            out.append((n, d, np.ones(len(pts), bool), n_inl, rms))
+        if not split or (attempt == 0 and float(W.take(idx).sum() / max(W.sum(), 1e-300))
+                         >= min_fraction):
+            out.append((n, d, None, n_inl, rms))
             cur = cur[:0]
             break
-        claim = (res <= CLAIM_FACTOR * threshold * d) & agree
+        claim = np.less_equal(res, CLAIM_FACTOR * threshold * d, out=buf_inl[:m])
+        if agree is not None:
+            claim &= agree
         ic = np.flatnonzero(claim)
         if W.take(ic).sum() < min_area:  # what is left is no plane (or curved)
             break
-        member = np.zeros(len(pts), bool)
-        member[cur.take(ic)] = True
-        out.append((n, d, member, n_inl, rms))
-        ik = np.flatnonzero(~claim)
-        cur, P, Q, W = cur.take(ik), P.take(ik, axis=0), Q.take(ik, axis=0), W.take(ik)
+        out.append((n, d, cur.take(ic), n_inl, rms))
+        ik = np.flatnonzero(np.logical_not(claim, out=claim))
+        cur, P, Q, W = cur.take(ik), P.take(ik, axis=1), Q.take(ik, axis=1), W.take(ik)
     if out and len(cur):
         # leftovers join the segment's plane that explains them best, if any does
-        res = np.stack([np.abs(P @ o[0] + o[1]) / o[1] for o in out], axis=1)
+        res = np.stack([np.abs(o[0] @ P + o[1]) / o[1] for o in out], axis=1)
         best = np.argmin(res, axis=1)
         ok = res[np.arange(len(cur)), best] <= CLAIM_FACTOR * threshold
-        for k in range(len(out)):
-            out[k][2][cur[ok & (best == k)]] = True
+        for k, (n, d, members, n_inl, rms) in enumerate(out):
+            extra = cur[ok & (best == k)]
+            if len(extra):
+                mask = np.zeros(size, bool)
+                mask[members] = True
+                mask[extra] = True
+                out[k] = (n, d, np.flatnonzero(mask), n_inl, rms)
+    return out
+
+
+@lru_cache(maxsize=4)
+def _rays_by_axis(h, w):
+    """The rays of :func:`~popup_cli.sphere.equirect_rays` a row per axis: (3, H·W)
+    float32, read-only and cached."""
+    out = np.ascontiguousarray(equirect_rays(h, w).reshape(-1, 3).T)
+    out.setflags(write=False)
     return out
 
 
@@ -335,9 +384,14 @@ def _pixels_by_label(flat, count=0):
     radix sort), and where the groups start: label k's pixels are
     ``order[bounds[k - 1]:bounds[k]]``; ``counts`` per label, 0 included, at least
     ``count + 1`` of them."""
-    keys = flat.astype(np.uint16) if flat.max(initial=0) < 2 ** 16 else flat
     counts = np.bincount(flat, minlength=count + 1)
-    order = np.argsort(keys, kind="stable")[counts[0]:]  # label 0 dropped
+    present = np.flatnonzero(counts[1:]) + 1
+    if len(present) <= FEW_LABELS:  # a pass per label beats the sort (~0.45 ms per label
+        order = np.concatenate([np.flatnonzero(flat == k) for k in present]  # at 512x1024)
+                               or [np.zeros(0, np.intp)])
+    else:
+        keys = flat.astype(np.uint16) if flat.max(initial=0) < 2 ** 16 else flat
+        order = np.argsort(keys, kind="stable")[counts[0]:]  # label 0 dropped
     return order, np.r_[0, np.cumsum(counts[1:])], counts
 
 
@@ -346,8 +400,8 @@ def _share(weights, mask):
     return float(weights.take(np.flatnonzero(mask)).sum() / max(weights.sum(), 1e-300))
 
 
-def _inlier_fraction(pts, nrm, weights, n, d, threshold):
-    res, agree = _score(pts, nrm, n, d, _normal_tolerance(pts, nrm, n, d, threshold))
+def _inlier_fraction(pts, nrm, weights, n, d, cos_tol, threshold):
+    res, agree = _score(pts, nrm, n, d, cos_tol)
     return _share(weights, (res <= threshold) & agree)
 
 
@@ -458,21 +512,22 @@ def fit_planes(depth, normals, labels, *, method=FIT_DEFAULTS["method"],
     valid = np.isfinite(depth) & (depth > 0)
     if not valid.any():
         raise InputError("all depth is unknown (0 or non-finite): nothing to fit")
-    rays = equirect_rays(h, w)
     flat = np.where(valid, labels, 0).ravel()
     order, bounds, counts = _pixels_by_label(flat)
     seg_ids = np.flatnonzero(counts[1:]) + 1
     # take() rather than fancy indexing: the same values, 2-4x faster gathers
-    pts_all = depth.ravel().take(order).astype(np.float32)[:, None] \
-        * rays.reshape(-1, 3).take(order, axis=0)
-    nrm_all = normals.reshape(-1, 3).take(order, axis=0).astype(np.float32, copy=False)
+    # points and normals a row per axis, (3, N): n·X over a segment is then a BLAS pass over
+    # contiguous rows, ~4x faster than over (N, 3) rows of three
+    pts_all = depth.ravel().take(order).astype(np.float32) * _rays_by_axis(h, w).take(order, axis=1)
+    nrm_all = np.ascontiguousarray(
+        normals.reshape(-1, 3).take(order, axis=0).astype(np.float32, copy=False).T)
     wts_all = solid_angle(h, w).ravel().take(order) / (4 * np.pi)
     planes, stats = [], []
     new_labels = np.zeros(h * w, dtype=np.int32)
     n_split = 0
     for seg in seg_ids:
         a, b = bounds[seg - 1], bounds[seg]
-        found = _fit_segment(pts_all[a:b], nrm_all[a:b], wts_all[a:b],
+        found = _fit_segment(pts_all[:, a:b], nrm_all[:, a:b], wts_all[a:b],
                              method=FIT_METHODS[method],
                              threshold=threshold, iterations=iterations,
                              min_fraction=min_inlier_fraction, split=split,
@@ -480,14 +535,16 @@ def fit_planes(depth, normals, labels, *, method=FIT_DEFAULTS["method"],
                              refine_normal=refine_normal and FIT_METHODS[method].uses_normals,
                              normal_from=normal_from)
         n_split += max(0, len(found) - 1)
-        for n, d, member, n_inliers, rms in found:
+        for n, d, members, n_inliers, rms in found:
             k = len(planes) + 1
-            new_labels[order[a:b].take(np.flatnonzero(member))] = k
+            pixels = order[a:b] if members is None else order[a:b].take(members)
+            new_labels[pixels] = k
             planes.append(np.r_[n, d])
             stats.append({"label": k, "segment": int(seg),
-                          "n_pixels": int(np.count_nonzero(member)),
+                          "n_pixels": len(pixels),
                           "n_inliers": n_inliers, "rms_m": rms,
-                          "area": float(wts_all[a:b].take(np.flatnonzero(member)).sum())})
+                          "area": float(wts_all[a:b].sum() if members is None
+                                        else wts_all[a:b].take(members).sum())})
     planes = np.array(planes, dtype=np.float32).reshape(-1, 4)
     new_labels = new_labels.reshape(h, w)
     plane_depth, proj = project_to_planes(depth, new_labels, planes, max_ratio=max_ratio)
@@ -512,14 +569,18 @@ def project_to_planes(depth, labels, planes, *, max_ratio=MAX_DEPTH_RATIO):
     if len(planes) == 0:
         return out, counts
     table = np.vstack([np.zeros((1, 4), np.float32), planes.astype(np.float32)])
-    lab = np.where(depth > 0, labels, 0)
-    rays = equirect_rays(h, w)
-    rows = table.take(lab.ravel(), axis=0).reshape(h, w, 4)  # one gather of the planes
-    nb = rays[..., 0] * rows[..., 0] + rays[..., 1] * rows[..., 1] + rays[..., 2] * rows[..., 2]
-    labelled = lab > 0
+    lab = np.where(depth > 0, labels, 0).ravel()
+    rays = _rays_by_axis(h, w)  # (3, H·W): the planes' columns gathered per pixel, one by one
+    cols = np.ascontiguousarray(table.T)
+    nb = rays[0] * cols[0].take(lab)
+    nb += rays[1] * cols[1].take(lab)
+    nb += rays[2] * cols[2].take(lab)
+    nb = nb.reshape(h, w)
+    labelled = (lab > 0).reshape(h, w)
     grazing = labelled & (nb > -GRAZING_COS)
     with np.errstate(divide="ignore", invalid="ignore"):
-        pd = -rows[..., 3] / nb
+        pd = np.negative(cols[3].take(lab).reshape(h, w))
+        pd /= nb
         ratio = pd / depth
     jump = labelled & ~grazing & ((ratio > max_ratio) | (ratio < 1 / max_ratio))
     ok = labelled & ~grazing & ~jump

@@ -13,7 +13,6 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-from scipy import ndimage
 
 from popup_cli.constants import MIN_AREA
 from popup_cli.errors import InputError
@@ -42,9 +41,14 @@ def otsu_threshold(boundary, valid=None):
 def label_wrapped(mask):
     """4-connected components of an (H, W) bool mask with columns wrapping.
 
-    Returns (labels (H, W) int32 numbered 1..n, n).
+    Returns (labels (H, W) int32 numbered 1..n, n), numbered like
+    ``scipy.ndimage.label`` (in raster order of each component's first pixel).
     """
-    lab, n = ndimage.label(mask)
+    import cv2  # OpenCV's labelling: the same labels as ndimage.label, ~2x faster
+
+    mask = np.ascontiguousarray(mask, dtype=bool)
+    n, lab = cv2.connectedComponents(mask.view(np.uint8), connectivity=4, ltype=cv2.CV_32S)
+    n -= 1  # the background
     if n == 0:
         return lab.astype(np.int32), 0
     a, b = lab[:, 0], lab[:, -1]

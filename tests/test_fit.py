@@ -194,3 +194,21 @@ def test_a_new_fit_method_plugs_in(room, monkeypatch):
     np.testing.assert_allclose(res.planes, ref.planes, atol=2e-3)  # median vs RANSAC d
     with pytest.raises(InputError, match="method must be one of ransac, open3d, median"):
         fit_planes(room["depth"], room["normals"], labels, method="nope")
+
+
+@pytest.mark.parametrize("n_labels", [0, 1, 5, 40])
+def test_pixels_grouped_by_label_the_same_either_way(n_labels, monkeypatch):
+    # _pixels_by_label takes one pass per label for a few labels and a stable sort
+    # for many: both must give every label's pixels in pixel order
+    import popup_cli.fit as fit
+
+    flat = np.random.default_rng(n_labels).integers(0, n_labels + 1, 5000).astype(np.int32)
+    got = [fit._pixels_by_label(flat, 3)]
+    monkeypatch.setattr(fit, "FEW_LABELS", -1)
+    got.append(fit._pixels_by_label(flat, 3))
+    for order, bounds, counts in got:
+        assert len(counts) >= 4 and counts.sum() == len(flat)
+        for k in range(1, n_labels + 1):
+            np.testing.assert_array_equal(order[bounds[k - 1]:bounds[k]], np.flatnonzero(flat == k))
+    np.testing.assert_array_equal(got[0][0], got[1][0])
+    np.testing.assert_array_equal(got[0][1], got[1][1])

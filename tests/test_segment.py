@@ -48,6 +48,22 @@ def test_segments_merge_across_the_seam():
     assert lab[15, 0] == lab[15, -1] != 0
 
 
+@pytest.mark.parametrize("shape", [(1, 2), (7, 14), (64, 128), (512, 1024)])
+def test_labels_are_numbered_like_ndimage_label(shape):
+    # label_wrapped uses OpenCV's labelling; its numbering (raster order of each
+    # component's first pixel, 4-connected) must be scipy's, seam merges aside
+    from scipy import ndimage
+
+    rng = np.random.default_rng(shape[0])
+    for density in (0.2, 0.5, 0.8):
+        mask = rng.random(shape) < density
+        mask[:, 0] = mask[:, -1] = False  # no seam merges: the numbering alone
+        lab, n = label_wrapped(mask)
+        ref, m = ndimage.label(mask)
+        assert n == m and lab.dtype == np.int32
+        np.testing.assert_array_equal(lab, ref)
+
+
 def test_min_area_is_a_solid_angle_not_a_pixel_count():
     h, w = 64, 128
     b = np.ones((h, w), np.float32)
