@@ -18,6 +18,9 @@ import numpy as np
 __all__ = ["preview_sheet", "preview_png"]
 
 PANEL_W = 512
+#: The renders' mesh is this many icosphere levels below popup mesh's default: building
+#: the ray-casting scene of a level-7 mesh (256x512) was half of the preview's time.
+RENDER_LEVEL_DROP = 1
 TITLE_H = 26
 BG = (30, 30, 30)
 
@@ -163,8 +166,10 @@ def preview_sheet(bundle, *, width=PANEL_W, photo=True, mesh=None, threads=0):
 
     width : width of each of the 3 × 3 panels in pixels (height width / 2).
     photo : False replaces the photograph by grey everywhere it would appear.
-    mesh : the bundle's :class:`popup_cli.mesh.Mesh` (coloured by rgb) when the
-        caller has built it already; built here otherwise.
+    mesh : the :class:`popup_cli.mesh.Mesh` to render (coloured by rgb); None (the
+        default): the bundle's, built here one icosphere level below ``popup mesh``'s
+        default (:data:`RENDER_LEVEL_DROP`): a quarter of the faces, the same picture at
+        the panels' size (a mean difference of about one grey level), half the cost.
     threads : ray-casting threads for the renders (0 = all cores).
     """
     w, h = int(width), int(width) // 2
@@ -212,8 +217,10 @@ def preview_sheet(bundle, *, width=PANEL_W, photo=True, mesh=None, threads=0):
     panels.append(depth_panel(pd, "popped-up depth") if pd is not None
                   else _placeholder(h, w, "no popped-up depth (run popup fit)"))
     if mesh is None and (pd is not None or depth is not None):
+        from popup_cli.icosphere import level_for_width
         from popup_cli.mesh import mesh_bundle
-        mesh = mesh_bundle(bundle, record=False)
+        mesh = mesh_bundle(bundle, record=False,
+                           level=max(1, level_for_width(bw) - RENDER_LEVEL_DROP))
     if mesh is not None:
         if not photo:
             from popup_cli.mesh import Mesh

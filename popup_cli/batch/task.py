@@ -175,8 +175,7 @@ def _build(path, tmp, opts):
             _write(tmp, "shell.glb", export_glb(shell_mesh(lay, bundle["rgb"])))
     if opts.preview:
         from popup_cli.preview import preview_png
-        _write(tmp, "preview.png", preview_png(bundle, mesh=mesh, photo=opts.photo,
-                                                  threads=threads))
+        _write(tmp, "preview.png", preview_png(bundle, photo=opts.photo, threads=threads))
     return len(bundle["planes"]), model, bundle.meta.get("layout_error")
 
 
