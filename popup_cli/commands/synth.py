@@ -40,12 +40,9 @@ def synth(
         h, w = parse_size(size)
         from pathlib import Path
 
-        from popup_cli.synth.layout import ROOMS
-        if rooms not in ROOMS:
-            from popup_cli.errors import InputError
-            raise InputError(f"--rooms must be one of {', '.join(ROOMS)}, got {rooms!r}")
-
         from popup_cli.errors import InputError
+        from popup_cli.synth.layout import check_rooms
+        check_rooms(rooms, "--rooms")  # before any worker starts
         if Path(out_dir).exists() and not Path(out_dir).is_dir():
             raise InputError(f"output must be a folder, got a file: {out_dir}")
         done = [0]

@@ -30,12 +30,10 @@ def synth_scene(seed, index=0, *, size=(256, 512), rotation=None, rooms="home"):
         synth's earlier default, on which popup-small v2 was trained); see
         :data:`popup_cli.synth.layout.ROOM_SIZES`."""
     from popup_cli.derive import derive
-    from popup_cli.errors import InputError
-    from popup_cli.synth.layout import ROOMS, random_scene
+    from popup_cli.synth.layout import check_rooms, random_scene
     from popup_cli.synth.render import OpenSceneError, cast_scene, shade
 
-    if rooms not in ROOMS:
-        raise InputError(f"rooms must be one of {', '.join(ROOMS)}, got {rooms!r}")
+    check_rooms(rooms)
     h, w = size
     for attempt in range(MAX_TRIES):
         rng = np.random.default_rng([int(seed), int(index), attempt])

@@ -109,6 +109,15 @@ ROOM_SIZES = {
 ROOMS = tuple(ROOM_SIZES)
 
 
+def check_rooms(rooms, name="rooms"):
+    """``rooms`` if it names a size distribution of :data:`ROOM_SIZES`, else an
+    InputError naming the option (``name``)."""
+    if rooms not in ROOMS:
+        from popup_cli.errors import InputError
+        raise InputError(f"{name} must be one of {', '.join(ROOMS)}, got {rooms!r}")
+    return rooms
+
+
 def floor_plan(rng, rooms="home"):
     """A floor polygon (N, 2), counter-clockwise in x-z, metres, and its kind."""
     size = ROOM_SIZES[rooms]
