@@ -668,18 +668,11 @@ def _snap_near_axes(poly, snap_deg, min_free=0.0):
         if off <= snap_deg or length < min_free:
             axis = 0 if min(ang, 180.0 - ang) <= 45.0 else 1  # 0: along x (z const)
             coord = (a[1] + b[1]) / 2 if axis == 0 else (a[0] + b[0]) / 2
-            if lines and lines[-1][0] == axis:
-                _, pc, pl = lines[-1]
-                lines[-1] = (axis, (pc * pl + coord * length) / (pl + length), pl + length)
-                continue
             lines.append((axis, coord, length))
         else:
             nrm = np.array([-t[1], t[0]]) / length
             lines.append((2, (nrm, -float(nrm @ a)), length))
-    if len(lines) > 1 and lines[0][0] == lines[-1][0] and lines[0][0] < 2:
-        a0, c0, l0 = lines[0]
-        _, c1, l1 = lines.pop()
-        lines[0] = (a0, (c0 * l0 + c1 * l1) / (l0 + l1), l0 + l1)
+    lines = _merge_axis_runs(lines)
     if len(lines) < 3:
         return poly
 
@@ -704,6 +697,25 @@ def _snap_near_axes(poly, snap_deg, min_free=0.0):
     return out if is_simple(out) else poly
 
 
+def _merge_axis_runs(lines):
+    """Consecutive ``(kind, coord, length)`` edges on one axis (kind 0: along x, z =
+    coord; 1: along z, x = coord) merged into one at their length-weighted mean
+    coordinate, the last with the first too (the outline is closed); free lines (kind
+    2, any data) are kept as they are."""
+    out = []
+    for kind, data, length in lines:
+        if out and kind < 2 and out[-1][0] == kind:
+            _, pc, pl = out[-1]
+            out[-1] = (kind, (pc * pl + data * length) / max(pl + length, 1e-12), pl + length)
+        else:
+            out.append((kind, data, length))
+    if len(out) > 1 and out[0][0] == out[-1][0] and out[0][0] < 2:
+        k0, c0, l0 = out[0]
+        _, c1, l1 = out.pop()
+        out[0] = (k0, (c0 * l0 + c1 * l1) / max(l0 + l1, 1e-12), l0 + l1)
+    return out
+
+
 def _manhattanise(poly):
     """Edges snapped to x or z: each edge takes the axis nearest its direction
     and its median coordinate; consecutive edges on one axis are merged; corners
@@ -715,17 +727,8 @@ def _manhattanise(poly):
         t = b - a
         axis = 0 if abs(t[0]) >= abs(t[1]) else 1  # 0: along x (z const), 1: along z
         coord = (a[1] + b[1]) / 2 if axis == 0 else (a[0] + b[0]) / 2
-        length = float(np.linalg.norm(t))
-        if edges and edges[-1][0] == axis:
-            pa, pc, pl = edges[-1]
-            edges[-1] = (axis, (pc * pl + coord * length) / max(pl + length, 1e-12),
-                         pl + length)
-        else:
-            edges.append((axis, coord, length))
-    if len(edges) > 1 and edges[0][0] == edges[-1][0]:
-        a0, c0, l0 = edges[0]
-        a1, c1, l1 = edges.pop()
-        edges[0] = (a0, (c0 * l0 + c1 * l1) / max(l0 + l1, 1e-12), l0 + l1)
+        edges.append((axis, coord, float(np.linalg.norm(t))))
+    edges = _merge_axis_runs(edges)
     if len(edges) < 4:
         return poly
     corners = []
