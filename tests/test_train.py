@@ -283,3 +283,109 @@ def test_local_frame_targets_give_the_same_loss():
     np.testing.assert_allclose(normals_to_local(yawed, lon), np.roll(local, k, axis=1),
                                atol=1e-5)
     del torch
+
+
+# -- the per-column room shell (train --layout) ------------------------------------------
+
+def test_layout_targets_of_a_square_room():
+    from popup_cli.train.data import layout_targets
+    meta = {"synth": {"floor_plan": [[-2, -2], [2, -2], [2, 2], [-2, 2]], "camera_height": 1.5,
+                      "ceiling": "flat", "ceiling_y": 1.0}}
+    w = 8  # column centres at longitudes -157.5, -112.5, ..., 157.5 degrees
+    t = layout_targets(meta, w)
+    lon = (np.arange(w) + 0.5) / w * 2 * np.pi - np.pi
+    r = 2 / np.maximum(np.abs(np.sin(lon)), np.abs(np.cos(lon)))  # to the square's walls
+    np.testing.assert_allclose(t[0], -np.arctan2(1.5, r), rtol=1e-6)
+    np.testing.assert_allclose(t[1], np.arctan2(1.0, r), rtol=1e-6)
+    sloped = layout_targets({"synth": {**meta["synth"], "ceiling": "sloped"}}, w)
+    assert np.isnan(sloped[1]).all() and np.isfinite(sloped[0]).all()
+    tilted = layout_targets({"synth": {**meta["synth"], "rotation": np.eye(3).tolist()}}, w)
+    assert np.isnan(tilted).all() and np.isnan(layout_targets({}, w)).all()
+
+
+def test_augment_turns_and_flips_the_layout_with_the_columns():
+    from popup_cli.train.data import augment
+    n, h, w = 6, 8, 16
+    col = np.arange(w, dtype=np.float32)
+    batch = {"rgb": np.zeros((n, h, w, 3), np.uint8),
+             "depth": np.tile(col + 1, (n, h, 1)),  # a column marker colour jitter leaves
+             "normals": np.zeros((n, h, w, 3), np.float32),
+             "boundary": np.zeros((n, h, w), np.float32),
+             "layout": np.tile(col, (n, 2, 1))}
+    out = augment(batch, np.random.default_rng(5))
+    moved = 0
+    for i in range(n):
+        np.testing.assert_array_equal(out["layout"][i, 0], out["depth"][i, 0] - 1)
+        np.testing.assert_array_equal(out["layout"][i, 1], out["depth"][i, 0] - 1)
+        moved += not np.array_equal(out["layout"][i, 0], col)
+    assert moved >= n - 1  # turned (and some mirrored), not left alone
+
+
+def test_column_latitudes_is_a_soft_argmax_interpolated_around_the_seam():
+    from popup_cli.train.net import column_latitudes
+    h, w = 8, 4
+    logits = torch.full((1, 2, h, w), -60.0)
+    rows = [1, 2, 5, 6]  # one row per column, both channels
+    for c, r in enumerate(rows):
+        logits[0, :, r, c] = 60.0
+    lat = lambda r: math.pi / 2 - (r + 0.5) / h * math.pi  # noqa: E731
+    got = column_latitudes(logits)[0, 0].numpy()
+    want = []
+    for c in range(w):  # full-width columns 2c and 2c + 1, a quarter from the neighbours
+        want += [0.75 * lat(rows[c]) + 0.25 * lat(rows[c - 1]),
+                 0.75 * lat(rows[c]) + 0.25 * lat(rows[(c + 1) % w])]
+    np.testing.assert_allclose(got, want, rtol=1e-5)
+
+
+@pytest.fixture(scope="module")
+def layout_run(tmp_path_factory, tiny_run):
+    from popup_cli.synth import synth_many
+    from popup_cli.train.loop import TrainConfig, train
+    root = tmp_path_factory.mktemp("layout")
+    synth_many(root / "data", 10, seed=4, size=(32, 64))
+    cfg = TrainConfig(data=str(root / "data"), out=str(root / "run"), size=(32, 64),
+                      width=0.125, channels="none", epochs=4, batch=4, lr=2e-3, val_count=2,
+                      seed=1, layout=True, loss={"normals_frame": "local"})
+    logs = []
+    train(cfg, log=logs.append)
+    return root, cfg, logs
+
+
+def test_a_layout_run_learns_the_boundaries_and_exports_them(layout_run, tmp_path):
+    root, cfg, logs = layout_run
+    hist = json.loads((root / "run" / "history.json").read_text())
+    first, last = hist[0]["held_out"]["layout"], hist[-1]["held_out"]["layout"]
+    assert last["floor_mean_deg"] < first["floor_mean_deg"]
+    assert "layout floor" in logs[-1]
+    from popup_cli.train.export import export
+    info = export(root / "run" / "last.pt", tmp_path / "m.onnx")
+    assert info["parity"] < 1e-4 and info["contract"]["outputs"][-1] == "layout"
+    assert "layout" in info["contract"]["units"]
+    import onnxruntime as ort
+    sess = ort.InferenceSession(str(tmp_path / "m.onnx"))
+    out = sess.run(["layout"], {"image": np.random.rand(2, 3, 48, 96).astype(np.float32)})[0]
+    assert out.shape == (2, 2, 96)  # dynamic N and W
+    assert (np.abs(out) <= math.pi / 2).all()
+
+
+def test_init_gives_a_network_a_new_layout_head_and_refuses_the_reverse(tiny_run, layout_run,
+                                                                         tmp_path):
+    from popup_cli.train.loop import TrainConfig, load_checkpoint, train
+    root, cfg = tiny_run
+    start = root / "run" / "last.pt"
+    logs = []
+    cfg2 = TrainConfig(**{**cfg.__dict__, "out": str(tmp_path / "ft"), "epochs": 1,
+                          "max_steps": 1, "lr": 1e-12, "init": str(start), "layout": True})
+    train(cfg2, log=logs.append)
+    assert any("the layout head new" in m for m in logs)
+    got = load_checkpoint(tmp_path / "ft" / "last.pt")["model"]
+    a = load_checkpoint(start)["model"]
+    assert any(k.startswith("layout_") for k in got) and not any(k.startswith("layout_")
+                                                                for k in a)
+    for k in a:
+        torch.testing.assert_close(got[k], a[k], rtol=0, atol=1e-6)
+    lroot, lcfg, _ = layout_run
+    back = TrainConfig(**{**lcfg.__dict__, "out": str(tmp_path / "b"), "layout": False,
+                          "init": str(lroot / "run" / "last.pt"), "max_steps": 1})
+    with pytest.raises(InputError, match="do not fit this network"):
+        train(back, log=lambda m: None)

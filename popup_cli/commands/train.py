@@ -48,6 +48,12 @@ def train(
         "--init", help="Start from this checkpoint's weights (fine-tuning: a new schedule "
                        "and history; the network must match --width and --channels).",
         show_default=False)] = None,
+    layout: Annotated[bool, typer.Option(
+        "--layout", help="Also learn the room shell per column: where the walls meet the "
+                         "floor and the ceiling, behind furniture too (a further output, "
+                         "`layout`, DESIGN §4; targets from popup synth's floor plans). "
+                         "With --init, a checkpoint without it gets a new layout head.")]
+    = False,
     seed: Seed = 0,
     debug: Debug = False,
 ):
@@ -74,7 +80,7 @@ def train(
         cfg = TrainConfig(data=data, out=out, size=parse_size(size), width=width,
                           channels=channels, epochs=epochs, batch=batch, lr=lr,
                           lr_step=lr_step, val_count=val_count, seed=seed, max_steps=max_steps,
-                          init=init or "",
+                          init=init or "", layout=layout,
                           loss={"kind": loss.replace("-", "_"), "berhu": not no_berhu,
                                 "curvature_weight": not no_curvature_weight,
                                 "plane_loss": not no_plane_loss,

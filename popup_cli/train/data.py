@@ -11,7 +11,7 @@ import numpy as np
 
 from popup_cli.errors import InputError
 
-__all__ = ["load_folder", "input_tensor", "augment", "split_names"]
+__all__ = ["load_folder", "input_tensor", "augment", "split_names", "layout_targets"]
 
 
 def split_names(names, val_count):
@@ -32,7 +32,7 @@ def load_folder(folder, size, names=None):
     files = [folder / n for n in names] if names is not None else sorted(folder.glob("*.npz"))
     if not files:
         raise InputError(f"no bundles (*.npz) in {folder}")
-    out = {"rgb": [], "depth": [], "normals": [], "boundary": []}
+    out = {"rgb": [], "depth": [], "normals": [], "boundary": [], "layout": []}
     for f in files:
         b = read_bundle(f)
         b.require("rgb", "depth", "normals", "boundary", stage="train")
@@ -40,7 +40,30 @@ def load_folder(folder, size, names=None):
         out["depth"].append(resize_map(b["depth"], size, kind="nearest"))
         out["normals"].append(resize_map(b["normals"], size, kind="normals"))
         out["boundary"].append(resize_map(b["boundary"], size, kind="linear"))
+        out["layout"].append(layout_targets(b.meta, size[1]))
     return {k: np.stack(v) for k, v in out.items()}
+
+
+def layout_targets(meta, w):
+    """(2, W) float32: per column, the latitude (radians) at which the room shell's
+    walls meet its floor (row 0, below the horizon) and its ceiling (row 1), walls
+    continued behind furniture and across doorways: the network's ``layout`` output
+    (DESIGN §4). From a ``popup synth`` bundle's meta (its floor plan around the
+    camera, the camera's height, a flat ceiling's height); NaN where not known (no
+    synth meta, a tilted camera, a ceiling that is not flat: its row only)."""
+    out = np.full((2, w), np.nan, np.float32)
+    s = meta.get("synth") or {}
+    plan, cam = s.get("floor_plan"), s.get("camera_height")
+    if plan is None or not cam or s.get("rotation") is not None:
+        return out
+    from popup_cli.polygon import ray_distance
+    lon = (np.arange(w) + 0.5) / w * 2 * np.pi - np.pi  # the columns' centres
+    r = ray_distance(np.asarray(plan, float), np.stack([np.sin(lon), -np.cos(lon)], 1))
+    ok = np.isfinite(r) & (r > 0)
+    out[0, ok] = -np.arctan2(float(cam), r[ok])
+    if s.get("ceiling") == "flat" and s.get("ceiling_y"):
+        out[1, ok] = np.arctan2(float(s["ceiling_y"]), r[ok])
+    return out
 
 
 def input_tensor(rgb, mode="latlon"):
@@ -51,7 +74,8 @@ def input_tensor(rgb, mode="latlon"):
 
 
 def augment(batch, rng):
-    """A randomly augmented copy of a batch dict (rgb, depth, normals, boundary)."""
+    """A randomly augmented copy of a batch dict (rgb, depth, normals, boundary and
+    the per-column layout targets, whose columns turn and flip with the image's)."""
     import cv2
     out = {k: v.copy() for k, v in batch.items()}
     n, h, w = out["depth"].shape

@@ -19,14 +19,19 @@ def contract(cfg, name):
     from popup_cli.contract import NORMALISATION, channels_for
     from popup_cli.train.net import STRIDE
     channels = channels_for(cfg["channels"])
+    outputs = ["depth", "normals", "boundary"] + (["layout"] if cfg.get("layout") else [])
+    units = {"depth": "metres (range)", "boundary": "1/m"}
+    if cfg.get("layout"):  # (N, 2, W): per column, rows floor and ceiling (DESIGN §4)
+        units["layout"] = ("radians: per column the latitude where the room's walls meet "
+                           "the floor (row 0) and the ceiling (row 1)")
     return {"name": name, "format": "popup-model", "version": 1, "popup": __version__,
             "input": "image", "channels": channels, "n_channels": len(channels),
             "normalisation": dict(NORMALISATION),
             "layout": "NCHW float32", "stride": STRIDE, "train_size": list(cfg["size"]),
-            "outputs": ["depth", "normals", "boundary"],
+            "outputs": outputs,
             # "local": normals in each pixel's own frame, n = Ry(−lon)·n_local (DESIGN §4)
             "normals_frame": cfg.get("loss", {}).get("normals_frame", "camera"),
-            "units": {"depth": "metres (range)", "boundary": "1/m"},
+            "units": units,
             "frame": "equirect-yup-v1", "width": cfg["width"], "loss": cfg.get("loss", {}),
             "training_data": cfg["data"]}
 
@@ -45,7 +50,8 @@ def export(checkpoint, output, *, name="popup", opset=17, check=True):
 
     state = load_checkpoint(checkpoint)
     cfg = state["config"]
-    net = PlaneAwareNet(width=cfg["width"], channels=CHANNEL_MODES[cfg["channels"]])
+    net = PlaneAwareNet(width=cfg["width"], channels=CHANNEL_MODES[cfg["channels"]],
+                        layout=cfg.get("layout", False))
     net.load_state_dict(state["model"])
     net.eval()
     model = Exported(net)
@@ -61,12 +67,12 @@ def export(checkpoint, output, *, name="popup", opset=17, check=True):
 
 
 def _export(torch, model, x, buf, opset):
-    torch.onnx.export(model, (x,), buf, input_names=["image"],
-                      output_names=["depth", "normals", "boundary"], opset_version=opset,
-                      dynamic_axes={"image": {0: "N", 2: "H", 3: "W"},
-                                    **{k: {0: "N", 2: "H", 3: "W"}
-                                       for k in ("depth", "normals", "boundary")}},
-                      dynamo=False)
+    names = ["depth", "normals", "boundary"] + (["layout"] if model.net.layout else [])
+    axes = {k: {0: "N", 2: "H", 3: "W"} for k in ("image", "depth", "normals", "boundary")}
+    if model.net.layout:
+        axes["layout"] = {0: "N", 2: "W"}
+    torch.onnx.export(model, (x,), buf, input_names=["image"], output_names=names,
+                      opset_version=opset, dynamic_axes=axes, dynamo=False)
 
 
 def _finish(proto, cfg, name, state, net, model, h, w, check, output):

@@ -40,6 +40,7 @@ class TrainConfig:
     checkpoint_minutes: float = 5.0
     max_steps: int = 0  # stop after this many steps in total (0: no limit)
     init: str = ""  # a checkpoint whose weights start the run (fine-tuning); "" = random
+    layout: bool = False  # the network's per-column room-shell output (DESIGN §4)
 
 
 def _torch():
@@ -85,9 +86,12 @@ def _targets(batch, device, normals_frame="camera"):
     if normals_frame == "local":  # each pixel's own frame (DESIGN §4)
         from popup_cli.sphere import equirect_lonlat, normals_to_local
         normals = normals_to_local(normals, equirect_lonlat(*normals.shape[1:3])[0])
-    return {"depth": t(batch["depth"][:, None]),
-            "normals": t(np.asarray(normals, np.float32).transpose(0, 3, 1, 2)),
-            "boundary": t(batch["boundary"][:, None])}
+    out = {"depth": t(batch["depth"][:, None]),
+           "normals": t(np.asarray(normals, np.float32).transpose(0, 3, 1, 2)),
+           "boundary": t(batch["boundary"][:, None])}
+    if "layout" in batch:
+        out["layout"] = t(np.asarray(batch["layout"], np.float32))
+    return out
 
 
 def evaluate_split(net, data, channels, device, batch=8, normals_frame="camera"):
@@ -98,7 +102,7 @@ def evaluate_split(net, data, channels, device, batch=8, normals_frame="camera")
     from popup_cli.train.data import input_tensor
 
     net.eval()
-    sums, angles = M.DepthSums(), []
+    sums, angles, lay_err = M.DepthSums(), [], []
     gts = list(data["depth"])
     t_depth = M.max_depth_rule(gts)
     with torch.no_grad():
@@ -106,6 +110,9 @@ def evaluate_split(net, data, channels, device, batch=8, normals_frame="camera")
             x = torch.from_numpy(input_tensor(data["rgb"][i:i + batch], channels)).to(device)
             out = net(x)
             pd = out["depth"][:, 0].cpu().numpy()
+            if "layout" in out and "layout" in data:
+                lay_err.append(np.abs(out["layout"].cpu().numpy()
+                                      - data["layout"][i:i + batch]))
             pn = torch.nn.functional.normalize(out["normals"], dim=1).cpu().numpy()
             if normals_frame == "local":
                 from popup_cli.sphere import equirect_lonlat, normals_from_local
@@ -119,7 +126,12 @@ def evaluate_split(net, data, channels, device, batch=8, normals_frame="camera")
                 angles.append(M.normal_angles(pn[j].transpose(1, 2, 0),
                                               data["normals"][i + j], mask))
     net.train()
-    return {"depth": M.finish_depth(sums), "normals": M.finish_normals(np.concatenate(angles))}
+    res = {"depth": M.finish_depth(sums), "normals": M.finish_normals(np.concatenate(angles))}
+    if lay_err:  # the boundaries' latitude errors, degrees, where the target is known
+        e = np.degrees(np.concatenate(lay_err))
+        res["layout"] = {f"{name}_mean_deg": float(np.nanmean(e[:, k]))
+                         for k, name in enumerate(("floor", "ceiling"))}
+    return res
 
 
 def train(cfg, *, resume=False, log=print):
@@ -163,7 +175,8 @@ def train(cfg, *, resume=False, log=print):
         f"at {h}x{w} ({device}, {threads} threads)")
     train_data = load_folder(cfg.data, (h, w), train_names)
     val_data = load_folder(cfg.data, (h, w), val_names) if val_names else None
-    net = PlaneAwareNet(width=cfg.width, channels=CHANNEL_MODES[cfg.channels]).to(device)
+    net = PlaneAwareNet(width=cfg.width, channels=CHANNEL_MODES[cfg.channels],
+                        layout=cfg.layout).to(device)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=cfg.lr_step, gamma=0.5)
     loss_cfg = LossConfig(**cfg.loss)
@@ -175,8 +188,15 @@ def train(cfg, *, resume=False, log=print):
             raise InputError(f"--init {cfg.init}: its network (width {theirs.get('width')}, "
                              f"channels {theirs.get('channels')}) is not this run's (width "
                              f"{cfg.width}, channels {cfg.channels})")
-        net.load_state_dict(start["model"])
-        log(f"weights from {cfg.init} (step {start.get('step')} of its run)")
+        # a network gaining the layout head starts it from scratch: only its weights
+        # may be missing from the checkpoint
+        missing, unexpected = net.load_state_dict(start["model"], strict=False)
+        if unexpected or any(not k.startswith("layout_") for k in missing):
+            raise InputError(f"--init {cfg.init}: its weights do not fit this network "
+                             f"(missing {', '.join(missing[:3]) or 'none'}, unexpected "
+                             f"{', '.join(unexpected[:3]) or 'none'})")
+        log(f"weights from {cfg.init} (step {start.get('step')} of its run)"
+            + (", the layout head new" if missing else ""))
     if state is not None:
         net.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
@@ -256,5 +276,9 @@ def train(cfg, *, resume=False, log=print):
             if "held_out" in record:
                 msg += (f", held-out AbsRel {record['held_out']['depth']['abs_rel']:.4f}, "
                         f"normals {record['held_out']['normals']['mean_deg']:.2f}°")
+                lay = record["held_out"].get("layout")
+                if lay:
+                    msg += (f", layout floor {lay['floor_mean_deg']:.2f}° ceiling "
+                            f"{lay['ceiling_mean_deg']:.2f}°")
             log(msg)
     return ckpt_path

@@ -36,6 +36,9 @@ class LossConfig:
     plane_loss: bool = True
     boundary_loss: bool = True
     smooth_weight: tuple = (0.1, 0.1)
+    # the per-column room-shell output (a network with a layout head): L1 on the
+    # boundaries' latitudes in radians, where the target is known
+    layout_weight: float = 1.0
     # "local": the network's normals are in each pixel's own frame (DESIGN §4), so
     # the targets and the rays of L_D are turned into that frame too
     normals_frame: str = "camera"
@@ -98,7 +101,8 @@ def total_loss(out, gt, cfg=LossConfig()):
     """The training loss and its terms (floats, for logging).
 
     out : the network's dict; gt : dict depth (N,1,H,W), normals (N,3,H,W),
-    boundary (N,1,H,W) at full scale; depth 0 = unknown.
+    boundary (N,1,H,W) at full scale; depth 0 = unknown; optionally layout (N,2,W),
+    latitudes in radians, NaN = unknown (used when the network has a layout head).
     """
     valid = gt["depth"] > 0
     gt_half, valid_half = downsample(gt, valid)
@@ -126,5 +130,10 @@ def total_loss(out, gt, cfg=LossConfig()):
             total = total + ZETA[s] * l_d
         logs.update({f"z_{s}": l_z.item(), f"n_{s}": l_n.item(), f"c_{s}": l_c.item(),
                      f"d_{s}": l_d.item()})
+    if "layout" in out and "layout" in gt:
+        known = torch.isfinite(gt["layout"])
+        l_lay = masked_mean((out["layout"] - torch.nan_to_num(gt["layout"])).abs(), known)
+        total = total + cfg.layout_weight * l_lay
+        logs["layout"] = l_lay.item()
     logs["total"] = total.item()
     return total, logs

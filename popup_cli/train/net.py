@@ -9,6 +9,8 @@ repeating the edge. Fully convolutional: any H divisible by STRIDE, W = 2H.
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -92,15 +94,21 @@ class PlaneAwareNet(nn.Module):
 
     width : channel multiplier (1.0 ≈ 7.5M parameters; 0.5 ≈ 1.9M).
     channels : input channels, 5 (RGB + lat + lon), 4 (one of them) or 3.
+    layout : also predict the room shell per column (``layout``, below).
 
     forward(x (N, C, H, W)) → dict of (N, *, H, W) tensors ``depth`` (> 0),
-    ``normals`` (unnormalised), ``boundary`` (≥ 0), and ``*_half`` at ½ scale.
+    ``normals`` (unnormalised), ``boundary`` (≥ 0), and ``*_half`` at ½ scale; with
+    ``layout``, also ``layout`` (N, 2, W): per column the latitude (radians) where the
+    room's walls meet the floor (row 0) and the ceiling (row 1), walls continued
+    behind furniture (HorizonNet's representation): a soft argmax over the rows of
+    two ½-scale maps from the encoder's deepest features and the ½-scale skip,
+    interpolated to full width around the seam.
     """
 
-    def __init__(self, width=0.5, channels=5):
+    def __init__(self, width=0.5, channels=5, layout=False):
         super().__init__()
         c = lambda n: max(4, int(round(n * width)))  # noqa: E731
-        self.width, self.channels = width, channels
+        self.width, self.channels, self.layout = width, channels, bool(layout)
         self.bank1 = Bank(channels, c(8), [(3, 9), (5, 11), (5, 7), (7, 7)])
         self.bank2 = Bank(4 * c(8), c(16), [(3, 9), (3, 7), (3, 5), (5, 5)])
         s1 = 4 * c(16)
@@ -109,6 +117,11 @@ class PlaneAwareNet(nn.Module):
                                   *[Conv(c(256), c(256), dilation=d) for d in (2, 4, 8, 16)])
         self.depth = Branch(c(256), c(128), s1, 1)
         self.surface = Branch(c(256), c(128), s1, 4)
+        if self.layout:
+            self.layout_up = Up(c(256), c(128))
+            self.layout_head = nn.Sequential(Conv(2 * c(128), c(64), k=(7, 3)),
+                                             Conv(c(64), c(64), k=(7, 3), dilation=2),
+                                             Conv(c(64), 2, act=False))
 
     def forward(self, x):
         s1 = self.bank2(self.bank1(x))
@@ -116,9 +129,28 @@ class PlaneAwareNet(nn.Module):
         f4 = self.enc4(s2)
         d2, d1 = self.depth(f4, s2, s1)
         n2, n1 = self.surface(f4, s2, s1)
-        return {"depth": F.softplus(d1) + 1e-3, "normals": n1[:, :3],
-                "boundary": F.softplus(n1[:, 3:]), "depth_half": F.softplus(d2) + 1e-3,
-                "normals_half": n2[:, :3], "boundary_half": F.softplus(n2[:, 3:])}
+        out = {"depth": F.softplus(d1) + 1e-3, "normals": n1[:, :3],
+               "boundary": F.softplus(n1[:, 3:]), "depth_half": F.softplus(d2) + 1e-3,
+               "normals_half": n2[:, :3], "boundary_half": F.softplus(n2[:, 3:])}
+        if self.layout:
+            logits = self.layout_head(torch.cat([self.layout_up(f4), s2], 1))
+            out["layout"] = column_latitudes(logits)
+        return out
+
+
+def column_latitudes(logits):
+    """(N, 2, h, w) row scores → (N, 2, 2w) latitudes: per column the expected
+    latitude of the rows under a softmax (soft argmax), then linear interpolation to
+    twice the width with the columns wrapping. Built from shape-free tensor ops only
+    (a cumulative sum for the row index), so the ONNX graph keeps H and W dynamic."""
+    p = torch.softmax(logits, dim=2)
+    ones = torch.ones_like(logits[:, :1, :, :1])
+    rows = torch.cumsum(ones, dim=2) - 0.5  # row centres 0.5, 1.5, ...
+    lat_rows = math.pi / 2 - rows / ones.sum(dim=2, keepdim=True) * math.pi
+    lat = (p * lat_rows).sum(dim=2)  # (N, 2, w)
+    left, right = torch.roll(lat, 1, dims=-1), torch.roll(lat, -1, dims=-1)
+    even, odd = 0.75 * lat + 0.25 * left, 0.75 * lat + 0.25 * right
+    return torch.stack([even, odd], dim=-1).flatten(-2)  # columns 2i, 2i + 1
 
 
 class Exported(nn.Module):
@@ -130,4 +162,6 @@ class Exported(nn.Module):
 
     def forward(self, image):
         out = self.net(image)
+        if self.net.layout:
+            return out["depth"], out["normals"], out["boundary"], out["layout"]
         return out["depth"], out["normals"], out["boundary"]
