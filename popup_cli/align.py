@@ -478,7 +478,10 @@ def align_panorama(image, *, width=ALIGN_WIDTH):
 def rotate_bundle(bundle, rotation):
     """Resample every map of a bundle by ``rotation`` (in place): labels by nearest,
     the rest linearly with wrap (depth only from known pixels), normals and planes
-    rotated, plane depth recomputed on the rotated planes."""
+    rotated, plane depth recomputed on the rotated planes. What holds only in the old
+    frame is dropped: the network's per-column room boundaries
+    (``meta["layout_boundary"]``) and a room layout (``layout_depth``,
+    ``meta["layout"]``: run popup layout again)."""
     from popup_cli.sphere import sample_equirect
 
     rot = np.asarray(rotation, np.float64)
@@ -487,6 +490,9 @@ def rotate_bundle(bundle, rotation):
     lon = np.arctan2(rays[..., 0], -rays[..., 2])
     lat = np.arcsin(np.clip(rays[..., 1], -1, 1))
     a = bundle.arrays
+    for key in ("layout_boundary", "layout"):
+        bundle.meta.pop(key, None)
+    a.pop("layout_depth", None)
     if "rgb" in a:
         a["rgb"] = np.clip(rotate_equirect(a["rgb"], rot) + 0.0, 0, 255).astype(np.uint8)
     for key in ("depth", "plane_depth"):

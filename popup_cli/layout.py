@@ -193,7 +193,7 @@ def _snap(lines, mode, manhattan_frame):
 
 
 def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_frame=False,
-                scale=1.0, metric=False, outline="lines"):
+                scale=1.0, metric=False, outline="lines", boundary=None):
     """The room shell of a fitted panorama.
 
     When the fitted walls do not close a star-shaped polygon around the camera
@@ -227,6 +227,14 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         programming; openings in a wall bridged, furniture in front of it
         discounted); ``"trace"``, the distances traced and simplified by
         Douglas-Peucker (popup's earlier fallback, which follows every bend).
+    boundary : dict or None, optional
+        The network's room shell per column (``meta["layout_boundary"]`` of a bundle
+        from a model with a ``layout`` output): ``floor_lat`` and ``ceiling_lat``, W
+        latitudes in radians where the walls meet the floor and the ceiling. Given,
+        the walls' distance per column is the floor plane's distance over
+        tan(−floor_lat) and the ceiling's height the median of the distance times
+        tan(ceiling_lat) (HorizonNet's geometry), instead of the network's depth and
+        fitted walls (``"evidence": "boundary"``).
 
     Returns
     -------
@@ -261,14 +269,20 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
     areas = np.asarray(areas, float)
     lon, lat = equirect_lonlat(h, w)
     floor, ceiling, walls, ups, downs = _planes_by_kind(planes, areas)
-    if len(walls) == 0:
-        raise ProcessingError("no vertical planes (walls) were fitted: cannot make a layout")
     fy = planes[floor, 3] if floor is not None else _height_from_pixels(depth, lat, -1)
     cy = planes[ceiling, 3] if ceiling is not None else _height_from_pixels(depth, lat, 1)
     if fy is None:
         raise ProcessingError("no floor in sight: cannot make a layout")
     if cy is None:
         cy = 1.6 * fy  # no ceiling seen at all: a typical room, said in the result
+    if boundary is not None:
+        dist, c_height = _boundary_distance(boundary, fy, w)
+        out = _column_polygon(dist, fy, c_height if c_height else cy, scale, metric, mode,
+                              manhattan_frame, bool(c_height) or ceiling is not None, outline)
+        out["evidence"] = "boundary"
+        return out
+    if len(walls) == 0:
+        raise ProcessingError("no vertical planes (walls) were fitted: cannot make a layout")
     k = len(planes)
     is_c, is_f, is_w = np.zeros(k, bool), np.zeros(k, bool), np.zeros(k, bool)
     is_c[downs], is_f[ups], is_w[walls] = True, True, True
@@ -630,6 +644,31 @@ def _column_wall_distance(depth, labels, is_w, lat):
     return np.median(np.stack([np.roll(dist, s) for s in range(-(k // 2), k // 2 + 1)]), 0)
 
 
+def _boundary_distance(boundary, fy, w):
+    """Per column the horizontal distance to the walls from the network's floor
+    boundary (the floor plane, ``fy`` below the camera, seen at ``floor_lat``), gaps
+    interpolated and median-smoothed as :func:`_column_wall_distance`'s; and the
+    ceiling's height above the camera from the ceiling boundary (None when it gives
+    none)."""
+    from popup_cli.predict import resample_columns
+    lat = np.asarray(boundary["floor_lat"], float)
+    up = np.asarray(boundary.get("ceiling_lat") or np.full(len(lat), np.nan), float)
+    if len(lat) != w or len(up) != w:
+        lat, up = resample_columns(np.stack([lat, up]), w)
+    ok = np.isfinite(lat) & (lat < -np.radians(0.5))
+    if not ok.any():
+        raise ProcessingError("the network's floor boundary is nowhere below the horizon")
+    dist = np.full(w, np.nan)
+    dist[ok] = fy / np.tan(-lat[ok])
+    cols = np.arange(w)
+    dist = np.interp(cols, cols[ok], dist[ok], period=w)
+    k = max(3, w // 64) | 1
+    dist = np.median(np.stack([np.roll(dist, s) for s in range(-(k // 2), k // 2 + 1)]), 0)
+    seen = np.isfinite(up) & (up > np.radians(0.5))
+    height = float(np.median(dist[seen] * np.tan(up[seen]))) if seen.any() else None
+    return dist, height
+
+
 def _reach(poly, w):
     """Horizontal distance from the camera to the polygon along each of W columns."""
     col_lon = _column_lon(w)
@@ -787,7 +826,10 @@ def layout_depth(layout, h, w):
     return np.where(np.isfinite(out), out, 0).astype(np.float32)
 
 
-def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines"):
+COLUMNS = ("auto", "boundary", "depth")
+
+
+def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", columns="auto"):
     """``popup layout`` on a fitted bundle, in place: ``meta["layout"]`` (DESIGN.md
     §8) and ``layout_depth`` (range in the bundle's depth units).
 
@@ -810,6 +852,12 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines"):
         As in :func:`room_layout`.
     outline : {"lines", "trace"}, optional
         As in :func:`room_layout`.
+    columns : {"auto", "boundary", "depth"}, optional
+        The evidence for the walls: ``"boundary"``, the network's room shell per
+        column (``meta["layout_boundary"]``, from a model with a ``layout`` output);
+        ``"depth"``, the fitted planes and the network's depth (popup's layout
+        before that output); ``"auto"`` (default): the boundary when the bundle has
+        one.
 
     Returns
     -------
@@ -834,6 +882,14 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines"):
     (False, 1.0, 8)
     """
     depth, labels, planes = bundle.require("depth", "labels", "planes", stage="layout")
+    if columns not in COLUMNS:
+        raise InputError(f"columns must be one of {', '.join(COLUMNS)}, got {columns!r}")
+    boundary = bundle.meta.get("layout_boundary")
+    if columns == "boundary" and not boundary:
+        raise InputError("the bundle has no per-column room boundary (its model has no "
+                         "'layout' output): use --columns depth")
+    if columns == "depth":
+        boundary = None
     stats = bundle.meta.get("planes") or []
     areas = np.array([s.get("area", 0.0) for s in stats], float) \
         if len(stats) == len(planes) else None
@@ -859,13 +915,14 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines"):
         scale, metric = 1.0 / fy, False
     lay = room_layout(depth, labels, planes, areas=areas, mode=mode,
                       manhattan_frame=bool(align.get("manhattan")), scale=scale, metric=metric,
-                      outline=outline)
+                      outline=outline, boundary=boundary)
     rot = align.get("rotation") or np.eye(3).tolist()
     lay = {"frame": bundle.meta.get("frame"), "rotation": rot, **lay}
     bundle["layout_depth"] = layout_depth(lay, *depth.shape) / np.float32(lay["unit_scale"])
     bundle.meta["layout"] = lay
     bundle.add_stage("layout", {"mode": mode, "camera_height": camera_height,
-                                "outline": outline})
+                                "outline": outline, "columns": columns,
+                                "evidence": lay.get("evidence", "planes")})
     return lay
 
 

@@ -85,6 +85,8 @@ class Model:
             raise InputError(f"{self.path}: input shape {shape} does not fit the contract's "
                              f"{c.get('n_channels')} channels (N, C, H, W)")
         outs = [o.name for o in self.session.get_outputs()]
+        # a further output popup knows (DESIGN §4): the room shell per column
+        self.has_layout = "layout" in outs and "layout" in c.get("outputs", [])
         missing = [o for o in ("depth", "normals", "boundary") if o not in outs]
         if missing:
             raise InputError(f"{self.path}: the model has no output(s) {missing}; it has {outs}")
@@ -93,21 +95,33 @@ class Model:
             raise InputError(f"{self.path}: unsupported input channels {c.get('channels')}")
 
     def run(self, rgb):
-        """Raw outputs for an (H, W, 3) uint8 image at the model's run size."""
+        """Raw outputs (depth, normals, boundary) for an (H, W, 3) uint8 image at the
+        model's run size."""
+        out = self.run_all(rgb)
+        return out["depth"], out["normals"], out["boundary"]
+
+    def run_all(self, rgb):
+        """Every output popup knows, as a dict: ``depth``, ``normals`` (camera frame),
+        ``boundary`` and, when the model has it, ``layout`` ((2, W) latitudes in radians:
+        per column where the walls meet the floor, row 0, and the ceiling, row 1)."""
         from popup_cli.contract import encode_input, normals_to_camera
         from popup_cli.sphere import equirect_lonlat
         h, w = rgb.shape[:2]
         x = encode_input(rgb, self.contract["channels"])
+        names = ["depth", "normals", "boundary"] + (["layout"] if self.has_layout else [])
         try:
-            depth, normals, boundary = self.session.run(["depth", "normals", "boundary"],
-                                                        {self.contract.get("input", "image"): x})
+            got = self.session.run(names, {self.contract.get("input", "image"): x})
         except Exception as exc:  # onnxruntime's own error types (e.g. too small an input)
             msg = str(exc).splitlines()[0].split("Status Message:")[-1].strip()[:160]
             raise InputError(f"the model cannot run at {h}x{w} ({msg}); try a larger "
                              f"--run-size") from None
-        normals = normals_to_camera(normals[0].transpose(1, 2, 0), self.contract,
-                                    equirect_lonlat(h, w)[0])
-        return depth[0, 0], normals, boundary[0, 0]
+        out = dict(zip(names, got))
+        out["normals"] = normals_to_camera(out["normals"][0].transpose(1, 2, 0), self.contract,
+                                           equirect_lonlat(h, w)[0])
+        out["depth"], out["boundary"] = out["depth"][0, 0], out["boundary"][0, 0]
+        if "layout" in out:
+            out["layout"] = out["layout"][0].astype(np.float64)
+        return out
 
 
 @lru_cache(maxsize=2)
@@ -195,11 +209,19 @@ def predict_maps(model, rgb, *, size=None, run_size=None, normals="network"):
     normals : ``"network"`` (the network's), ``"depth"`` (derived from its depth
     at ``run_size`` by :func:`popup_cli.derive.derive`, then resampled) or ``"auto"``
     (:func:`normals_source`)."""
+    out = _predict(model, rgb, size=size, run_size=run_size, normals=normals)
+    return out["depth"], out["normals"], out["boundary"]
+
+
+def _predict(model, rgb, *, size=None, run_size=None, normals="network"):
+    """:func:`predict_maps` as a dict, with the model's ``layout`` (per column, at the
+    working width) when it has one."""
     from popup_cli.maps import orient_normals, resize_map
     source = normals_source(model, normals)
     size, run_size = check_sizes(model, size, run_size)
     img = resize_map(rgb, run_size, kind="linear")
-    depth, normals, boundary = model.run(img)
+    raw = model.run_all(img)
+    depth, normals, boundary = raw["depth"], raw["normals"], raw["boundary"]
     depth = np.maximum(depth, 1e-3).astype(np.float32)
     if source == "depth":  # derived at the network's own size, then resampled: smoother
         from popup_cli.derive import derive  # than deriving from the upsampled depth
@@ -208,7 +230,18 @@ def predict_maps(model, rgb, *, size=None, run_size=None, normals="network"):
     normals = resize_map(normals.astype(np.float32), size, kind="normals")
     normals, _ = orient_normals(normals)
     boundary = np.maximum(resize_map(boundary.astype(np.float32), size, kind="linear"), 0)
-    return depth, normals, boundary
+    out = {"depth": depth, "normals": normals, "boundary": boundary}
+    if "layout" in raw:
+        out["layout"] = resample_columns(raw["layout"], size[1])
+    return out
+
+
+def resample_columns(values, w):
+    """(K, w0) per-column values (column centres) at ``w`` columns: linear, wrapping."""
+    values = np.asarray(values, np.float64)
+    w0 = values.shape[-1]
+    x0, x = (np.arange(w0) + 0.5) / w0, (np.arange(w) + 0.5) / w
+    return np.stack([np.interp(x, x0, v, period=1.0) for v in values])
 
 
 def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals="auto",
@@ -276,8 +309,8 @@ def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals=
         if not info.aligned and warn is not None and rgb.shape[0] >= MIN_HEIGHT:
             warn(f"{Path(image_path).name}: not aligned ({info.reason}); left as it is")
     source = normals_source(model, normals)
-    depth, nrm, boundary = predict_maps(model, rgb, size=size, run_size=run_size,
-                                        normals=source)
+    maps = _predict(model, rgb, size=size, run_size=run_size, normals=source)
+    depth, nrm, boundary = maps["depth"], maps["normals"], maps["boundary"]
     work = depth.shape
     meta = new_meta(Path(image_path).name)
     run = tuple(run_size or default_sizes(model)[1])
@@ -285,6 +318,11 @@ def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals=
                      "run_size": list(run), "normals": source}
     if info is not None and info.aligned:
         meta["align"] = info.meta()
+    if "layout" in maps:  # the network's room shell per column, in the bundle's frame
+        meta["layout_boundary"] = {
+            "floor_lat": [round(float(v), 5) for v in maps["layout"][0]],
+            "ceiling_lat": [round(float(v), 5) for v in maps["layout"][1]],
+            "model": model.name}
     bundle = Bundle({"rgb": resize_map(rgb, work, kind="linear"), "depth": depth,
                    "normals": nrm, "boundary": boundary}, meta).validated()
     bundle.add_stage("predict", {"model": model.name, "sha256": model.sha256,

@@ -261,3 +261,78 @@ def test_outline_lines_smooth_a_wavy_network_depth():
     lines, trace = _line_polygon(wavy), _trace_polygon(wavy)
     assert len(lines) <= 8 < len(trace) and polygon_iou(lines, RECT) > 0.93, (len(lines),
                                                                                len(trace))
+
+
+def _shell_boundary(truth, w, noise_deg=0.0, seed=0):
+    """The exact room shell per column of an analytic room (as a layout network would
+    give it: where the walls meet the floor and the ceiling), optionally with a smooth
+    random latitude error of about ``noise_deg``."""
+    from popup_cli.polygon import ray_distance
+    a = truth.meta["analytic"]
+    lon = (np.arange(w) + 0.5) / w * 2 * np.pi - np.pi
+    r = ray_distance(np.array(a["floor_plan"]), np.stack([np.sin(lon), -np.cos(lon)], 1))
+    floor, ceiling = -np.arctan2(a["camera_height"], r), np.arctan2(a["ceiling_y"], r)
+    if noise_deg:
+        rng = np.random.default_rng(seed)
+        k = np.arange(1, 9)[:, None]
+        wave = (rng.normal(size=(8, 1)) * np.cos(k * lon + rng.uniform(0, 6.3, (8, 1)))).sum(0)
+        wave *= np.radians(noise_deg) / wave.std()
+        floor, ceiling = floor + wave, ceiling - wave
+    return {"floor_lat": floor.tolist(), "ceiling_lat": ceiling.tolist(), "model": "test"}
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_networks_room_boundary_gives_the_room(seed):
+    # the walls from the per-column boundary alone: the noisy depth and planes do not
+    # matter, the floor plane's distance scales it, the ceiling edge gives the height
+    truth = analytic_room(256, seed=seed)
+    b = add_noise(analytic_room(256, seed=seed), seed=seed, gaps=12)
+    for key in ("labels", "planes"):
+        b.arrays.pop(key)
+    segment_bundle(b)
+    fit_bundle(b, rng=0)
+    b.meta["layout_boundary"] = _shell_boundary(truth, 512)
+    h = truth.meta["analytic"]["camera_height"]
+    lay = layout_bundle(b, camera_height=h)
+    assert lay["evidence"] == "boundary" and b.meta["stages"][-1]["params"]["columns"] == "auto"
+    assert polygon_iou(lay["polygon"], truth.meta["analytic"]["floor_plan"]) >= 0.97
+    assert _corner_error(lay, truth) <= 0.08
+    true_area = _area(np.array(truth.meta["analytic"]["floor_plan"]))
+    assert abs(lay["area"] / true_area - 1) <= 0.03
+    assert abs(lay["ceiling_y"] / truth.meta["analytic"]["ceiling_y"] - 1) <= 0.02
+    # a network's error: about 1° of smooth latitude error on both edges
+    b.meta["layout_boundary"] = _shell_boundary(truth, 128, noise_deg=1.0, seed=seed)
+    rough = layout_bundle(b, camera_height=h)  # (a narrower output is resampled)
+    assert polygon_iou(rough["polygon"], truth.meta["analytic"]["floor_plan"]) >= 0.90
+
+
+def test_columns_switch_back_to_the_depth_and_say_when_there_is_no_boundary(tmp_path):
+    truth = analytic_room(128, seed=1)
+    b = analytic_room(128, seed=1)
+    plain = layout_bundle(analytic_room(128, seed=1))
+    b.meta["layout_boundary"] = _shell_boundary(truth, 256, noise_deg=3.0)
+    assert layout_bundle(b, columns="boundary")["evidence"] == "boundary"
+    depth = layout_bundle(b, columns="depth")
+    assert depth["polygon"] == plain["polygon"]
+    assert depth.get("evidence") == plain.get("evidence") != "boundary"
+    with pytest.raises(Exception, match="no per-column room boundary"):
+        layout_bundle(analytic_room(128, seed=1), columns="boundary")
+    path = tmp_path / "room.npz"
+    path.write_bytes(bundle_to_bytes(analytic_room(64, seed=0)))
+    bad = run_popup("layout", path, "--columns", "both", "-o", tmp_path / "o.npz")
+    assert bad.returncode == 2 and bad.stderr.strip() == (
+        "popup layout: error: --columns must be one of auto, boundary, depth, got 'both'")
+    none = run_popup("layout", path, "--columns", "boundary", "-o", tmp_path / "o.npz")
+    assert none.returncode == 2 and "no per-column room boundary" in none.stderr
+    assert not (tmp_path / "o.npz").exists()
+
+
+def test_rotating_a_bundle_drops_what_held_in_its_old_frame():
+    from popup_cli.align import rotate_bundle
+    b = analytic_room(64, seed=0)
+    layout_bundle(b)
+    b.meta["layout_boundary"] = _shell_boundary(analytic_room(64, seed=0), 128)
+    c, s = np.cos(0.1), np.sin(0.1)
+    rotate_bundle(b, [[1, 0, 0], [0, c, -s], [0, s, c]])
+    assert "layout_boundary" not in b.meta and "layout" not in b.meta
+    assert "layout_depth" not in b

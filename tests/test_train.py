@@ -366,6 +366,21 @@ def test_a_layout_run_learns_the_boundaries_and_exports_them(layout_run, tmp_pat
     out = sess.run(["layout"], {"image": np.random.rand(2, 3, 48, 96).astype(np.float32)})[0]
     assert out.shape == (2, 2, 96)  # dynamic N and W
     assert (np.abs(out) <= math.pi / 2).all()
+    # popup predict keeps it, resampled to the working width, for popup layout
+    import cv2
+    img = (np.random.default_rng(1).random((64, 128, 3)) * 255).astype(np.uint8)
+    cv2.imwrite(str(tmp_path / "pano.png"), img)
+    proc = run_popup("predict", tmp_path / "pano.png", "--model", tmp_path / "m.onnx",
+                     "--size", "64x128", "--no-align", check=0)
+    from popup_cli.bundle import bundle_from_bytes
+    from popup_cli.predict import Model, resample_columns
+    b = bundle_from_bytes(proc.stdout)
+    lb = b.meta["layout_boundary"]
+    assert len(lb["floor_lat"]) == len(lb["ceiling_lat"]) == 128 and lb["model"] == "popup"
+    m = Model(tmp_path / "m.onnx")
+    from popup_cli.maps import resize_map
+    raw = m.run_all(resize_map(img[..., ::-1].copy(), (32, 64), kind="linear"))["layout"]
+    np.testing.assert_allclose(lb["floor_lat"], resample_columns(raw, 128)[0], atol=1e-5)
 
 
 def test_init_gives_a_network_a_new_layout_head_and_refuses_the_reverse(tiny_run, layout_run,

@@ -25,6 +25,11 @@ def layout(
         "--manhattan", help="Every wall along x or z (right angles).")] = False,
     atlanta: Annotated[bool, typer.Option(
         "--atlanta", help="Vertical walls at any angles (no snapping).")] = False,
+    columns: Annotated[str, typer.Option(
+        "--columns", help="Evidence for the walls: boundary (the network's room shell "
+                          "per column, from a model with a 'layout' output), depth (the "
+                          "fitted planes and the network's depth), auto (boundary when "
+                          "the bundle has one).")] = "auto",
     debug: Debug = False,
 ):
     """The room shell: floor, ceiling and the walls as one closed polygon around
@@ -46,6 +51,9 @@ def layout(
         check_option("--camera-height", camera_height, low=0, low_open=True, high=1000)
         if manhattan and atlanta:
             raise InputError("--manhattan and --atlanta exclude each other")
+        from popup_cli.layout import COLUMNS
+        if columns not in COLUMNS:
+            raise InputError(f"--columns must be one of {', '.join(COLUMNS)}, got {columns!r}")
         if plan and Path(plan).suffix.lower() not in (".svg", ".png"):
             raise InputError(f"--plan must end in .svg or .png, got {plan!r}")
         for target in (json_out, plan):
@@ -61,7 +69,7 @@ def layout(
             check_binary_target(output)
         bundle = read_bundle(input)
         mode = "manhattan" if manhattan else "atlanta" if atlanta else "auto"
-        lay = layout_bundle(bundle, camera_height=camera_height, mode=mode)
+        lay = layout_bundle(bundle, camera_height=camera_height, mode=mode, columns=columns)
         title = bundle.meta.get("source") or ""
         if json_out:
             atomic_write(json_out, (json.dumps(lay, indent=1) + "\n").encode())
