@@ -111,6 +111,30 @@ def _segments(base, labels):
     return img
 
 
+def _shell_lines(img, shell):
+    """A copy of ``img`` with the network's per-column floor (red) and ceiling (green)
+    boundaries drawn on it."""
+    from popup_cli.predict import resample_columns
+    cv2 = _cv2()
+    h, w = img.shape[:2]
+    out = img.copy()
+    lat = np.stack([np.asarray(shell.get("floor_lat", []), float),
+                    np.asarray(shell.get("ceiling_lat", []), float)])
+    if lat.shape[1] < 2:
+        return out
+    lat = resample_columns(lat, w)
+    x = np.arange(w)
+    for row, colour in zip(lat, ((230, 40, 40), (40, 220, 40))):
+        y = (0.5 - row / np.pi) * h - 0.5
+        ok = np.isfinite(y)
+        pts = np.stack([x[ok], y[ok]], 1).round().astype(np.int32)
+        # no segment across the seam: split where consecutive columns jump
+        for part in np.split(pts, np.flatnonzero(np.diff(pts[:, 0]) != 1) + 1):
+            if len(part) > 1:
+                cv2.polylines(out, [part.reshape(-1, 1, 2)], False, colour, 1, cv2.LINE_8)
+    return out
+
+
 def _renders(mesh, w, h, threads=0):
     """Three (h, w, 3) renders of the popped-up mesh: inside, plan view, dollhouse."""
     from popup_cli.mesh import Mesh, plane_palette
@@ -195,7 +219,12 @@ def preview_sheet(bundle, *, width=PANEL_W, photo=True, mesh=None, threads=0):
         _scale_bar(img, hi)
         return img
 
-    panels = [_label(base, "rgb" if rgb is not None else "rgb (left out)"),
+    first = base
+    shell = bundle.meta.get("layout_boundary")
+    if shell:  # the network's room shell per column: where the walls meet floor, ceiling
+        first = _shell_lines(base, shell)
+    panels = [_label(first, ("rgb" if rgb is not None else "rgb (left out)")
+                     + (", room boundary (network)" if shell else "")),
               depth_panel(depth, "depth")]
     n = bundle.get("normals")
     panels.append(_label(_fit(((n * 0.5 + 0.5) * 255).clip(0, 255).astype(np.uint8), h, w),

@@ -102,3 +102,18 @@ def test_cli_bad_input(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip() == f"popup preview: error: no such file: {tmp_path / 'missing.npz'}"
     assert not (tmp_path / "p.png").exists()
+
+
+def test_the_networks_room_boundary_is_drawn_on_the_photo(fitted):
+    b = Bundle(dict(fitted.arrays), {**fitted.meta})
+    w = 512
+    floor, ceiling = np.full(w, -np.radians(30.0)), np.full(w, np.radians(45.0))
+    b.meta["layout_boundary"] = {"floor_lat": floor.tolist(), "ceiling_lat": ceiling.tolist()}
+    got = panel(preview_sheet(b), 0, 0).astype(int)
+    plain = panel(preview_sheet(fitted), 0, 0).astype(int)
+    row_f, row_c = round((0.5 + 30 / 180) * 256 - 0.5), round((0.5 - 45 / 180) * 256 - 0.5)
+    red = (got[..., 0] > 200) & (got[..., 1] < 80)
+    green = (got[..., 1] > 200) & (got[..., 0] < 80)
+    assert red[row_f, 20:490].mean() > 0.95 and green[row_c, 20:490].mean() > 0.95
+    changed = np.abs(got - plain).sum(-1) > 0
+    assert changed[40:].sum() < 3 * w  # the two lines and nothing else
