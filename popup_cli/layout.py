@@ -652,7 +652,8 @@ def _boundary_distance(boundary, fy, w):
     none)."""
     from popup_cli.predict import resample_columns
     lat = np.asarray(boundary["floor_lat"], float)
-    up = np.asarray(boundary.get("ceiling_lat") or np.full(len(lat), np.nan), float)
+    up = boundary.get("ceiling_lat")
+    up = np.full(len(lat), np.nan) if up is None else np.asarray(up, float)
     if len(lat) != w or len(up) != w:
         lat, up = resample_columns(np.stack([lat, up]), w)
     ok = np.isfinite(lat) & (lat < -np.radians(0.5))
