@@ -193,7 +193,7 @@ def _snap(lines, mode, manhattan_frame):
 
 
 def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_frame=False,
-                scale=1.0, metric=False, outline="lines", boundary=None):
+                scale=1.0, metric=False, outline="lines", boundary=None, fuse=False):
     """The room shell of a fitted panorama.
 
     When the fitted walls do not close a star-shaped polygon around the camera
@@ -235,6 +235,10 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         tan(−floor_lat) and the ceiling's height the median of the distance times
         tan(ceiling_lat) (HorizonNet's geometry), instead of the network's depth and
         fitted walls (``"evidence": "boundary"``).
+    fuse : bool, optional
+        With ``boundary``: the per-column wall distance is the geometric mean of the
+        boundary's and the network depth's (two independent estimates), and the
+        layout goes on as without a boundary (fitted walls, checked against it).
 
     Returns
     -------
@@ -275,7 +279,7 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         raise ProcessingError("no floor in sight: cannot make a layout")
     if cy is None:
         cy = 1.6 * fy  # no ceiling seen at all: a typical room, said in the result
-    if boundary is not None:
+    if boundary is not None and not fuse:
         dist, c_height = _boundary_distance(boundary, fy, w)
         out = _column_polygon(dist, fy, c_height if c_height else cy, scale, metric, mode,
                               manhattan_frame, bool(c_height) or ceiling is not None, outline)
@@ -296,6 +300,8 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
     # the measured wall distance per column: the fallback's polygon and the check
     # of the fitted walls' polygon both use it
     measured = _column_wall_distance(depth, labels, is_w, lat)
+    if boundary is not None:  # fuse: both estimates of the walls' distances
+        measured = np.sqrt(measured * _boundary_distance(boundary, fy, w)[0])
     runs = _clean_runs(_runs(cols), w, lines, same)
     runs = [r for r in runs if r[0] >= 0]
     if len(runs) < 2:
@@ -827,7 +833,10 @@ def layout_depth(layout, h, w):
     return np.where(np.isfinite(out), out, 0).astype(np.float32)
 
 
-COLUMNS = ("auto", "boundary", "depth")
+COLUMNS = ("auto", "boundary", "depth", "both")
+#: What ``columns="auto"`` uses for a bundle with the network's room boundary (chosen by
+#: measurement, README "Room layout").
+AUTO_COLUMNS = "both"
 
 
 def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", columns="auto"):
@@ -853,12 +862,13 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", c
         As in :func:`room_layout`.
     outline : {"lines", "trace"}, optional
         As in :func:`room_layout`.
-    columns : {"auto", "boundary", "depth"}, optional
+    columns : {"auto", "boundary", "depth", "both"}, optional
         The evidence for the walls: ``"boundary"``, the network's room shell per
         column (``meta["layout_boundary"]``, from a model with a ``layout`` output);
         ``"depth"``, the fitted planes and the network's depth (popup's layout
-        before that output); ``"auto"`` (default): the boundary when the bundle has
-        one.
+        before that output); ``"both"``, the two per-column distances fused
+        (:func:`room_layout`'s ``fuse``); ``"auto"`` (default): :data:`AUTO_COLUMNS`
+        when the bundle has a boundary, else ``"depth"``.
 
     Returns
     -------
@@ -886,10 +896,12 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", c
     if columns not in COLUMNS:
         raise InputError(f"columns must be one of {', '.join(COLUMNS)}, got {columns!r}")
     boundary = bundle.meta.get("layout_boundary")
-    if columns == "boundary" and not boundary:
+    if columns in ("boundary", "both") and not boundary:
         raise InputError("the bundle has no per-column room boundary (its model has no "
                          "'layout' output): use --columns depth")
-    if columns == "depth":
+    used = AUTO_COLUMNS if columns == "auto" and boundary else \
+        "depth" if columns == "auto" else columns
+    if used == "depth":
         boundary = None
     stats = bundle.meta.get("planes") or []
     areas = np.array([s.get("area", 0.0) for s in stats], float) \
@@ -916,13 +928,13 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", c
         scale, metric = 1.0 / fy, False
     lay = room_layout(depth, labels, planes, areas=areas, mode=mode,
                       manhattan_frame=bool(align.get("manhattan")), scale=scale, metric=metric,
-                      outline=outline, boundary=boundary)
+                      outline=outline, boundary=boundary, fuse=used == "both")
     rot = align.get("rotation") or np.eye(3).tolist()
     lay = {"frame": bundle.meta.get("frame"), "rotation": rot, **lay}
     bundle["layout_depth"] = layout_depth(lay, *depth.shape) / np.float32(lay["unit_scale"])
     bundle.meta["layout"] = lay
     bundle.add_stage("layout", {"mode": mode, "camera_height": camera_height,
-                                "outline": outline, "columns": columns,
+                                "outline": outline, "columns": used,
                                 "evidence": lay.get("evidence", "planes")})
     return lay
 

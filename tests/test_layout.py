@@ -293,8 +293,9 @@ def test_the_networks_room_boundary_gives_the_room(seed):
     fit_bundle(b, rng=0)
     b.meta["layout_boundary"] = _shell_boundary(truth, 512)
     h = truth.meta["analytic"]["camera_height"]
-    lay = layout_bundle(b, camera_height=h)
-    assert lay["evidence"] == "boundary" and b.meta["stages"][-1]["params"]["columns"] == "auto"
+    lay = layout_bundle(b, camera_height=h, columns="boundary")
+    assert lay["evidence"] == "boundary"
+    assert b.meta["stages"][-1]["params"]["columns"] == "boundary"
     assert polygon_iou(lay["polygon"], truth.meta["analytic"]["floor_plan"]) >= 0.97
     assert _corner_error(lay, truth) <= 0.08
     true_area = _area(np.array(truth.meta["analytic"]["floor_plan"]))
@@ -302,8 +303,13 @@ def test_the_networks_room_boundary_gives_the_room(seed):
     assert abs(lay["ceiling_y"] / truth.meta["analytic"]["ceiling_y"] - 1) <= 0.02
     # a network's error: about 1° of smooth latitude error on both edges
     b.meta["layout_boundary"] = _shell_boundary(truth, 128, noise_deg=1.0, seed=seed)
-    rough = layout_bundle(b, camera_height=h)  # (a narrower output is resampled)
+    rough = layout_bundle(b, camera_height=h, columns="boundary")  # (narrower: resampled)
     assert polygon_iou(rough["polygon"], truth.meta["analytic"]["floor_plan"]) >= 0.90
+    # both estimates fused (the default for such bundles): as good as the better one
+    from popup_cli.layout import AUTO_COLUMNS
+    both = layout_bundle(b, camera_height=h)
+    assert b.meta["stages"][-1]["params"]["columns"] == AUTO_COLUMNS == "both"
+    assert polygon_iou(both["polygon"], truth.meta["analytic"]["floor_plan"]) >= 0.97
 
 
 def test_columns_switch_back_to_the_depth_and_say_when_there_is_no_boundary(tmp_path):
@@ -319,9 +325,10 @@ def test_columns_switch_back_to_the_depth_and_say_when_there_is_no_boundary(tmp_
         layout_bundle(analytic_room(128, seed=1), columns="boundary")
     path = tmp_path / "room.npz"
     path.write_bytes(bundle_to_bytes(analytic_room(64, seed=0)))
-    bad = run_popup("layout", path, "--columns", "both", "-o", tmp_path / "o.npz")
+    bad = run_popup("layout", path, "--columns", "all", "-o", tmp_path / "o.npz")
     assert bad.returncode == 2 and bad.stderr.strip() == (
-        "popup layout: error: --columns must be one of auto, boundary, depth, got 'both'")
+        "popup layout: error: --columns must be one of auto, boundary, depth, both, got "
+        "'all'")
     none = run_popup("layout", path, "--columns", "boundary", "-o", tmp_path / "o.npz")
     assert none.returncode == 2 and "no per-column room boundary" in none.stderr
     assert not (tmp_path / "o.npz").exists()

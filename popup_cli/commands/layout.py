@@ -28,8 +28,9 @@ def layout(
     columns: Annotated[str, typer.Option(
         "--columns", help="Evidence for the walls: boundary (the network's room shell "
                           "per column, from a model with a 'layout' output), depth (the "
-                          "fitted planes and the network's depth), auto (boundary when "
-                          "the bundle has one).")] = "auto",
+                          "fitted planes and the network's depth), both (the two "
+                          "fused), auto (both when the bundle has a boundary, else "
+                          "depth).")] = "auto",
     debug: Debug = False,
 ):
     """The room shell: floor, ceiling and the walls as one closed polygon around
