@@ -1,7 +1,7 @@
 """popup layout from a model's own maps on held-out popup synth rooms, against each
 room's true floor plan: the walls from the network's room shell per column (``--columns
-boundary``, a model trained with ``--layout``) and from its fitted planes and depth
-(``--columns depth``), in one run.
+boundary``, a model trained with ``--layout``), from its fitted planes and depth
+(``--columns depth``) and from both (``--columns both``), in one run.
 
     python benchmarks/bench_layout_network.py [--model M.onnx] [--data data/synth128v3]
         [--count 50]
@@ -42,9 +42,10 @@ def main(argv=None):
 
     model = load_model(args.model)
     files = sorted(Path(args.data).glob("*.npz"))[-args.count:]
-    rows = {"boundary": [], "depth": []}
+    rows = {"boundary": [], "depth": [], "both": []}
     lat_err = []
-    tmp = Path("/tmp") / "popup-bench-layout-network.png"
+    import tempfile
+    tmp = Path(tempfile.mkdtemp(prefix="popup-bench-")) / "scene.png"
     for f in files:
         truth = read_bundle(f)
         s = truth.meta["synth"]
@@ -59,7 +60,7 @@ def main(argv=None):
             lat_err.append(np.degrees(np.abs(np.array([lb["floor_lat"], lb["ceiling_lat"]])
                                              - want)))
         for cols in rows:
-            if cols == "boundary" and "layout_boundary" not in b.meta:
+            if cols != "depth" and "layout_boundary" not in b.meta:
                 continue
             c = type(b)(dict(b.arrays), {**b.meta})
             try:

@@ -1,17 +1,22 @@
 #!/usr/bin/env bash
-# The whole recipe of the shipped model, popup-small v3, on a CPU (one thread; a GPU only
-# makes it faster). Two stages:
+# The whole recipe of the shipped model, popup-small v4, on a CPU (one thread; a GPU only
+# makes it faster). Three stages:
 #   1. popup-small v2: 18 epochs on 2,400 popup synth rooms of the large sizes (seed 2027);
 #   2. v3: v2's weights fine-tuned for 1 epoch on those rooms together with 2,400 rooms of
 #      real homes' sizes (--rooms home, seed 2028): v2 had learned the large rooms' sizes
 #      and saw real rooms too large (models/MODEL_CARD.md). The held-out scenes are the home
 #      set's last 200; the large set's last 200 (v2's held-out) stay out of training.
+#   3. v4: v3's weights with a new layout head (--layout: the room shell per column), one
+#      more epoch on the same mix (the layout targets come from the home rooms' floor
+#      plans; v2's scenes predate them and train the rest). A second epoch was better on
+#      popup synth and worse on every other renderer and photo (models/MODEL_CARD.md).
 # Usage: bash models/train_shipped.sh
 # Resumable from anywhere: rerun it after an interruption (synth skips finished scenes,
 # train resumes from RUN/last.pt), and on a new machine each stage resumes from its
 # checkpoint committed in models/checkpoints/ (copy back there before committing:
 # `cp runs/shipped_v2/last.pt models/checkpoints/popup-small-v2.last.pt`,
-# `cp runs/shipped_mix/last.pt models/checkpoints/popup-small.last.pt`).
+# `cp runs/shipped_mix/last.pt models/checkpoints/popup-small-v3.last.pt`,
+# `cp runs/shipped_layout/last.pt models/checkpoints/popup-small.last.pt`).
 set -euo pipefail
 common=(--size 128x256 --width 0.25 --channels none --normals-frame local --batch 8
         --val-count 200 --seed 0)
@@ -36,7 +41,9 @@ done
 for i in $(seq -f "%06g" 0 2399); do
   ln -sf ../synth128v3/scene_$i.npz data/synth128mix/v3_scene_$i.npz
 done
-stage shipped_mix models/checkpoints/popup-small.last.pt --data data/synth128mix \
+stage shipped_mix models/checkpoints/popup-small-v3.last.pt --data data/synth128mix \
   --epochs 1 --lr 2.5e-4 --lr-step 1 --init runs/shipped_v2/last.pt
-popup export-onnx runs/shipped_mix/last.pt -o popup_cli/models/popup-small.onnx \
+stage shipped_layout models/checkpoints/popup-small.last.pt --data data/synth128mix \
+  --epochs 1 --lr 2.5e-4 --lr-step 1 --init runs/shipped_mix/last.pt --layout
+popup export-onnx runs/shipped_layout/last.pt -o popup_cli/models/popup-small.onnx \
   --name popup-small
