@@ -343,3 +343,23 @@ def test_rotating_a_bundle_drops_what_held_in_its_old_frame():
     rotate_bundle(b, [[1, 0, 0], [0, c, -s], [0, s, c]])
     assert "layout_boundary" not in b.meta and "layout" not in b.meta
     assert "layout_depth" not in b
+
+
+def test_auto_snaps_outline_edges_seen_end_on_and_keeps_a_chamfer_seen_face_on():
+    from popup_cli.layout import GRAZING_EDGE_DEG, _snap_near_axes
+    # a near wall (z = -2) and a far one (z = -4) joined by an edge 10° from the ray to
+    # its middle: where a traced outline jumps between depths, snapped into a step
+    jump = np.array([[-2, -2], [0.3, -2], [1.2, -4], [2, -4], [2, 2], [-2, 2]], float)
+    out = _snap_near_axes(jump, 15.0, min_free=0.5, grazing_deg=GRAZING_EDGE_DEG)
+    edges = np.roll(out, -1, axis=0) - out
+    assert np.all(np.min(np.abs(edges), axis=1) < 1e-9)  # every edge along x or z
+    assert np.allclose(out[:2], [[0.75, -2], [0.75, -4]])  # the step at the edge's middle
+
+    def same_corners(a, b):
+        return len(a) == len(b) and np.allclose(np.sort(a, axis=0), np.sort(b, axis=0))
+    kept = _snap_near_axes(jump, 15.0, min_free=0.5, grazing_deg=0.0)
+    assert same_corners(kept, jump)  # the switch off
+    # a chamfered corner faces the camera: kept
+    chamfer = np.array([[-2, -2], [1, -2], [2, -1], [2, 2], [-2, 2]], float)
+    got = _snap_near_axes(chamfer, 15.0, min_free=0.5, grazing_deg=GRAZING_EDGE_DEG)
+    assert same_corners(got, chamfer)
