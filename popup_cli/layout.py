@@ -243,7 +243,8 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
     fuse : bool, optional
         With ``boundary``: the per-column wall distance is the geometric mean of the
         boundary's and the network depth's (two independent estimates), and the
-        layout goes on as without a boundary (fitted walls, checked against it).
+        layout goes on as without a boundary (fitted walls, checked against it; the
+        fallback polygon then says ``"evidence": "columns+boundary"``).
 
     Returns
     -------
@@ -307,11 +308,18 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
     measured = _column_wall_distance(depth, labels, is_w, lat)
     if boundary is not None:  # fuse: both estimates of the walls' distances
         measured = np.sqrt(measured * _boundary_distance(boundary, fy, w)[0])
+
+    def fallback():  # the polygon of the columns' wall distances
+        out = _column_polygon(measured, fy, cy, scale, metric, mode, manhattan_frame,
+                              ceiling is not None, outline)
+        if boundary is not None:
+            out["evidence"] = "columns+boundary"
+        return out
+
     runs = _clean_runs(_runs(cols), w, lines, same)
     runs = [r for r in runs if r[0] >= 0]
     if len(runs) < 2:
-        return _column_polygon(measured, fy, cy, scale, metric, mode, manhattan_frame,
-                               ceiling is not None, outline)
+        return fallback()
     # the walls' lines in output order; snapped ones re-fitted on their pixels
     seq = [lines[r[0]] for r in runs]
     snapped = _snap(seq, mode, manhattan_frame)
@@ -346,8 +354,7 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
             or not _star_shaped(poly) or not _agrees(poly, measured):
         # the fitted walls do not close a room (typical of a network's rough planes):
         # the polygon of the columns' wall distances instead
-        return _column_polygon(measured, fy, cy, scale, metric, mode, manhattan_frame,
-                               ceiling is not None, outline)
+        return fallback()
     return _result(poly, fy, cy, scale, metric, mode, manhattan_frame,
                    ceiling is not None)
 

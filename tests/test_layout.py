@@ -309,6 +309,7 @@ def test_the_networks_room_boundary_gives_the_room(seed):
     from popup_cli.layout import AUTO_COLUMNS
     both = layout_bundle(b, camera_height=h)
     assert b.meta["stages"][-1]["params"]["columns"] == AUTO_COLUMNS == "both"
+    assert both.get("evidence", "planes") in ("planes", "columns+boundary")
     assert polygon_iou(both["polygon"], truth.meta["analytic"]["floor_plan"]) >= 0.97
 
 
