@@ -7,8 +7,9 @@
 #      and saw real rooms too large (models/MODEL_CARD.md). The held-out scenes are the home
 #      set's last 200; the large set's last 200 (v2's held-out) stay out of training.
 #   3. v4: v3's weights with a new layout head (--layout: the room shell per column), one
-#      more epoch on the same mix (the layout targets come from the home rooms' floor
-#      plans; v2's scenes predate them and train the rest). A second epoch was better on
+#      more epoch on the same mix, the layout targets from the home rooms' floor plans
+#      only (--layout-rooms home: v4's run had v2's scenes from an earlier popup synth
+#      whose meta had no floor plans; today's synth writes them, the same arrays). A second epoch was better on
 #      popup synth and worse on every other renderer and photo (models/MODEL_CARD.md).
 # Usage: bash models/train_shipped.sh
 # Resumable from anywhere: rerun it after an interruption (synth skips finished scenes,
@@ -44,6 +45,7 @@ done
 stage shipped_mix models/checkpoints/popup-small-v3.last.pt --data data/synth128mix \
   --epochs 1 --lr 2.5e-4 --lr-step 1 --init runs/shipped_v2/last.pt
 stage shipped_layout models/checkpoints/popup-small.last.pt --data data/synth128mix \
-  --epochs 1 --lr 2.5e-4 --lr-step 1 --init runs/shipped_mix/last.pt --layout
+  --epochs 1 --lr 2.5e-4 --lr-step 1 --init runs/shipped_mix/last.pt --layout \
+  --layout-rooms home
 popup export-onnx runs/shipped_layout/last.pt -o popup_cli/models/popup-small.onnx \
   --name popup-small

@@ -404,3 +404,15 @@ def test_init_gives_a_network_a_new_layout_head_and_refuses_the_reverse(tiny_run
                           "init": str(lroot / "run" / "last.pt"), "max_steps": 1})
     with pytest.raises(InputError, match="do not fit this network"):
         train(back, log=lambda m: None)
+
+
+def test_layout_targets_only_from_the_room_kinds_asked_for(layout_run):
+    from popup_cli.train.data import load_folder
+    root, _, _ = layout_run
+    names = sorted(p.name for p in (root / "data").glob("*.npz"))[:3]
+    every = load_folder(root / "data", (32, 64), names)["layout"]
+    home = load_folder(root / "data", (32, 64), names, layout_rooms="home")["layout"]
+    large = load_folder(root / "data", (32, 64), names, layout_rooms="large")["layout"]
+    assert np.isfinite(every[:, 0]).all()  # popup synth's default rooms are home-sized
+    np.testing.assert_array_equal(home, every)
+    assert np.isnan(large).all()

@@ -54,6 +54,10 @@ def train(
                          "`layout`, DESIGN §4; targets from popup synth's floor plans). "
                          "With --init, a checkpoint without it gets a new layout head.")]
     = False,
+    layout_rooms: Annotated[str, typer.Option(
+        "--layout-rooms", help="Layout targets only from scenes popup synth made with "
+                               "these --rooms kinds (comma-separated, e.g. home); empty: "
+                               "every scene with a floor plan.")] = "",
     seed: Seed = 0,
     debug: Debug = False,
 ):
@@ -80,7 +84,7 @@ def train(
         cfg = TrainConfig(data=data, out=out, size=parse_size(size), width=width,
                           channels=channels, epochs=epochs, batch=batch, lr=lr,
                           lr_step=lr_step, val_count=val_count, seed=seed, max_steps=max_steps,
-                          init=init or "", layout=layout,
+                          init=init or "", layout=layout, layout_rooms=layout_rooms,
                           loss={"kind": loss.replace("-", "_"), "berhu": not no_berhu,
                                 "curvature_weight": not no_curvature_weight,
                                 "plane_loss": not no_plane_loss,

@@ -23,8 +23,11 @@ def split_names(names, val_count):
     return names[:-val_count] if val_count else names, names[-val_count:] if val_count else []
 
 
-def load_folder(folder, size, names=None):
-    """Arrays (uint8 rgb, float32 depth, normals, boundary), stacked, at ``size``."""
+def load_folder(folder, size, names=None, layout_rooms=""):
+    """Arrays (uint8 rgb, float32 depth, normals, boundary; the per-column layout
+    targets, :func:`layout_targets`), stacked, at ``size``. layout_rooms : "" (every
+    scene with a floor plan gives layout targets) or comma-separated ``popup synth
+    --rooms`` kinds: only scenes made with one of them do (the others' targets NaN)."""
     from popup_cli.bundle import read_bundle
     from popup_cli.maps import resize_map
 
@@ -40,7 +43,10 @@ def load_folder(folder, size, names=None):
         out["depth"].append(resize_map(b["depth"], size, kind="nearest"))
         out["normals"].append(resize_map(b["normals"], size, kind="normals"))
         out["boundary"].append(resize_map(b["boundary"], size, kind="linear"))
-        out["layout"].append(layout_targets(b.meta, size[1]))
+        kinds = [k for k in layout_rooms.split(",") if k]
+        rooms = (b.meta.get("synth") or {}).get("rooms")
+        out["layout"].append(layout_targets(b.meta, size[1]) if not kinds or rooms in kinds
+                             else np.full((2, size[1]), np.nan, np.float32))
     return {k: np.stack(v) for k, v in out.items()}
 
 

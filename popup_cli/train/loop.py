@@ -41,6 +41,7 @@ class TrainConfig:
     max_steps: int = 0  # stop after this many steps in total (0: no limit)
     init: str = ""  # a checkpoint whose weights start the run (fine-tuning); "" = random
     layout: bool = False  # the network's per-column room-shell output (DESIGN §4)
+    layout_rooms: str = ""  # layout targets only from these popup synth --rooms kinds
 
 
 def _torch():
@@ -173,8 +174,8 @@ def train(cfg, *, resume=False, log=print):
     train_names, val_names = split_names(names, cfg.val_count)
     log(f"loading {len(train_names)} training and {len(val_names)} held-out bundles "
         f"at {h}x{w} ({device}, {threads} threads)")
-    train_data = load_folder(cfg.data, (h, w), train_names)
-    val_data = load_folder(cfg.data, (h, w), val_names) if val_names else None
+    train_data = load_folder(cfg.data, (h, w), train_names, cfg.layout_rooms)
+    val_data = load_folder(cfg.data, (h, w), val_names, cfg.layout_rooms) if val_names else None
     net = PlaneAwareNet(width=cfg.width, channels=CHANNEL_MODES[cfg.channels],
                         layout=cfg.layout).to(device)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
