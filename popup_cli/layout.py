@@ -218,7 +218,7 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         Plane areas, to pick the floor and the ceiling (default: pixel counts).
     mode : {"auto", "manhattan", "atlanta"}, optional
         Wall directions: ``"manhattan"``, every wall along x or z; ``"atlanta"``,
-        walls keep their own directions; ``"auto"``, walls within 25° of x or z
+        walls keep their own directions; ``"auto"``, walls within 15° of x or z
         snap when ``manhattan_frame``.
     manhattan_frame : bool, optional
         Whether the alignment found a Manhattan frame (``meta["align"]``).
