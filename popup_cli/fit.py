@@ -341,8 +341,7 @@ def _fit_segment(pts, nrm, weights, *, method, threshold, iterations, min_fracti
         n_inl = len(idx)
         rms = float(np.sqrt(np.mean(np.square(res.take(idx), dtype=np.float64)))) \
             if n_inl else 0.0
-        if not split or (attempt == 0 and float(W.take(idx).sum() / max(W.sum(), 1e-300))
-                         >= min_fraction):
+        if not split or (attempt == 0 and _share(W, idx) >= min_fraction):
             out.append((n, d, None, n_inl, rms))
             cur = cur[:0]
             break
@@ -380,8 +379,8 @@ def _rays_by_axis(h, w):
 
 
 def _pixels_by_label(flat, count=0):
-    """The pixels of labels 1.. grouped by label, each group in pixel order (a stable
-    radix sort), and where the groups start: label k's pixels are
+    """The pixels of labels 1.. grouped by label, each group in pixel order (a pass per
+    label for a few labels, else a stable radix sort), and where the groups start: label k's pixels are
     ``order[bounds[k - 1]:bounds[k]]``; ``counts`` per label, 0 included, at least
     ``count + 1`` of them."""
     counts = np.bincount(flat, minlength=count + 1)
@@ -395,14 +394,14 @@ def _pixels_by_label(flat, count=0):
     return order, np.r_[0, np.cumsum(counts[1:])], counts
 
 
-def _share(weights, mask):
-    """The share of the solid angle (not of the pixels) that ``mask`` covers."""
-    return float(weights.take(np.flatnonzero(mask)).sum() / max(weights.sum(), 1e-300))
+def _share(weights, idx):
+    """The share of the solid angle (not of the pixels) that the pixels ``idx`` cover."""
+    return float(weights.take(idx).sum() / max(weights.sum(), 1e-300))
 
 
 def _inlier_fraction(pts, nrm, weights, n, d, cos_tol, threshold):
     res, agree = _score(pts, nrm, n, d, cos_tol)
-    return _share(weights, (res <= threshold) & agree)
+    return _share(weights, np.flatnonzero((res <= threshold) & agree))
 
 
 def fit_planes(depth, normals, labels, *, method=FIT_DEFAULTS["method"],

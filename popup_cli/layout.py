@@ -38,7 +38,7 @@ import numpy as np
 from popup_cli.errors import InputError, ProcessingError
 from popup_cli.polygon import (is_simple, point_in_polygon, polygon_area, ray_distance,
                                triangulate)
-from popup_cli.sphere import check_equirect_shape, equirect_lonlat, equirect_rays
+from popup_cli.sphere import check_equirect_shape, equirect_lonlat, equirect_rays, pixel2lonlat
 
 __all__ = ["room_layout", "layout_bundle", "layout_depth", "plan_svg", "plan_png",
            "shell_mesh", "polygon_iou", "MODES"]
@@ -368,7 +368,7 @@ def _star_shaped(poly):
 
 def _column_lon(w):
     """Longitude of each of W columns' centres (radians, −π..π)."""
-    return (np.arange(w) + 0.5) / w * 2 * np.pi - np.pi
+    return pixel2lonlat(0, np.arange(w), 1, w)[0]
 
 
 def _fit_line(x, y, wt):
@@ -656,6 +656,13 @@ def _column_wall_distance(depth, labels, is_w, lat):
     dist = _nanpercentile_columns(r, 75)
     if np.isnan(dist).all():
         raise ProcessingError("no walls in sight: cannot make a layout")
+    return _fill_and_smooth(dist)
+
+
+def _fill_and_smooth(dist):
+    """Per-column distances (NaN where none) with the gaps interpolated around the
+    circle and median-smoothed over ~1/64 of it."""
+    w = len(dist)
     good = ~np.isnan(dist)
     cols = np.arange(w)
     dist = np.interp(cols, cols[good], dist[good], period=w)
@@ -680,10 +687,7 @@ def _boundary_distance(boundary, fy, w):
         raise ProcessingError("the network's floor boundary is nowhere below the horizon")
     dist = np.full(w, np.nan)
     dist[ok] = fy / np.tan(-lat[ok])
-    cols = np.arange(w)
-    dist = np.interp(cols, cols[ok], dist[ok], period=w)
-    k = max(3, w // 64) | 1
-    dist = np.median(np.stack([np.roll(dist, s) for s in range(-(k // 2), k // 2 + 1)]), 0)
+    dist = _fill_and_smooth(dist)
     seen = np.isfinite(up) & (up > np.radians(0.5))
     height = float(np.median(dist[seen] * np.tan(up[seen]))) if seen.any() else None
     return dist, height

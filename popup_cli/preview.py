@@ -115,6 +115,7 @@ def _shell_lines(img, shell):
     """A copy of ``img`` with the network's per-column floor (red) and ceiling (green)
     boundaries drawn on it."""
     from popup_cli.predict import resample_columns
+    from popup_cli.sphere import lonlat2pixel
     cv2 = _cv2()
     h, w = img.shape[:2]
     out = img.copy()
@@ -125,7 +126,7 @@ def _shell_lines(img, shell):
     lat = resample_columns(lat, w)
     x = np.arange(w)
     for row, colour in zip(lat, ((230, 40, 40), (40, 220, 40))):
-        y = (0.5 - row / np.pi) * h - 0.5
+        y = lonlat2pixel(0.0, row, h, w)[0]
         ok = np.isfinite(y)
         pts = np.stack([x[ok], y[ok]], 1).round().astype(np.int32)
         # no segment across the seam: split where consecutive columns jump

@@ -62,9 +62,8 @@ def layout_targets(meta, w):
     plan, cam = s.get("floor_plan"), s.get("camera_height")
     if plan is None or not cam or s.get("rotation") is not None:
         return out
-    from popup_cli.polygon import ray_distance
-    lon = (np.arange(w) + 0.5) / w * 2 * np.pi - np.pi  # the columns' centres
-    r = ray_distance(np.asarray(plan, float), np.stack([np.sin(lon), -np.cos(lon)], 1))
+    from popup_cli.layout import _reach
+    r = _reach(np.asarray(plan, float), w)  # to the walls along each column's centre
     ok = np.isfinite(r) & (r > 0)
     out[0, ok] = -np.arctan2(float(cam), r[ok])
     if s.get("ceiling") == "flat" and s.get("ceiling_y"):

@@ -19,7 +19,7 @@ def contract(cfg, name):
     from popup_cli.contract import NORMALISATION, channels_for
     from popup_cli.train.net import STRIDE
     channels = channels_for(cfg["channels"])
-    outputs = ["depth", "normals", "boundary"] + (["layout"] if cfg.get("layout") else [])
+    outputs = output_names(cfg.get("layout", False))
     units = {"depth": "metres (range)", "boundary": "1/m"}
     if cfg.get("layout"):  # (N, 2, W): per column, rows floor and ceiling (DESIGN §4)
         units["layout"] = ("radians: per column the latitude where the room's walls meet "
@@ -34,6 +34,12 @@ def contract(cfg, name):
             "units": units,
             "frame": "equirect-yup-v1", "width": cfg["width"], "loss": cfg.get("loss", {}),
             "training_data": cfg["data"]}
+
+
+def output_names(layout):
+    """The ONNX outputs, in order: the contract's three maps, and ``layout`` for a network
+    with the layout head."""
+    return ["depth", "normals", "boundary"] + (["layout"] if layout else [])
 
 
 def export(checkpoint, output, *, name="popup", opset=17, check=True):
@@ -67,7 +73,7 @@ def export(checkpoint, output, *, name="popup", opset=17, check=True):
 
 
 def _export(torch, model, x, buf, opset):
-    names = ["depth", "normals", "boundary"] + (["layout"] if model.net.layout else [])
+    names = output_names(model.net.layout)
     axes = {k: {0: "N", 2: "H", 3: "W"} for k in ("image", "depth", "normals", "boundary")}
     if model.net.layout:
         axes["layout"] = {0: "N", 2: "W"}
