@@ -1,8 +1,9 @@
-"""The README's room-layout figure (docs/layout_real.png): the EVL room from camera
+"""The README's room-layout figures: docs/layout_real.png, the EVL room from camera
 B (../shared/real-panos, 1.535 m above the floor) through the shipped model and
 ``predict | segment | fit | layout --camera-height 1.535``: the floor plan, and the
 shell mesh from above with its ceiling cut away, grey-shaded (the photograph is not
-in the repository, so neither are its colours).
+in the repository, so neither are its colours); and docs/plans_real.png, the plans of
+all six real photos (in camera heights; the EVL room's three cameras in metres).
 
     python examples/make_layout_figure.py [--real ../shared/real-panos] [--out docs]
 """
@@ -49,6 +50,20 @@ def main():
     sheet = np.hstack([plan, view[..., ::-1]])
     out = Path(args.out) / "layout_real.png"
     cv2.imwrite(str(out), sheet)
+    print(f"wrote {out}")
+    heights = {"EVL_360_B.jpg": 1.535, "EVL_360_C.jpg": 1.585}  # camera_data.txt
+    plans = []
+    for name in ("0001_rgb.jpg", "EVL_360_A.jpg", "EVL_360_B.jpg", "EVL_360_C.jpg",
+                 "demo_aligned_rgb.png", "pano_asmasuxybohhcj.png"):
+        b = predict_bundle(Path(args.real) / name)
+        segment_bundle(b)
+        fit_bundle(b, rng=0)
+        lay = layout_bundle(b, camera_height=heights.get(name))
+        png = plan_png(lay, name)
+        plans.append(cv2.resize(cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR),
+                                (640, 368), interpolation=cv2.INTER_AREA))
+    out = Path(args.out) / "plans_real.png"
+    cv2.imwrite(str(out), np.vstack([np.hstack(plans[:3]), np.hstack(plans[3:])]))
     print(f"wrote {out}")
 
 

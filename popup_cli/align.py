@@ -57,6 +57,10 @@ class AlignInfo:
     manhattan : whether two orthogonal horizontal directions were found.
     lines : number of line segments used.
     aligned : False when the input was left as it is (``reason`` says why).
+    wall_directions : horizontal directions of the aligned frame that the image's
+        lines vanish at (degrees in [0, 180) in the floor plan, from +x towards +z;
+        0 and 90 are the Manhattan axes): the directions walls may take
+        (``popup layout``).
     """
 
     rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
@@ -66,6 +70,7 @@ class AlignInfo:
     aligned: bool = False
     reason: str = ""
     residual_deg: float = 0.0
+    wall_directions: list = field(default_factory=list)
 
     def meta(self):
         """The ``meta["align"]`` object of DESIGN.md §7."""
@@ -74,7 +79,8 @@ class AlignInfo:
                                      for p in self.vanishing_points],
                 "manhattan": bool(self.manhattan), "lines": int(self.lines),
                 "aligned": bool(self.aligned), "reason": self.reason,
-                "residual_deg": round(float(self.residual_deg), 4)}
+                "residual_deg": round(float(self.residual_deg), 4),
+                "wall_directions_deg": [round(float(a), 2) for a in self.wall_directions]}
 
 
 # -- line segments on cube faces -------------------------------------------------------
@@ -283,6 +289,36 @@ def _refine_rotation(normals, weights, rot, axes, bands_deg=(2.0, 1.0, 0.6, 0.6)
     return u @ vt, res_deg
 
 
+WALL_DIRECTION_SEP_DEG = 15.0  # wall directions are distinct peaks this far apart (the
+# main peaks have shoulders ~8° out: on the six real photos at 1.2-2.6× the chance share)
+
+
+def wall_directions(normals, weights, rot, step_deg=0.25):
+    """The horizontal vanishing directions of the lines in the aligned frame ``rot``
+    (lines through the vertical left out): peaks of the votes at least
+    WALL_DIRECTION_SEP_DEG apart whose lines stand MIN_PAIRED_RATIO above the chance
+    share, with MIN_HORIZONTAL_SUPPORT segments; in degrees in the floor plan (x, z)
+    from +x towards +z, [0, 180), strongest first. Real rooms: the two axes
+    (chance ratios 6.6-13 on the six real photos, the next peak at most 2.6)."""
+    sigma = np.sin(np.radians(1.0))
+    rest = ~_support(normals, rot[1])
+    theta = np.radians(np.arange(0.0, 180.0, step_deg))
+    aligned = np.stack([np.cos(theta), np.zeros_like(theta), np.sin(theta)], 1)
+    dirs = aligned @ rot  # the same directions in the input frame (Rᵀ·d)
+    votes = _votes(normals[rest], weights[rest], dirs, sigma)
+    out = []
+    for v in _peaks(dirs, votes, count=6, sep_deg=WALL_DIRECTION_SEP_DEG):
+        if _chance_ratio(normals[rest], weights[rest], v) >= MIN_PAIRED_RATIO and \
+                _support(normals[rest], v).sum() >= MIN_HORIZONTAL_SUPPORT:
+            a = rot @ v
+            deg = float(np.degrees(np.arctan2(a[2], a[0]))) % 180.0
+            for axis in (0.0, 90.0, 180.0):  # the frame's own axes within the grid's reach
+                if abs(deg - axis) <= 1.0:
+                    deg = axis % 180.0
+            out.append(deg)
+    return out
+
+
 def _frame(up, h1):
     """The rotation whose rows are (x, y, z) = a horizontal axis from {±h1, ±h2},
     up, and x × up, chosen for the smallest yaw change (|yaw| ≤ 45°)."""
@@ -404,7 +440,7 @@ def find_alignment(image, *, width=ALIGN_WIDTH):
     reason = "" if len(axes) > 1 else "no horizontal direction: gravity only, yaw unchanged"
     return AlignInfo(rotation=rot, vanishing_points=[list(v) for v in vps],
                      manhattan=manhattan, lines=n, aligned=True, reason=reason,
-                     residual_deg=res)
+                     residual_deg=res, wall_directions=wall_directions(normals, weights, rot))
 
 
 def _min_rotation(up):

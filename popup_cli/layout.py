@@ -198,7 +198,8 @@ def _snap(lines, mode, manhattan_frame):
 
 
 def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_frame=False,
-                scale=1.0, metric=False, outline="lines", boundary=None, fuse=False):
+                scale=1.0, metric=False, outline="lines", boundary=None, fuse=False,
+                wall_directions=None):
     """The room shell of a fitted panorama.
 
     When the fitted walls do not close a star-shaped polygon around the camera
@@ -219,7 +220,10 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
     mode : {"auto", "manhattan", "atlanta"}, optional
         Wall directions: ``"manhattan"``, every wall along x or z; ``"atlanta"``,
         walls keep their own directions; ``"auto"``, walls within 15° of x or z
-        snap when ``manhattan_frame``.
+        snap when ``manhattan_frame``, and the per-column outline's walls run
+        along ``wall_directions`` when those hold both axes (a free wall only
+        where it explains FREE_WALL_PENALTY walls' worth more; narrow bumps and
+        notches bridged, jogs under MIN_WALL camera heights merged).
     manhattan_frame : bool, optional
         Whether the alignment found a Manhattan frame (``meta["align"]``).
     scale : float, optional
@@ -245,6 +249,9 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         boundary's and the network depth's (two independent estimates), and the
         layout goes on as without a boundary (fitted walls, checked against it; the
         fallback polygon then says ``"evidence": "columns+boundary"``).
+    wall_directions : list of float or None, optional
+        The horizontal directions the image's lines vanish at, degrees in the plan
+        from +x towards +z (``meta["align"]["wall_directions_deg"]``).
 
     Returns
     -------
@@ -288,7 +295,8 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
     if boundary is not None and not fuse:
         dist, c_height = _boundary_distance(boundary, fy, w)
         out = _column_polygon(dist, fy, c_height if c_height else cy, scale, metric, mode,
-                              manhattan_frame, bool(c_height) or ceiling is not None, outline)
+                              manhattan_frame, bool(c_height) or ceiling is not None, outline,
+                              wall_directions)
         out["evidence"] = "boundary"
         return out
     if len(walls) == 0:
@@ -311,7 +319,7 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
 
     def fallback():  # the polygon of the columns' wall distances
         out = _column_polygon(measured, fy, cy, scale, metric, mode, manhattan_frame,
-                              ceiling is not None, outline)
+                              ceiling is not None, outline, wall_directions)
         if boundary is not None:
             out["evidence"] = "columns+boundary"
         return out
@@ -487,16 +495,29 @@ def _opening_free(x, y, d):
 
 
 CORNER_REACH = 0.35  # lines meet within this share of the distance of the points between runs
+# in a Manhattan frame (auto mode) a wall off the x and z axes costs this many walls
+# more than one along them: such a wall must explain that much more of the outline (0:
+# every run its best line, popup's outline before)
+FREE_WALL_PENALTY = 4.0
+# and its walls at least this long, in camera heights (0: any)
+MIN_WALL = 0.4
+# and its bumps and notches narrower than this, in camera heights, bridged (0: none)
+OPENING_WIDTH = 1.2
+OPENING_DEPTH_RATIO = 0.5  # a bump out at least this deep for its width (a view through)
+OPENING_SEEN_DEG = 75.0  # and its opening seen within this angle from the camera
 ENVELOPE_TOL = 0.03
 ENVELOPE_ITERATIONS = 3
 
 
-def _line_polygon(dist, penalty=LINE_PENALTY):
+def _line_polygon(dist, penalty=None, directions=None, free_penalty=math.inf):
     """The columns' outline as the fewest straight walls that explain it: the
     circular sequence of wall points (one per column, or the median of a few) cut
     by dynamic programming into runs, each a weighted total-least-squares line
     (weights 1/distance², so residuals count relative to the distance, as the
-    depth error does), minimising the residuals plus ``penalty`` per wall;
+    depth error does), minimising the residuals plus ``penalty`` per wall; with
+    ``directions`` (the walls' directions in degrees, from +x towards +z: the
+    image's vanishing directions) each run is a line along one of them, or a free
+    line at ``free_penalty`` more walls' cost (inf: never), whichever costs least;
     consecutive lines meet at their intersection, or, when nearly parallel (a wall
     hidden behind a nearer corner), are joined along the ray between the runs.
     None when the lines do not close a simple polygon around the camera."""
@@ -522,10 +543,21 @@ def _line_polygon(dist, penalty=LINE_PENALTY):
         sw = np.maximum(sw, 1e-300)
         a, b, cc = sxx - sx * sx / sw, sxy - sx * sy / sw, syy - sy * sy / sw
         lam = (a + cc) / 2 - np.sqrt(((a - cc) / 2) ** 2 + b * b)
-        return np.maximum(lam, 0.0) / np.mean(wt)  # relative squared residuals, summed
+        free = np.maximum(lam, 0.0) / mw  # relative squared residuals, summed
+        if normals is None:
+            return free
+        # a line of unit normal (u, v) leaves u²a + 2uvb + v²cc
+        best = free + free_pen
+        for u, v in normals:
+            best = np.minimum(best, np.maximum(u * u * a + 2 * u * v * b + v * v * cc, 0.0) / mw)
+        return best
 
     min_run = 3
-    pen = penalty * n / 256  # residuals are summed over points: scale with their count
+    mw = float(np.mean(wt))
+    normals = None if directions is None else \
+        [(-math.sin(math.radians(t)), math.cos(math.radians(t))) for t in directions]
+    pen = (LINE_PENALTY if penalty is None else penalty) * n / 256  # residuals are summed over points: scale with their count
+    free_pen = free_penalty * pen
 
     # the cost of every run the passes below can ask for, by its end j and its length m
     # (reversed, so that for an end the runs from starts 0, 1, ... are one slice)
@@ -559,13 +591,31 @@ def _line_polygon(dist, penalty=LINE_PENALTY):
         return None
     runs = [(cuts[k], cuts[(k + 1) % len(cuts)] + (n if k == len(cuts) - 1 else 0))
             for k in range(len(cuts))]
-    def tls(idx):
-        return _fit_line(x[idx], y[idx], wt[idx])[:2]
+    def tls(idx, along=None):  # along: the normal of an axis line, None a free one
+        if along is None:
+            return _fit_line(x[idx], y[idx], wt[idx])[:2]
+        dd = -float(np.sum(wt[idx] * (x[idx] * along[0] + y[idx] * along[1]))
+                    / np.sum(wt[idx]))
+        return (along, dd) if dd >= 0 else (-along, -dd)
+
+    def direction(idx):  # the normal the run's cost chose (None: free)
+        if normals is None:
+            return None
+        sw = wt[idx].sum()
+        qx = x[idx] - (wt[idx] @ x[idx]) / sw
+        qy = y[idx] - (wt[idx] @ y[idx]) / sw
+        along = [wt[idx] @ (u * qx + v * qy) ** 2 / mw for u, v in normals]
+        k = int(np.argmin(along))
+        free = _fit_line(x[idx], y[idx], wt[idx])[2] ** 2 * sw / mw
+        if free + free_pen < along[k]:
+            return None
+        return np.array(normals[k])
 
     lines = []
     for i, j in runs:
         idx = np.arange(i, j) % n
-        nrm, dd = tls(idx)
+        along = direction(idx)
+        nrm, dd = tls(idx, along)
         for _ in range(ENVELOPE_ITERATIONS):
             # furniture stands in front of a wall: refit on the points not nearer the
             # camera than the line by more than ENVELOPE_TOL of their distance
@@ -573,7 +623,7 @@ def _line_polygon(dist, penalty=LINE_PENALTY):
             keep = idx[~front]
             if len(keep) < max(min_run, len(idx) // 2) or len(keep) == len(idx):
                 break
-            nrm, dd = tls(keep)
+            nrm, dd = tls(keep, along)
         lines.append((nrm, dd))
     corners = []
     for k, (_, j) in enumerate(runs):
@@ -603,12 +653,21 @@ def _line_polygon(dist, penalty=LINE_PENALTY):
 
 
 def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen,
-                    outline="lines"):
+                    outline="lines", wall_directions=None):
     """Fallback: per column the horizontal distance of its wall pixels between the
     floor and ceiling edges (their upper quartile, so furniture in front counts
     little), smoothed, and its outline as straight walls (``outline="lines"``,
     :func:`_line_polygon`; ``"trace"``: Douglas-Peucker, as before)."""
-    poly = _line_polygon(dist) if outline == "lines" else None
+    if mode == "manhattan":
+        directions, free = [0.0, 90.0], math.inf
+    elif mode == "auto" and manhattan_frame and wall_directions is not None and \
+            {0.0, 90.0} <= set(wall_directions):
+        directions, free = list(wall_directions), FREE_WALL_PENALTY
+    else:
+        directions, free = None, math.inf
+    axes = directions is not None
+    poly = _line_polygon(dist, directions=directions, free_penalty=free) \
+        if outline == "lines" else None
     if poly is None:
         poly = _trace_polygon(dist)
     if mode == "manhattan":
@@ -617,6 +676,9 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
     elif mode == "auto" and manhattan_frame:  # only the edges near x or z snap
         poly = _snap_near_axes(poly, SNAP_DEG, min_free=0.5 * float(np.median(dist)),
                                grazing_deg=GRAZING_EDGE_DEG)
+    if axes:
+        poly = _bridge_openings(poly, max(OPENING_WIDTH, MIN_WALL) * fy)
+        poly = _drop_short_walls(poly, MIN_WALL * fy)
     if len(poly) < 3 or not point_in_polygon(poly, 0.0, 0.0):
         raise ProcessingError("the walls do not close a polygon around the camera")
     out = _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen)
@@ -766,6 +828,125 @@ def _snap_near_axes(poly, snap_deg, min_free=0.0, grazing_deg=0.0):
     # a snapped short edge can push a corner past the next line: the outline then
     # folds over itself; keep the traced polygon instead
     return out if is_simple(out) else poly
+
+
+def _drop_short_walls(poly, min_len):
+    """A Manhattan-frame outline without walls shorter than ``min_len``, shortest
+    first: a short wall along an axis between two parallel ones turning the same way
+    (a jog; bumps are :func:`_bridge_openings`') goes and its neighbours merge at
+    their length-weighted coordinate; a short off-axis wall
+    between two walls that meet goes and they meet at their intersection. A removal
+    that would leave fewer than 4 walls, fold the outline or lose the camera (the
+    origin) is not made."""
+    poly = np.asarray(poly, float)
+    while len(poly) > 4:
+        n = len(poly)
+        t = np.roll(poly, -1, axis=0) - poly
+        length = np.hypot(t[:, 0], t[:, 1])
+        tol = 1e-9 * max(float(length.max()), 1e-12)
+        kind = np.where(np.abs(t[:, 1]) <= tol, 0, np.where(np.abs(t[:, 0]) <= tol, 1, 2))
+        done = True
+        for i in np.argsort(length):
+            if length[i] >= min_len:
+                break
+            p, q = (i - 1) % n, (i + 1) % n
+            if kind[i] < 2 and kind[p] == kind[q] == 1 - kind[i] and t[p] @ t[q] > 0:
+                ax = kind[p]  # the neighbours' axis: 0 along x (z = c), 1 along z (x = c)
+                c = (poly[p, 1 - ax] * length[p] + poly[q, 1 - ax] * length[q]) / \
+                    max(length[p] + length[q], 1e-12)
+                merged = (np.array([0.0, 1.0]) if ax == 0 else np.array([1.0, 0.0]), -c)
+                # the merged wall meets the wall before p and the one after q
+                a = _intersect(_edge_line(poly[(p - 1) % n], poly[p]), merged)
+                b = _intersect(merged, _edge_line(poly[(q + 1) % n], poly[(q + 2) % n]))
+                if a is None or b is None:
+                    continue
+                cand = np.array([a if k == p else b if k == (q + 1) % n else poly[k]
+                                 for k in range(n) if k not in (i, q)])
+            elif kind[i] == 2:
+                l1 = _edge_line(poly[p], poly[i])
+                l2 = _edge_line(poly[q], poly[(q + 1) % n])
+                x = _intersect(l1, l2)
+                if x is None:
+                    continue
+                cand = np.array([x if k == i else poly[k] for k in range(n) if k != q])
+            else:
+                continue
+            cand = _drop_duplicates(cand, tol)
+            if len(cand) >= 4 and is_simple(cand) and polygon_area(cand) > 0 and \
+                    point_in_polygon(cand, 0.0, 0.0):
+                poly, done = cand, False
+                break
+        if done:
+            break
+    return poly
+
+
+def _bridge_openings(poly, max_width):
+    """A Manhattan-frame outline with its narrow bumps and notches bridged: a wall
+    along an axis narrower than ``max_width`` whose neighbours leave it on the same
+    side (out to a doorway's view of the room behind it, at least
+    OPENING_DEPTH_RATIO of its width deep, its opening seen within OPENING_SEEN_DEG;
+    in around furniture or a pillar),
+    between two walls parallel to it and nearer each other than to it, goes with
+    its two sides, and those two walls merge at their length-weighted
+    coordinate; narrowest first. A
+    removal that would leave fewer than 4 walls, fold the outline or lose the
+    camera is not made."""
+    poly = np.asarray(poly, float)
+    while len(poly) >= 8:
+        n = len(poly)
+        t = np.roll(poly, -1, axis=0) - poly
+        length = np.hypot(t[:, 0], t[:, 1])
+        tol = 1e-9 * max(float(length.max()), 1e-12)
+        kind = np.where(np.abs(t[:, 1]) <= tol, 0, np.where(np.abs(t[:, 0]) <= tol, 1, 2))
+        done = True
+        for i in np.argsort(length):
+            if length[i] >= max_width:
+                break
+            k = kind[i]
+            e = [(i + s) % n for s in (-2, -1, 1, 2)]  # outer, side, side, outer
+            if k == 2 or kind[e[1]] != 1 - k or kind[e[2]] != 1 - k or \
+                    kind[e[0]] != k or kind[e[3]] != k:
+                continue
+            # the coordinate across the face: z (index 1) for a face along x (k = 0)
+            c_face = poly[i, 1 - k]
+            c_a, c_b = poly[e[0], 1 - k], poly[e[3], 1 - k]
+            if (c_face - c_a) * (c_face - c_b) <= 0 or \
+                    abs(c_a - c_b) >= min(abs(c_face - c_a), abs(c_face - c_b)):
+                continue  # a staircase, or walls at two depths: not a bump or a notch
+            la, lb = length[e[0]], length[e[3]]
+            c = (c_a * la + c_b * lb) / max(la + lb, 1e-12)
+            if abs(c_face) > abs(c):  # a bump out: a view through a door, or part of the room
+                u, v = poly[(i - 1) % n], poly[(i + 2) % n]  # the opening's two ends
+                seen = abs(math.degrees(math.atan2(u[0] * v[1] - u[1] * v[0], u @ v)))
+                if min(abs(c_face - c_a), abs(c_face - c_b)) < OPENING_DEPTH_RATIO * length[i] \
+                        or seen > OPENING_SEEN_DEG:
+                    continue
+            merged = (np.array([0.0, 1.0]) if k == 0 else np.array([1.0, 0.0]), -c)
+            a = _intersect(_edge_line(poly[(i - 3) % n], poly[e[0]]), merged)
+            b = _intersect(merged, _edge_line(poly[(i + 3) % n], poly[(i + 4) % n]))
+            if a is None or b is None:
+                continue
+            # corners e0 (start of the outer wall before) .. i+3 (its end after): the
+            # first and the last move onto the merged wall, the four between go
+            drop = {(i - 1) % n, i, (i + 1) % n, (i + 2) % n}
+            cand = np.array([a if j == e[0] else b if j == (i + 3) % n else poly[j]
+                             for j in range(n) if j not in drop])
+            cand = _drop_duplicates(cand, tol)
+            if len(cand) >= 4 and is_simple(cand) and polygon_area(cand) > 0 and \
+                    point_in_polygon(cand, 0.0, 0.0):
+                poly, done = cand, False
+                break
+        if done:
+            break
+    return poly
+
+
+def _edge_line(a, b):
+    """The line through points a and b as (n, d), n·p + d = 0."""
+    t = b - a
+    nrm = np.array([-t[1], t[0]]) / max(float(np.hypot(t[0], t[1])), 1e-12)
+    return nrm, -float(nrm @ a)
 
 
 def _merge_axis_runs(lines):
@@ -953,7 +1134,8 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", c
         scale, metric = 1.0 / fy, False
     lay = room_layout(depth, labels, planes, areas=areas, mode=mode,
                       manhattan_frame=bool(align.get("manhattan")), scale=scale, metric=metric,
-                      outline=outline, boundary=boundary, fuse=used == "both")
+                      outline=outline, boundary=boundary, fuse=used == "both",
+                      wall_directions=align.get("wall_directions_deg"))
     rot = align.get("rotation") or np.eye(3).tolist()
     lay = {"frame": bundle.meta.get("frame"), "rotation": rot, **lay}
     bundle["layout_depth"] = layout_depth(lay, *depth.shape) / np.float32(lay["unit_scale"])

@@ -194,3 +194,42 @@ def test_no_confident_wrong_rotation_from_drawn_images(kind):
             assert np.degrees(np.arccos(np.clip(info.rotation[1, 1], -1, 1))) <= 1.0
         else:
             assert info.reason.startswith(("no consistent vertical", "too few line")), info.reason
+
+
+def test_wall_directions_are_where_the_lines_vanish():
+    """Segments on great circles through the vertical, x, z and a 30° wall direction
+    (in the aligned frame), seen by a tilted camera, among random ones: the wall
+    directions are 0°, 90° (exactly: the frame's own axes) and 30°; a direction with
+    three segments is not one."""
+    from popup_cli.align import wall_directions
+    rng = np.random.default_rng(3)
+    rot = _tilted(rng)
+
+    def through(v, k):  # k great-circle normals through direction v
+        n = np.cross(np.asarray(v, float), rng.normal(size=(k, 3)))
+        return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+    def horizontal(deg):
+        t = np.radians(deg)
+        return [np.cos(t), 0.0, np.sin(t)]
+
+    noise = rng.normal(size=(100, 3))
+    aligned = np.concatenate([through([0, 1, 0], 60), through(horizontal(0), 60),
+                              through(horizontal(90), 50), through(horizontal(30), 40),
+                              through(horizontal(60), 3),
+                              noise / np.linalg.norm(noise, axis=1, keepdims=True)])
+    weights = rng.uniform(0.02, 0.1, len(aligned))
+    got = wall_directions(aligned @ rot, weights, rot)  # input-frame normals: Rᵀ·n
+    assert sorted(got)[0] == 0.0 and 90.0 in got and len(got) == 3, got
+    assert abs(sorted(got)[1] - 30.0) < 0.3, got
+
+
+def test_real_rooms_lines_vanish_along_the_manhattan_axes_only():
+    from pathlib import Path
+    real = Path(__file__).resolve().parents[2] / "shared" / "real-panos"
+    if not (real / "EVL_360_B.jpg").exists():
+        pytest.skip("the real photos are not here")
+    for name in ("EVL_360_B.jpg", "0001_rgb.jpg", "demo_aligned_rgb.png"):
+        info = find_alignment(cv2.imread(str(real / name))[..., ::-1])
+        assert info.manhattan and sorted(info.wall_directions) == [0.0, 90.0], name
+        assert sorted(info.meta()["wall_directions_deg"]) == [0.0, 90.0]

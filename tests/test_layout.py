@@ -364,3 +364,96 @@ def test_auto_snaps_outline_edges_seen_end_on_and_keeps_a_chamfer_seen_face_on()
     chamfer = np.array([[-2, -2], [1, -2], [2, -1], [2, 2], [-2, 2]], float)
     got = _snap_near_axes(chamfer, 15.0, min_free=0.5, grazing_deg=GRAZING_EDGE_DEG)
     assert same_corners(got, chamfer)
+
+
+L_ROOM = [[-2.0, -3.0], [2.5, -3.0], [2.5, 0.0], [1.0, 0.0], [1.0, 1.5], [-2.0, 1.5]]
+
+
+def _wavy(poly, w=512, seed=0, amp=0.06):
+    """Column distances to ``poly`` with a smooth relative error of about ``amp``
+    (a network's depth) and the corners rounded (its blur)."""
+    lon = (np.arange(w) + 0.5) / w * 2 * np.pi - np.pi
+    rng = np.random.default_rng(seed)
+    k = np.arange(2, 8)[:, None]
+    wave = (rng.normal(size=(6, 1)) * np.cos(k * lon + rng.uniform(0, 6.3, (6, 1)))).sum(0)
+    d = _column_distances(poly, w) * (1 + amp * wave / wave.std())
+    kernel = np.hanning(15)
+    return np.convolve(np.r_[d[-7:], d, d[:7]], kernel / kernel.sum(), "valid")
+
+
+def _is_rectilinear(poly):
+    e = np.roll(np.asarray(poly), -1, axis=0) - np.asarray(poly)
+    return bool(np.all(np.min(np.abs(e), axis=1) < 1e-9))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_manhattan_frame_outline_has_right_angles_and_few_walls(seed):
+    """In a Manhattan frame whose lines vanish along x and z only, the outline's walls
+    run along the axes (a DP over axis lines), without the jogs a wavy, blurred
+    depth leaves; free lines (FREE_WALL_PENALTY = 0, the switch back) keep slanted
+    walls and more corners."""
+    from popup_cli import layout as L
+    for room, corners in ((RECT, 4), (L_ROOM, 6)):
+        dist = _wavy(room, seed=seed)
+        out = L._column_polygon(dist, 1.5, 1.2, 1.0, True, "auto", True, True,
+                                wall_directions=[0.0, 90.0])
+        poly = np.array(out["polygon"])
+        assert _is_rectilinear(poly) and len(poly) == corners, poly
+        assert polygon_iou(poly, room) > 0.90  # the issue's bar for network-like maps
+        free = L._line_polygon(dist)
+        assert not _is_rectilinear(free)
+    # without the image's evidence for both axes: the outline as before
+    a = L._column_polygon(_wavy(RECT, seed=seed), 1.5, 1.2, 1.0, True, "auto", True, True,
+                          wall_directions=[0.0])
+    b = L._column_polygon(_wavy(RECT, seed=seed), 1.5, 1.2, 1.0, True, "auto", True, True)
+    assert a["polygon"] == b["polygon"]
+
+
+def test_a_slanted_wall_with_its_own_vanishing_direction_stays_slanted():
+    from popup_cli import layout as L
+    room = [[-2.0, -3.0], [1.0, -3.0], [2.5, -1.5], [2.5, 1.5], [-2.0, 1.5]]  # a 45° wall
+    dist = _column_distances(room)
+    out = L._column_polygon(dist, 1.5, 1.2, 1.0, True, "auto", True, True,
+                            wall_directions=[0.0, 90.0, 45.0])
+    assert len(out["polygon"]) == 5 and _corner_error(np.array(out["polygon"]), room) < 0.02
+    # without a vanishing direction of its own a short slanted wall (1.4 camera heights)
+    # does not pay FREE_WALL_PENALTY: a step (in a room with Manhattan lines, the likelier
+    # room); with the penalty off (the switch back) it is free again
+    step = np.array(L._column_polygon(dist, 1.5, 1.2, 1.0, True, "auto", True, True,
+                                      wall_directions=[0.0, 90.0])["polygon"])
+    assert _is_rectilinear(step) and len(step) == 6 and polygon_iou(step, room) > 0.95
+    old = L.FREE_WALL_PENALTY
+    try:
+        L.FREE_WALL_PENALTY = 0.0
+        free = L._column_polygon(dist, 1.5, 1.2, 1.0, True, "auto", True, True,
+                                 wall_directions=[0.0, 90.0])
+    finally:
+        L.FREE_WALL_PENALTY = old
+    assert len(free["polygon"]) == 5 and _corner_error(np.array(free["polygon"]), room) < 0.02
+
+
+def test_bridge_openings_closes_a_doorway_view_but_keeps_the_room():
+    from popup_cli.layout import _bridge_openings, _drop_short_walls
+    # a rectangle whose wall at x = 2.5 shows a corridor through a 1 m door, 2 m deep
+    door = np.array([[-2, -3], [2.5, -3], [2.5, -0.5], [4.5, -0.5], [4.5, 0.5], [2.5, 0.5],
+                     [2.5, 1.5], [-2, 1.5]], float)
+    assert _corner_error(_bridge_openings(door, 1.2 * 1.5), RECT) < 1e-9
+    assert len(_bridge_openings(door, 0.5)) == 8  # wider than asked: kept
+    # an L-room's arm is no bump (its two outer walls are farther apart than its depth)
+    assert len(_bridge_openings(np.array(L_ROOM, float), 1.8)) == 6
+    # a shallow bump out is part of the room, and so is one seen across most of the view
+    bay = door.copy()
+    bay[3:5, 0] = 2.9  # 0.4 deep, 1 wide
+    assert len(_bridge_openings(bay, 1.8)) == 8
+    near = np.array([[-2, -3], [2, -3], [2, 0.3], [1, 0.3], [1, 2.3], [-1, 2.3], [-1, 0.3],
+                     [-2, 0.3]], float)
+    assert len(_bridge_openings(near, 2.5)) == 8
+    # a furniture notch (in) is bridged; a short jog merges its walls at their mean
+    notch = door.copy()
+    notch[3:5, 0] = 2.0
+    assert _corner_error(_bridge_openings(notch, 1.8), RECT) < 1e-9
+    jog = np.array([[-2, -3], [2.5, -3], [2.5, 0], [2.6, 0], [2.6, 1.5], [-2, 1.5]], float)
+    got = _drop_short_walls(jog, 0.6)
+    assert len(got) == 4 and _is_rectilinear(got)
+    # x = 2.5 along 3 m and x = 2.6 along 1.5 m: their length-weighted mean
+    assert np.allclose(sorted(set(np.round(got[:, 0], 9))), [-2.0, (2.5 * 3 + 2.6 * 1.5) / 4.5])

@@ -35,7 +35,10 @@ def layout(
 ):
     """The room shell: floor, ceiling and the walls as one closed polygon around
     the camera, from a fitted bundle (aligned by popup predict). Adds
-    'layout_depth' and meta['layout'].
+    'layout_depth' and meta['layout']. By default, when the image's lines vanish
+    along both axes of the aligned frame, the walls follow the image's vanishing
+    directions (right angles in a Manhattan room) and views through doorways
+    are bridged.
 
     Example: popup predict room.jpg | popup segment | popup fit | popup layout
     --camera-height 1.6 --json room.json --plan room.svg -o room.npz
