@@ -201,26 +201,68 @@ def check_sizes(model, size=None, run_size=None):
     return size, run_size
 
 
-def predict_maps(model, rgb, *, size=None, run_size=None, normals="network"):
+def predict_maps(model, rgb, *, size=None, run_size=None, normals="network", views=None):
     """depth, normals, boundary at ``size`` (H, W) from an (H, W, 3) uint8
     panorama of any 2:1 size. The network runs at ``run_size`` (H divisible by
     the model's stride, W = 2H) and its maps are resampled to ``size``; the
     defaults are :func:`default_sizes` (run at the model's training size).
     normals : ``"network"`` (the network's), ``"depth"`` (derived from its depth
     at ``run_size`` by :func:`popup_cli.derive.derive`, then resampled) or ``"auto"``
-    (:func:`normals_source`)."""
-    out = _predict(model, rgb, size=size, run_size=run_size, normals=normals)
+    (:func:`normals_source`). views : the network's views averaged
+    (:func:`run_views`; default :data:`VIEWS`)."""
+    out = _predict(model, rgb, size=size, run_size=run_size, normals=normals, views=views)
     return out["depth"], out["normals"], out["boundary"]
 
 
-def _predict(model, rgb, *, size=None, run_size=None, normals="network"):
+VIEWS = 2  # the network sees the panorama this many ways (1, 2 or 4; see run_views)
+
+
+def run_views(model, img, views=None):
+    """The network's raw outputs (:meth:`Model.run_all`) averaged over ``views`` ways of
+    seeing one panorama that show the same room exactly: 1, as it is; 2, and mirrored
+    (the columns reversed: longitude −lon; normals' x negated back); 4, and both turned
+    half round (the columns rolled by W/2: longitude + 180°; normals' x and z negated
+    back). Depth, boundary and the layout's latitudes are averaged, normals averaged
+    and renormalised. A network trained with mirrors and yaw shifts (popup train's
+    augmentation) errs differently on each: the mean is a cheap ensemble."""
+    views = VIEWS if views is None else views
+    if views not in (1, 2, 4):
+        raise InputError(f"views must be 1, 2 or 4, got {views}")
+    w = img.shape[1]
+    acc = None
+    for k in range(views):
+        flip, turn = k % 2 == 1, k >= 2
+        x = img[:, ::-1] if flip else img
+        x = np.roll(x, w // 2, axis=1) if turn else x
+        out = model.run_all(np.ascontiguousarray(x))
+        sign = np.array([-1.0 if flip != turn else 1.0, 1.0, -1.0 if turn else 1.0])
+
+        def back(a):  # the view's columns back to the panorama's
+            a = np.roll(a, -(w // 2), axis=-1) if turn else a
+            return a[..., ::-1] if flip else a
+        nrm = np.moveaxis(back(np.moveaxis(out["normals"].astype(np.float64), -1, 0)), 0, -1)
+        got = {"depth": back(out["depth"]).astype(np.float64),
+               "boundary": back(out["boundary"]).astype(np.float64), "normals": nrm * sign}
+        if "layout" in out:
+            got["layout"] = back(out["layout"])
+        acc = got if acc is None else {key: acc[key] + got[key] for key in acc}
+    acc = {key: v / views for key, v in acc.items()}
+    n = acc["normals"]
+    acc["normals"] = (n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-9)
+                      ).astype(np.float32)
+    acc["depth"] = acc["depth"].astype(np.float32)
+    acc["boundary"] = acc["boundary"].astype(np.float32)
+    return acc
+
+
+def _predict(model, rgb, *, size=None, run_size=None, normals="network", views=None):
     """:func:`predict_maps` as a dict, with the model's ``layout`` (per column, at the
     working width) when it has one."""
     from popup_cli.maps import orient_normals, resize_map
     source = normals_source(model, normals)
     size, run_size = check_sizes(model, size, run_size)
     img = resize_map(rgb, run_size, kind="linear")
-    raw = model.run_all(img)
+    raw = run_views(model, img, views)
     depth, normals, boundary = raw["depth"], raw["normals"], raw["boundary"]
     depth = np.maximum(depth, 1e-3).astype(np.float32)
     if source == "depth":  # derived at the network's own size, then resampled: smoother
@@ -245,7 +287,7 @@ def resample_columns(values, w):
 
 
 def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals="auto",
-                   align=True, warn=None, return_photo=False):
+                   align=True, warn=None, return_photo=False, views=None):
     """A scene bundle (rgb, depth, normals, boundary) predicted from an image file.
 
     Parameters
@@ -271,6 +313,9 @@ def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals=
         is then in the aligned frame with ``meta["align"]`` (DESIGN.md §7).
     warn : callable or None, optional
         Taking one line (str), told when the alignment was not possible.
+    views : {1, 2, 4} or None, optional
+        Ways the network sees the panorama, averaged (:func:`run_views`); None:
+        :data:`VIEWS` (2: as it is and mirrored).
     return_photo : bool, optional
         Also return the photo at its full resolution, in the bundle's
         frame (aligned when the bundle is), e.g. to texture the mesh without
@@ -300,6 +345,8 @@ def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals=
 
     model = model or load_model()
     check_sizes(model, size, run_size)  # bad usage is said before any work
+    if views is not None and views not in (1, 2, 4):
+        raise InputError(f"views must be 1, 2 or 4, got {views}")
     rgb = read_image_rgb(image_path)
     info = None
     if align:
@@ -309,13 +356,14 @@ def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals=
         if not info.aligned and warn is not None and rgb.shape[0] >= MIN_HEIGHT:
             warn(f"{Path(image_path).name}: not aligned ({info.reason}); left as it is")
     source = normals_source(model, normals)
-    maps = _predict(model, rgb, size=size, run_size=run_size, normals=source)
+    views = VIEWS if views is None else views
+    maps = _predict(model, rgb, size=size, run_size=run_size, normals=source, views=views)
     depth, nrm, boundary = maps["depth"], maps["normals"], maps["boundary"]
     work = depth.shape
     meta = new_meta(Path(image_path).name)
     run = tuple(run_size or default_sizes(model)[1])
     meta["model"] = {"name": model.name, "sha256": model.sha256, "file": model.path.name,
-                     "run_size": list(run), "normals": source}
+                     "run_size": list(run), "normals": source, "views": views}
     if info is not None and info.aligned:
         meta["align"] = info.meta()
     if "layout" in maps:  # the network's room shell per column, in the bundle's frame
@@ -327,5 +375,5 @@ def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals=
                    "normals": nrm, "boundary": boundary}, meta).validated()
     bundle.add_stage("predict", {"model": model.name, "sha256": model.sha256,
                                  "size": list(bundle.shape), "run_size": list(run),
-                                 "normals": source, "align": bool(align)})
+                                 "normals": source, "align": bool(align), "views": views})
     return (bundle, rgb) if return_photo else bundle

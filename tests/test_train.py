@@ -174,7 +174,8 @@ def test_export_parity_and_predict(tiny_run, tmp_path):
     bd = bundle_from_bytes(dn.stdout)
     from popup_cli.derive import derive
     from popup_cli.maps import orient_normals, resize_map
-    raw = m.run(resize_map(rgb, (32, 64), kind="linear"))[0]
+    from popup_cli.predict import VIEWS, run_views
+    raw = run_views(m, resize_map(rgb, (32, 64), kind="linear"), VIEWS)["depth"]
     want_n = resize_map(derive(np.maximum(raw, 1e-3).astype(np.float32)).normals, (64, 128),
                         kind="normals")
     np.testing.assert_allclose(bd["normals"], orient_normals(want_n)[0], atol=1e-5)
@@ -379,7 +380,9 @@ def test_a_layout_run_learns_the_boundaries_and_exports_them(layout_run, tmp_pat
     assert len(lb["floor_lat"]) == len(lb["ceiling_lat"]) == 128 and lb["model"] == "popup"
     m = Model(tmp_path / "m.onnx")
     from popup_cli.maps import resize_map
-    raw = m.run_all(resize_map(img[..., ::-1].copy(), (32, 64), kind="linear"))["layout"]
+    from popup_cli.predict import VIEWS, run_views
+    raw = run_views(m, resize_map(img[..., ::-1].copy(), (32, 64), kind="linear"),
+                    VIEWS)["layout"]
     np.testing.assert_allclose(lb["floor_lat"], resample_columns(raw, 128)[0], atol=1e-5)
 
 

@@ -57,6 +57,7 @@ class RunOptions:
     size: tuple | None = None
     run_size: tuple | None = None
     normals: str = "auto"
+    views: int = 2  # the network's views averaged (popup_cli.predict.run_views)
     threads: int | None = None
     level: int | None = None
     camera_height: float | None = None
@@ -137,7 +138,8 @@ def _build(path, tmp, opts):
     threads = opts.threads or _worker_threads()
     model = load_model(opts.model, threads)
     bundle, photo = predict_bundle(path, model=model, size=opts.size, run_size=opts.run_size,
-                                   normals=opts.normals, align=opts.align, return_photo=True)
+                                   normals=opts.normals, align=opts.align, views=opts.views,
+                                   return_photo=True)
     bundle.meta["source"] = Path(path).name
     segment_bundle(bundle, min_area=opts.min_area)
     fit_bundle(bundle, min_area=opts.min_area, camera_height=opts.camera_height,

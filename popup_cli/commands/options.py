@@ -27,6 +27,9 @@ RunSize = Annotated[Optional[str], typer.Option(
 Normals = Annotated[str, typer.Option(
     "--normals", help="network (the network's normals), depth (derived from its depth) or "
                       "auto: network when the model sees longitude, else depth.")]
+Views = Annotated[int, typer.Option(
+    "--views", help="Ways the network sees the panorama, averaged: 1 (as it is), 2 (and "
+                    "mirrored) or 4 (and both turned half round).")]
 Level = Annotated[Optional[int], typer.Option(
     "--level", help="Icosphere level (10·4^L + 2 vertices); default matches the working "
                     "resolution.", show_default=False)]

@@ -6,7 +6,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from popup_cli.commands.options import Debug, ModelPath, Normals, Output, RunSize, WorkSize
+from popup_cli.commands.options import (Debug, ModelPath, Normals, Output, RunSize, Views,
+                                        WorkSize)
 from popup_cli.commands.runner import check_option, say, stage
 
 
@@ -17,6 +18,7 @@ def predict(
     size: WorkSize = None,
     run_size: RunSize = None,
     normals: Normals = "auto",
+    views: Views = 2,
     threads: Annotated[Optional[int], typer.Option(
         "--threads", help="ONNX Runtime threads (default: all cores).", show_default=False)]
     = None,
@@ -36,6 +38,7 @@ def predict(
 
     with stage("predict", debug):
         check_option("--threads", threads, low=1, high=1024)
+        check_option("--views", views, choices=(1, 2, 4))
         from popup_cli.bundle import write_bundle
         from popup_cli.fileio import is_stream
         from popup_cli.maps import parse_size
@@ -47,7 +50,7 @@ def predict(
         m = load_model(model, threads)
         bundle = predict_bundle(pano, model=m, size=parse_size(size) if size else None,
                                 run_size=parse_size(run_size) if run_size else None,
-                                normals=normals, align=not no_align,
+                                normals=normals, align=not no_align, views=views,
                                 warn=lambda line: say("predict", f"warning: {line}"))
         write_bundle(bundle, target)
         h, w = bundle.shape

@@ -7,8 +7,8 @@ from typing import Annotated, List, Optional
 import typer
 
 from popup_cli.commands.options import (Debug, Level, MinArea, ModelPath, Normals, RunSize,
-                                        Seed, WorkSize)
-from popup_cli.commands.runner import say, stage
+                                        Seed, Views, WorkSize)
+from popup_cli.commands.runner import check_option, say, stage
 from popup_cli.constants import MIN_AREA
 
 
@@ -77,6 +77,7 @@ def run(
     size: WorkSize = None,
     run_size: RunSize = None,
     normals: Normals = "auto",
+    views: Views = 2,
     level: Level = None,
     camera_height: Annotated[Optional[float], typer.Option(
         "--camera-height", help="Rescale each scene so the floor is this many metres below "
@@ -119,9 +120,10 @@ def run(
         from popup_cli.batch import RunOptions, run_batch
         from popup_cli.maps import parse_size
 
+        check_option("--views", views, choices=(1, 2, 4))
         opts = RunOptions(model=model, size=parse_size(size) if size else None,
                           run_size=parse_size(run_size) if run_size else None,
-                          normals=normals,
+                          normals=normals, views=views,
                           threads=threads, level=level, camera_height=camera_height,
                           min_area=min_area, ply=ply, preview=not no_preview,
                           photo=not no_photo, seed=seed, overwrite=overwrite,
