@@ -11,7 +11,9 @@ from popup_cli.synth import synth_scene
 
 @pytest.fixture(scope="module")
 def scenes():
-    return [synth_scene(7, i, size=(128, 256)) for i in range(6)]
+    # sparse (the default) and full furnishing: both exact
+    return [synth_scene(7, i, size=(128, 256)) for i in range(6)] + \
+        [synth_scene(7, i, size=(128, 256), furnish="full") for i in range(4)]
 
 
 def test_planes_are_exact(scenes):
@@ -91,3 +93,21 @@ def test_synth_bad_rooms(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip() == "popup synth: error: --rooms must be one of home, large, " \
                                   "got 'castle'"
+
+
+def test_full_furnishing_fills_the_room_and_sparse_is_unchanged(tmp_path):
+    """furnish "full": more pieces and planes (pictures, a TV, a rug) in the same kind of
+    room (the camera stands elsewhere: it keeps clear of the furniture); "sparse" draws exactly as before (its meta says
+    nothing of furnishing)."""
+    sparse = [synth_scene(7, i, size=(64, 128)) for i in range(6)]
+    full = [synth_scene(7, i, size=(64, 128), furnish="full") for i in range(6)]
+    for s, f in zip(sparse, full):
+        assert "furnish" not in s.meta["synth"] and f.meta["synth"]["furnish"] == "full"
+        for key in ("plan", "walls", "camera_height"):
+            assert f.meta["synth"][key] == s.meta["synth"][key], key
+    pieces = [sum(len(b.meta["synth"]["furniture"]) for b in bs) for bs in (sparse, full)]
+    assert pieces[1] > 1.5 * pieces[0], pieces
+    assert sum(len(f["planes"]) for f in full) > 1.1 * sum(len(s["planes"]) for s in sparse)
+    bad = run_popup("synth", tmp_path / "x", "--furnish", "dense")
+    assert bad.returncode == 2 and bad.stderr.strip() == \
+        "popup synth: error: --furnish must be one of sparse, full, got 'dense'"

@@ -21,6 +21,10 @@ def synth(
         "--rooms", help="Room sizes: home (real homes' rooms, 17 m² median) or large "
                         "(popup synth's earlier default, 39 m² median; popup-small v2's data).")]
     = "home",
+    furnish: Annotated[str, typer.Option(
+        "--furnish", help="sparse (2-8 pieces of furniture, popup synth's scenes so far) or "
+                          "full (6-14, pictures and a TV on the walls, a rug, fewer random "
+                          "colours: real rooms are full).")] = "sparse",
     debug: Debug = False,
 ):
     """Render synthetic indoor panoramas: rooms (rectangles, L/T/U, polygons,
@@ -41,8 +45,9 @@ def synth(
         from pathlib import Path
 
         from popup_cli.errors import InputError
-        from popup_cli.synth.layout import check_rooms
+        from popup_cli.synth.layout import check_furnish, check_rooms
         check_rooms(rooms, "--rooms")  # before any worker starts
+        check_furnish(furnish, "--furnish")
         if Path(out_dir).exists() and not Path(out_dir).is_dir():
             raise InputError(f"output must be a folder, got a file: {out_dir}")
         done = [0]
@@ -55,5 +60,5 @@ def synth(
                 say("synth", f"{done[0]}/{count} scenes ({rate:.1f}/s)")
 
         made = synth_many(out_dir, count, seed=seed, size=(h, w), jobs=jobs, start=start,
-                          progress=progress, rooms=rooms)
+                          progress=progress, rooms=rooms, furnish=furnish)
         say("synth", f"wrote {made} new scenes to {out_dir} ({count - made} already there)")

@@ -18,7 +18,8 @@ __all__ = ["synth_scene", "synth_many", "scene_preview"]
 MAX_TRIES = 20
 
 
-def synth_scene(seed, index=0, *, size=(256, 512), rotation=None, rooms="home"):
+def synth_scene(seed, index=0, *, size=(256, 512), rotation=None, rooms="home",
+                furnish="sparse"):
     """Scene ``index`` of the set made with ``seed``: a validated Bundle with
     rgb, depth, normals, boundary, labels (plane ids; 0 on curved surfaces) and
     planes (K, 4). The same (seed, index, size) always gives the same arrays.
@@ -28,16 +29,21 @@ def synth_scene(seed, index=0, *, size=(256, 512), rotation=None, rooms="home"):
         frame, ``meta["synth"]["rotation"]`` records R (aligned = R · camera).
     rooms : ``"home"`` (sizes of real homes' rooms, the default) or ``"large"`` (popup
         synth's earlier default, on which popup-small v2 was trained); see
-        :data:`popup_cli.synth.layout.ROOM_SIZES`."""
+        :data:`popup_cli.synth.layout.ROOM_SIZES`.
+    furnish : ``"sparse"`` (the default: 2-8 pieces of furniture) or ``"full"`` (6-14,
+        pictures and a TV on the walls, a rug, fewer random colours;
+        :func:`popup_cli.synth.layout.random_scene`); recorded in ``meta["synth"]``
+        when full."""
     from popup_cli.derive import derive
-    from popup_cli.synth.layout import check_rooms, random_scene
+    from popup_cli.synth.layout import check_furnish, check_rooms, random_scene
     from popup_cli.synth.render import OpenSceneError, cast_scene, shade
 
     check_rooms(rooms)
+    check_furnish(furnish)
     h, w = size
     for attempt in range(MAX_TRIES):
         rng = np.random.default_rng([int(seed), int(index), attempt])
-        scene = random_scene(rng, rooms)
+        scene = random_scene(rng, rooms, furnish)
         try:
             geo = cast_scene(scene, h, w, rotation)
         except OpenSceneError:
@@ -67,6 +73,8 @@ def synth_scene(seed, index=0, *, size=(256, 512), rotation=None, rooms="home"):
     meta = new_meta(f"synth(seed={seed}, index={index})")
     meta["synth"] = {"seed": int(seed), "index": int(index), "attempt": attempt,
                      "derive": der.params, **scene.meta}
+    if furnish != "sparse":
+        meta["synth"]["furnish"] = furnish
     if rotation is not None:
         meta["synth"]["rotation"] = np.asarray(rotation, float).round(10).tolist()
     return Bundle({"rgb": rgb, "depth": geo["depth"], "normals": normals,
@@ -104,26 +112,27 @@ def _one(args):
     from popup_cli.fileio import atomic_write
     from popup_cli.maps import encode_png
 
-    out_dir, seed, index, size, rooms = args
+    out_dir, seed, index, size, rooms, furnish = args
     name = f"scene_{index:06d}"
     target = Path(out_dir) / f"{name}.npz"
     if target.exists():
         return name, False
-    b = synth_scene(seed, index, size=size, rooms=rooms)
+    b = synth_scene(seed, index, size=size, rooms=rooms, furnish=furnish)
     atomic_write(Path(out_dir) / f"{name}.png", encode_png(scene_preview(b)))
     atomic_write(target, bundle_to_bytes(b, compress=True))
     return name, True
 
 
 def synth_many(out_dir, count, *, seed=0, size=(256, 512), jobs=1, start=0, progress=None,
-               rooms="home"):
+               rooms="home", furnish="sparse"):
     """Write scenes ``start .. start+count−1`` of ``seed`` to ``out_dir`` as
     ``scene_NNNNNN.npz`` (+ ``.png`` preview), skipping those already there.
     Returns the number written."""
     from pathlib import Path
 
     Path(out_dir).mkdir(parents=True, exist_ok=True)
-    tasks = [(str(out_dir), seed, i, tuple(size), rooms) for i in range(start, start + count)]
+    tasks = [(str(out_dir), seed, i, tuple(size), rooms, furnish)
+             for i in range(start, start + count)]
     written = 0
     if jobs <= 1:
         results = map(_one, tasks)

@@ -26,6 +26,7 @@ class Scene:
     def __init__(self):
         self.tris, self.owner, self.surfaces = [], [], []
         self.lights, self.decals = [], []
+        self.plain = False  # materials: 3 % random colours instead of 15 % (furnish "full")
 
     def add_surface(self, tris, surface):
         self.surfaces.append(surface)
@@ -190,11 +191,26 @@ MATERIALS["trim"] = ["paint"]
 PALETTES["trim"] = [(0.9, 0.9, 0.88)]
 
 
-def _material(rng, role):
+FURNISH = ("sparse", "full")
+
+
+def check_furnish(furnish, name="furnish"):
+    """``furnish`` if it is one of :data:`FURNISH`, else an InputError naming the
+    option (``name``)."""
+    if furnish not in FURNISH:
+        from popup_cli.errors import InputError
+        raise InputError(f"{name} must be one of {', '.join(FURNISH)}, got {furnish!r}")
+    return furnish
+
+
+def _material(rng, role, plain=False):
+    """A material of ``role``: a palette colour, jittered; 15 % a random colour, 3 %
+    when ``plain`` (furnish "full": homes rarely have a purple carpet)."""
     kind = str(rng.choice(MATERIALS[role]))
     pal = PALETTES[role]
     base = np.clip(np.array(pal[int(rng.integers(len(pal)))]) * rng.uniform(0.85, 1.15, 3),
-                   0, 1) if rng.random() < 0.85 else rng.uniform(0.25, 0.9, 3)
+                   0, 1) if rng.random() < (0.97 if plain else 0.85) else \
+        rng.uniform(0.25, 0.9, 3)
     if role == "ceiling":
         base = np.full(3, rng.uniform(0.75, 0.95)) * rng.uniform(0.95, 1.0, 3)
     if role == "wall" and rng.random() < 0.7:  # most homes: white, off-white, beige paint
@@ -207,16 +223,31 @@ def _material(rng, role):
             "scale": rng.uniform(0.08, 0.6), "phase": rng.uniform(0, 100, 4)}
 
 
-def random_scene(rng, rooms="home"):
+#: furnish "full": what real homes hold most, drawn more often
+FULL_KINDS = ["cabinet", "cabinet", "bed", "table", "table", "sofa", "sofa", "shelf", "shelf",
+              "wallbox", "column", "stairs", "door", "doorframe", "doorframe", "lamp", "vase",
+              "globe"]
+
+
+def random_scene(rng, rooms="home", furnish="sparse"):
     """A random room around a camera at the origin, as a :class:`Scene`; ``rooms``
-    names its size distribution in :data:`ROOM_SIZES`."""
+    names its size distribution in :data:`ROOM_SIZES`; ``furnish`` "sparse" (2-8
+    pieces, popup synth's scenes before) or "full" (6-14 pieces, mostly of what homes
+    hold, pictures, frames and a TV on the walls, a rug, 3 % random colours instead of
+    15 %: real rooms are full)."""
+    full = check_furnish(furnish) == "full"
     scene = Scene()
+    scene.plain = full
     poly, plan = floor_plan(rng, rooms)
     cam_h = rng.uniform(1.2, 1.7)  # a tripod or a hand-held 360° camera
     ceil = rng.uniform(*ROOM_SIZES[rooms]["ceiling"])
     # furniture footprints first (in floor-plan coordinates), then the camera
     pieces, blocked = [], []
-    for _ in range(int(rng.integers(2, 9))):
+    want = int(rng.integers(6, 15) if full else rng.integers(2, 9))
+    # full: up to four tries per piece (small rooms turn many away), until ``want`` stand
+    for _ in range(4 * want if full else want):
+        if full and len(pieces) == want:
+            break
         k = int(rng.integers(len(poly)))
         p0, p1 = poly[k], poly[(k + 1) % len(poly)]
         length = np.linalg.norm(p1 - p0)
@@ -224,7 +255,8 @@ def random_scene(rng, rooms="home"):
             continue
         along = (p1 - p0) / length
         inward = np.array([-along[1], along[0]])
-        kind = str(rng.choice(["cabinet", "bed", "table", "sofa", "shelf", "wallbox",
+        kind = str(rng.choice(FULL_KINDS if full else
+                              ["cabinet", "bed", "table", "sofa", "shelf", "wallbox",
                                "column", "stairs", "door", "doorframe", "lamp", "vase",
                                "globe"]))
         w = min(rng.uniform(0.5, 1.8), length - 0.3)
@@ -244,10 +276,10 @@ def random_scene(rng, rooms="home"):
     y0, y1 = -cam_h, ceil - cam_h
     lo, hi = poly.min(0) - 0.5, poly.max(0) + 0.5
     top = y1 + 8.0  # walls reach above any ceiling; what is above is never seen
-    fmat = _material(rng, "floor")
+    fmat = _material(rng, "floor", full)
     # a doorway into a second room, sometimes (rectangular plans only)
     door_wall = int(rng.integers(4)) if plan == "rect" and rng.random() < 0.35 else -1
-    wmat = _material(rng, "wall")
+    wmat = _material(rng, "wall", full)
     for k in range(len(poly)):
         (x0, z0), (x1, z1) = poly[k], poly[(k + 1) % len(poly)]
         length = np.hypot(x1 - x0, z1 - z0)
@@ -266,7 +298,7 @@ def random_scene(rng, rooms="home"):
             depth2 = rng.uniform(2.0, 4.0)
             q0, q1 = np.array([x0, z0]), np.array([x1, z1])
             r0, r1 = q0 + out * depth2, q1 + out * depth2
-            wmat2 = _material(rng, "wall")
+            wmat2 = _material(rng, "wall", full)
             for (ax, az), (bx, bz) in ((q1, r1), (r1, r0), (r0, q0)):
                 scene.quad([(ax, y0, az), (bx, y0, bz), (bx, top, bz), (ax, top, az)][::-1],
                            "wall", wmat2)
@@ -277,7 +309,7 @@ def random_scene(rng, rooms="home"):
     scene.quad([(lo[0], y0, lo[1]), (hi[0], y0, lo[1]), (hi[0], y0, hi[1]), (lo[0], y0, hi[1])],
                "floor", fmat)
     if rng.random() < 0.8:  # baseboards: a thin white slab along each wall at the floor
-        tmat = _material(rng, "trim")
+        tmat = _material(rng, "trim", full)
         bh, bd = rng.uniform(0.07, 0.15), rng.uniform(0.012, 0.022)
         for k in range(len(poly)):
             if k == door_wall:
@@ -293,6 +325,8 @@ def random_scene(rng, rooms="home"):
     for kind, centre, w, dep, yaw, along, inward in pieces:
         _furniture(scene, rng, kind, np.array([centre[0] - cx, y0, centre[1] - cz]), w, dep,
                    yaw, ceil, along, inward)
+    if full:
+        _decor(scene, rng, poly, y0, y1, door_wall)
     for _ in range(int(rng.integers(1, 4))):  # ceiling lights
         x, z = rng.uniform(poly[:, 0].min(), poly[:, 0].max()), \
             rng.uniform(poly[:, 1].min(), poly[:, 1].max())
@@ -313,10 +347,54 @@ def random_scene(rng, rooms="home"):
     return scene
 
 
+def _decor(scene, rng, poly, y0, y1, door_wall):
+    """Furnish "full": pictures and frames (and now and then a TV) hung on the walls,
+    and a rug on the floor."""
+    for k in range(len(poly)):
+        p0, p1 = poly[k], poly[(k + 1) % len(poly)]
+        length = float(np.linalg.norm(p1 - p0))
+        if k == door_wall or length < 1.2:
+            continue
+        along = (p1 - p0) / length
+        inward = np.array([-along[1], along[0]])
+        yaw = -np.arctan2(along[1], along[0])
+        for _ in range(int(rng.integers(0, 3))):
+            tv = rng.random() < 0.15
+            w = rng.uniform(0.9, 1.4) if tv else rng.uniform(0.3, 1.1)
+            h = w * 0.56 if tv else rng.uniform(0.25, 0.9)
+            if w > length - 0.4:
+                continue
+            t = rng.uniform(w / 2 + 0.2, length - w / 2 - 0.2)
+            dep = rng.uniform(0.04, 0.07) if tv else rng.uniform(0.015, 0.04)
+            bottom = y0 + (rng.uniform(0.9, 1.3) if tv else rng.uniform(1.1, 1.7))
+            if bottom + h > y1 - 0.1:
+                continue
+            mid = p0 + along * t + inward * (dep / 2 + 0.005)
+            mat = _material(rng, "furniture", True)
+            if tv:
+                mat = {**mat, "kind": "paint", "base": np.full(3, rng.uniform(0.02, 0.05))}
+            else:
+                mat = {**mat, "kind": "wallpaper", "alt": rng.uniform(0.05, 0.95, 3),
+                       "scale": rng.uniform(0.0, 0.2)}  # busy: a picture
+            scene.box(np.array([mid[0], bottom, mid[1]]), (w, h, dep), yaw, "furniture", mat,
+                      skip_bottom=False)
+    if rng.random() < 0.6:  # a rug, along the room's longest wall
+        edges = np.roll(poly, -1, axis=0) - poly
+        k = int(np.argmax(np.hypot(edges[:, 0], edges[:, 1])))
+        yaw = -np.arctan2(edges[k, 1], edges[k, 0])
+        for _ in range(20):
+            c = rng.uniform(poly.min(0), poly.max(0))
+            size = (rng.uniform(1.0, 3.0), 0.012, rng.uniform(0.7, 2.0))
+            if point_in_polygon(poly, *c) and edge_distance(poly, *c) > max(size) / 2:
+                scene.box(np.array([c[0], y0, c[1]]), size, yaw, "furniture",
+                          _material(rng, "floor", True))
+                break
+
+
 def _ceiling(scene, rng, lo, hi, y0, y1):
     """A flat, sloped or stepped ceiling over the box lo..hi (x-z); its style."""
     style = rng.choice(["flat", "flat", "sloped", "stepped"])
-    cmat = _material(rng, "ceiling")
+    cmat = _material(rng, "ceiling", getattr(scene, "plain", False))
     if style == "sloped":
         tilt = np.radians(rng.uniform(6, 18))
         axis = rng.uniform(0, np.pi)
@@ -347,7 +425,8 @@ def _ceiling(scene, rng, lo, hi, y0, y1):
 
 def _furniture(scene, rng, kind, base, w, dep, yaw, ceil, along, inward):
     """Add one piece of furniture standing at ``base`` (centre of its footprint)."""
-    mat = _material(rng, "furniture")
+    plain = getattr(scene, "plain", False)
+    mat = _material(rng, "furniture", plain)
     r = "furniture"
     if kind == "cabinet":
         scene.box(base, (w, rng.uniform(0.5, 2.0), dep), yaw, r, mat)
@@ -355,7 +434,7 @@ def _furniture(scene, rng, kind, base, w, dep, yaw, ceil, along, inward):
         h = rng.uniform(0.4, 0.6)
         scene.box(base, (w, h, dep), yaw, r, mat)
         head = base - np.array([inward[0], 0, inward[1]]) * (dep / 2 - 0.03)
-        scene.box(head, (w, h + rng.uniform(0.4, 0.7), 0.06), yaw, r, _material(rng, r))
+        scene.box(head, (w, h + rng.uniform(0.4, 0.7), 0.06), yaw, r, _material(rng, r, plain))
     elif kind == "table":
         h = rng.uniform(0.68, 0.78)
         scene.box(base + [0, h - 0.04, 0], (w, 0.04, dep), yaw, r, mat, skip_bottom=False)
@@ -383,7 +462,7 @@ def _furniture(scene, rng, kind, base, w, dep, yaw, ceil, along, inward):
                                                            min(dep, 0.35)), yaw, r, mat,
                   skip_bottom=False)
     elif kind == "column":
-        scene.box(base, (0.4, ceil + 1.5, 0.4), yaw, r, _material(rng, "wall"))
+        scene.box(base, (0.4, ceil + 1.5, 0.4), yaw, r, _material(rng, "wall", plain))
     elif kind == "stairs":
         n = int(rng.integers(4, 8))
         for k in range(n):
@@ -405,7 +484,7 @@ def _furniture(scene, rng, kind, base, w, dep, yaw, ceil, along, inward):
         scene.box(wall + np.array([inward[0], 0, inward[1]]) * 0.04 + [0, 2.05, 0],
                   (1.08, 0.08, 0.08), yaw, r, mat)
         scene.box(wall + np.array([inward[0], 0, inward[1]]) * 0.015, (0.92, 2.02, 0.03), yaw,
-                  r, _material(rng, r))
+                  r, _material(rng, r, plain))
     elif kind == "lamp":
         scene.cylinder(base, rng.uniform(0.1, 0.25), rng.uniform(0.8, 1.6), r, mat)
     elif kind == "vase":
