@@ -419,3 +419,51 @@ def test_layout_targets_only_from_the_room_kinds_asked_for(layout_run):
     assert np.isfinite(every[:, 0]).all()  # popup synth's default rooms are home-sized
     np.testing.assert_array_equal(home, every)
     assert np.isnan(large).all()
+
+
+def test_slim_and_interpolated_checkpoints(tiny_run, tmp_path):
+    """slim: the weights without the optimizer (a third of the size) still resume a
+    finished run as done; interpolate: (1 − α)·A + α·B exactly, B's config, and the
+    tools refuse what they cannot do in one line."""
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+    from popup_cli.train.loop import (TrainConfig, interpolate_checkpoints, load_checkpoint,
+                                      slim_checkpoint, train)
+    root, cfg = tiny_run
+    full = root / "run" / "last.pt"
+    slim = tmp_path / "slim.pt"
+    slim_checkpoint(full, slim)
+    assert slim.stat().st_size < 0.5 * full.stat().st_size
+    s = load_checkpoint(slim)
+    assert "optimizer" not in s and s["epoch"] == cfg.epochs
+    run = tmp_path / "run"
+    run.mkdir()
+    shutil.copy(slim, run / "last.pt")
+    logs = []
+    train(TrainConfig(**{**cfg.__dict__, "out": str(run)}), resume=True, log=logs.append)
+    assert any("weights only" in m for m in logs)
+    for k, v in load_checkpoint(run / "last.pt")["model"].items():
+        torch.testing.assert_close(v, s["model"][k])  # nothing left to train: unchanged
+    a = load_checkpoint(root / "run" / "epoch_003.pt")["model"]
+    b = load_checkpoint(full)["model"]
+    for alpha in (0.0, 0.3, 1.0):
+        interpolate_checkpoints(root / "run" / "epoch_003.pt", full, alpha, tmp_path / "i.pt")
+        got = load_checkpoint(tmp_path / "i.pt")
+        assert got["interpolated"]["alpha"] == alpha and got["config"] == s["config"]
+        for k in b:
+            want = b[k] if not b[k].is_floating_point() else \
+                ((1 - alpha) * a[k].double() + alpha * b[k].double()).float()
+            torch.testing.assert_close(got["model"][k], want, rtol=0, atol=1e-7)
+    mid = tmp_path / "mid.pt"
+    state = load_checkpoint(full)
+    state["batch"] = 1
+    torch.save(state, mid)
+    with pytest.raises(InputError, match="stopped mid-epoch"):
+        slim_checkpoint(mid, tmp_path / "x.pt")
+    tool = Path(__file__).resolve().parents[1] / "models" / "checkpoint_tools.py"
+    bad = subprocess.run([sys.executable, str(tool), "interpolate", str(full), str(full), "1.5",
+                          str(tmp_path / "y.pt")], capture_output=True, text=True)
+    assert bad.returncode == 2 and bad.stderr.strip() == \
+        "checkpoint_tools: error: alpha must be in [0, 1], got 1.5"

@@ -19,8 +19,10 @@ from conftest import ROOT
 
 
 def _copy_source(dst):
+    # the source tree as a clone has it: not the local training data and runs (GBs)
     ignore = shutil.ignore_patterns(".git", ".venv", "venv", "node_modules", "build", "dist",
-                                    "*.egg-info", "__pycache__", "out", ".pytest_cache")
+                                    "*.egg-info", "__pycache__", "out", ".pytest_cache",
+                                    "data", "runs")
     shutil.copytree(ROOT, dst, ignore=ignore)
 
 

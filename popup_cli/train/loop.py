@@ -57,6 +57,37 @@ def _atomic_save(obj, path):
     atomic_write(path, buf.getvalue())
 
 
+def slim_checkpoint(path, out):
+    """Write ``path``'s checkpoint without its optimizer and scheduler state (a
+    third of the size: what a finished stage of a recipe needs to be resumed as
+    done or to start another from). Refused for a run stopped mid-epoch."""
+    state = load_checkpoint(path)
+    if state["batch"]:
+        raise InputError(f"{path}: stopped mid-epoch (batch {state['batch']}): keep its "
+                         f"optimizer state to resume it")
+    _atomic_save({k: v for k, v in state.items() if k not in ("optimizer", "scheduler")}, out)
+
+
+def interpolate_checkpoints(a, b, alpha, out):
+    """Write the weights (1 − alpha)·A + alpha·B with B's config and history: a
+    fine-tuned network B pulled back towards the network A it started from
+    (WiSE-FT, Wortsman et al. 2022: the interpolation keeps much of the fine-tune's
+    gain in its own domain and more of A's robustness elsewhere). Both must be the
+    same network (every weight of one shape); integer buffers come from B."""
+    if not 0.0 <= alpha <= 1.0:
+        raise InputError(f"alpha must be in [0, 1], got {alpha}")
+    sa, sb = load_checkpoint(a), load_checkpoint(b)
+    ma, mb = sa["model"], sb["model"]
+    if set(ma) != set(mb) or any(ma[k].shape != mb[k].shape for k in mb):
+        raise InputError(f"{a} and {b} are not the same network")
+    mixed = {k: ((1.0 - alpha) * ma[k].double() + alpha * mb[k].double()).to(mb[k].dtype)
+             if mb[k].is_floating_point() else mb[k].clone() for k in mb}
+    state = {k: v for k, v in sb.items() if k not in ("optimizer", "scheduler")}
+    state["model"] = mixed
+    state["interpolated"] = {"a": str(a), "b": str(b), "alpha": float(alpha)}
+    _atomic_save(state, out)
+
+
 def load_checkpoint(path):
     """A checkpoint dict (``model``, ``config``, ...) from ``path``."""
     torch = _torch()
@@ -200,8 +231,19 @@ def train(cfg, *, resume=False, log=print):
             + (", the layout head new" if missing else ""))
     if state is not None:
         net.load_state_dict(state["model"])
-        opt.load_state_dict(state["optimizer"])
-        sched.load_state_dict(state["scheduler"])
+        if "optimizer" in state:
+            opt.load_state_dict(state["optimizer"])
+            sched.load_state_dict(state["scheduler"])
+        else:  # a slimmed checkpoint of a finished run (slim_checkpoint): weights only
+            if state["batch"]:
+                raise InputError(f"{ckpt_path}: holds weights only (slimmed), which can "
+                                 f"resume a finished run, not one stopped mid-epoch")
+            import warnings
+            with warnings.catch_warnings():  # stepped before any optimizer step, on purpose
+                warnings.simplefilter("ignore")
+                for _ in range(state["epoch"]):  # the schedule where it was; Adam's moments anew
+                    sched.step()
+            log("weights only (a slimmed checkpoint): Adam's moments start afresh")
         epoch, start_batch, step = state["epoch"], state["batch"], state["step"]
         history, wall = state["history"], state["wall_s"]
         log(f"resumed at epoch {epoch + 1}, batch {start_batch}, step {step}")
