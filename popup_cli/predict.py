@@ -104,10 +104,15 @@ class Model:
         """Every output popup knows, as a dict: ``depth``, ``normals`` (camera frame),
         ``boundary`` and, when the model has it, ``layout`` ((2, W) latitudes in radians:
         per column where the walls meet the floor, row 0, and the ceiling, row 1)."""
+        return self.run_batch(np.asarray(rgb)[None])[0]
+
+    def run_batch(self, rgbs):
+        """:meth:`run_all` of N images of one size ((N, H, W, 3) uint8) in one run of
+        the network: a list of N dicts."""
         from popup_cli.contract import encode_input, normals_to_camera
         from popup_cli.sphere import equirect_lonlat
-        h, w = rgb.shape[:2]
-        x = encode_input(rgb, self.contract["channels"])
+        h, w = rgbs.shape[1:3]
+        x = encode_input(rgbs, self.contract["channels"])
         names = ["depth", "normals", "boundary"] + (["layout"] if self.has_layout else [])
         try:
             got = self.session.run(names, {self.contract.get("input", "image"): x})
@@ -115,13 +120,17 @@ class Model:
             msg = str(exc).splitlines()[0].split("Status Message:")[-1].strip()[:160]
             raise InputError(f"the model cannot run at {h}x{w} ({msg}); try a larger "
                              f"--run-size") from None
-        out = dict(zip(names, got))
-        out["normals"] = normals_to_camera(out["normals"][0].transpose(1, 2, 0), self.contract,
-                                           equirect_lonlat(h, w)[0])
-        out["depth"], out["boundary"] = out["depth"][0, 0], out["boundary"][0, 0]
-        if "layout" in out:
-            out["layout"] = out["layout"][0].astype(np.float64)
-        return out
+        got = dict(zip(names, got))
+        lon = equirect_lonlat(h, w)[0]
+        outs = []
+        for i in range(len(rgbs)):
+            out = {"normals": normals_to_camera(got["normals"][i].transpose(1, 2, 0),
+                                                self.contract, lon),
+                   "depth": got["depth"][i, 0], "boundary": got["boundary"][i, 0]}
+            if "layout" in got:
+                out["layout"] = got["layout"][i].astype(np.float64)
+            outs.append(out)
+        return outs
 
 
 @lru_cache(maxsize=2)
@@ -230,11 +239,14 @@ def run_views(model, img, views=None):
         raise InputError(f"views must be 1, 2 or 4, got {views}")
     w = img.shape[1]
     acc = None
+    seen = []
     for k in range(views):
         flip, turn = k % 2 == 1, k >= 2
         x = img[:, ::-1] if flip else img
-        x = np.roll(x, w // 2, axis=1) if turn else x
-        out = model.run_all(np.ascontiguousarray(x))
+        seen.append(np.roll(x, w // 2, axis=1) if turn else x)
+    outs = model.run_batch(np.ascontiguousarray(np.stack(seen)))  # one run of the network
+    for k, out in enumerate(outs):
+        flip, turn = k % 2 == 1, k >= 2
         sign = np.array([-1.0 if flip != turn else 1.0, 1.0, -1.0 if turn else 1.0])
 
         def back(a):  # the view's columns back to the panorama's
