@@ -239,14 +239,13 @@ def run_views(model, img, views=None):
         raise InputError(f"views must be 1, 2 or 4, got {views}")
     w = img.shape[1]
     acc = None
-    seen = []
+    # one view per run: batching them is no faster on a CPU and holds the network's
+    # activations for every view at once (a 1024x2048 run: 2.4 GB per view)
     for k in range(views):
         flip, turn = k % 2 == 1, k >= 2
         x = img[:, ::-1] if flip else img
-        seen.append(np.roll(x, w // 2, axis=1) if turn else x)
-    outs = model.run_batch(np.ascontiguousarray(np.stack(seen)))  # one run of the network
-    for k, out in enumerate(outs):
-        flip, turn = k % 2 == 1, k >= 2
+        x = np.roll(x, w // 2, axis=1) if turn else x
+        out = model.run_all(np.ascontiguousarray(x))
         sign = np.array([-1.0 if flip != turn else 1.0, 1.0, -1.0 if turn else 1.0])
 
         def back(a):  # the view's columns back to the panorama's
