@@ -841,10 +841,7 @@ def _drop_short_walls(poly, min_len):
     poly = np.asarray(poly, float)
     while len(poly) > 4:
         n = len(poly)
-        t = np.roll(poly, -1, axis=0) - poly
-        length = np.hypot(t[:, 0], t[:, 1])
-        tol = 1e-9 * max(float(length.max()), 1e-12)
-        kind = np.where(np.abs(t[:, 1]) <= tol, 0, np.where(np.abs(t[:, 0]) <= tol, 1, 2))
+        t, length, kind, tol = _edge_kinds(poly)
         done = True
         for i in np.argsort(length):
             if length[i] >= min_len:
@@ -895,10 +892,7 @@ def _bridge_openings(poly, max_width):
     poly = np.asarray(poly, float)
     while len(poly) >= 8:
         n = len(poly)
-        t = np.roll(poly, -1, axis=0) - poly
-        length = np.hypot(t[:, 0], t[:, 1])
-        tol = 1e-9 * max(float(length.max()), 1e-12)
-        kind = np.where(np.abs(t[:, 1]) <= tol, 0, np.where(np.abs(t[:, 0]) <= tol, 1, 2))
+        t, length, kind, tol = _edge_kinds(poly)
         done = True
         for i in np.argsort(length):
             if length[i] >= max_width:
@@ -940,6 +934,16 @@ def _bridge_openings(poly, max_width):
         if done:
             break
     return poly
+
+
+def _edge_kinds(poly):
+    """A polygon's edges: vectors (N, 2), lengths, kinds (0 along x, 1 along z, 2
+    neither; within a relative 1e-9) and that tolerance."""
+    t = np.roll(poly, -1, axis=0) - poly
+    length = np.hypot(t[:, 0], t[:, 1])
+    tol = 1e-9 * max(float(length.max()), 1e-12)
+    kind = np.where(np.abs(t[:, 1]) <= tol, 0, np.where(np.abs(t[:, 0]) <= tol, 1, 2))
+    return t, length, kind, tol
 
 
 def _edge_line(a, b):
