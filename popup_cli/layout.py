@@ -496,8 +496,9 @@ def _opening_free(x, y, d):
 
 CORNER_REACH = 0.35  # lines meet within this share of the distance of the points between runs
 # in a Manhattan frame (auto mode) a wall along none of the image's vanishing
-# directions (align's wall_directions_deg) costs this many walls more than one along them: such a wall must explain that much more of the outline (0:
-# every run its best line, popup's outline before)
+# directions (align's wall_directions_deg) costs this many walls more than one along
+# them: such a wall must explain that much more of the outline (0: every run its best
+# line, popup's outline before)
 FREE_WALL_PENALTY = 4.0
 # and its walls at least this long, in camera heights (0: any)
 MIN_WALL = 0.4
