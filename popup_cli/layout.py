@@ -835,48 +835,23 @@ def _drop_short_walls(poly, min_len):
     """A Manhattan-frame outline without walls shorter than ``min_len``, shortest
     first: a short wall along an axis between two parallel ones turning the same way
     (a jog; bumps are :func:`_bridge_openings`') goes and its neighbours merge at
-    their length-weighted coordinate; a short off-axis wall
-    between two walls that meet goes and they meet at their intersection. A removal
-    that would leave fewer than 4 walls, fold the outline or lose the camera (the
-    origin) is not made."""
-    poly = np.asarray(poly, float)
-    while len(poly) > 4:
+    their length-weighted coordinate; a short off-axis wall between two walls that meet
+    goes and they meet at their intersection. A removal that would leave fewer than 4
+    walls, fold the outline or lose the camera (the origin) is not made."""
+    def propose(poly, i, t, length, kind):
         n = len(poly)
-        t, length, kind, tol = _edge_kinds(poly)
-        done = True
-        for i in np.argsort(length):
-            if length[i] >= min_len:
-                break
-            p, q = (i - 1) % n, (i + 1) % n
-            if kind[i] < 2 and kind[p] == kind[q] == 1 - kind[i] and t[p] @ t[q] > 0:
-                ax = kind[p]  # the neighbours' axis: 0 along x (z = c), 1 along z (x = c)
-                c = (poly[p, 1 - ax] * length[p] + poly[q, 1 - ax] * length[q]) / \
-                    max(length[p] + length[q], 1e-12)
-                merged = (np.array([0.0, 1.0]) if ax == 0 else np.array([1.0, 0.0]), -c)
-                # the merged wall meets the wall before p and the one after q
-                a = _intersect(_edge_line(poly[(p - 1) % n], poly[p]), merged)
-                b = _intersect(merged, _edge_line(poly[(q + 1) % n], poly[(q + 2) % n]))
-                if a is None or b is None:
-                    continue
-                cand = np.array([a if k == p else b if k == (q + 1) % n else poly[k]
-                                 for k in range(n) if k not in (i, q)])
-            elif kind[i] == 2:
-                l1 = _edge_line(poly[p], poly[i])
-                l2 = _edge_line(poly[q], poly[(q + 1) % n])
-                x = _intersect(l1, l2)
-                if x is None:
-                    continue
-                cand = np.array([x if k == i else poly[k] for k in range(n) if k != q])
-            else:
-                continue
-            cand = _drop_duplicates(cand, tol)
-            if len(cand) >= 4 and is_simple(cand) and polygon_area(cand) > 0 and \
-                    point_in_polygon(cand, 0.0, 0.0):
-                poly, done = cand, False
-                break
-        if done:
-            break
-    return poly
+        p, q = (i - 1) % n, (i + 1) % n
+        if kind[i] < 2 and kind[p] == kind[q] == 1 - kind[i] and t[p] @ t[q] > 0:
+            ax = kind[p]  # the neighbours' axis: 0 along x (z = c), 1 along z (x = c)
+            c = (poly[p, 1 - ax] * length[p] + poly[q, 1 - ax] * length[q]) / \
+                max(length[p] + length[q], 1e-12)
+            return _replace_walls(poly, p, q, ax, c)
+        if kind[i] == 2:
+            x = _intersect(_edge_line(poly[p], poly[i]), _edge_line(poly[q], poly[(q + 1) % n]))
+            return None if x is None else \
+                np.array([x if k == i else poly[k] for k in range(n) if k != q])
+        return None
+    return _shortest_first(poly, min_len, 5, propose)
 
 
 def _bridge_openings(poly, max_width):
@@ -890,51 +865,71 @@ def _bridge_openings(poly, max_width):
     coordinate; narrowest first. A
     removal that would leave fewer than 4 walls, fold the outline or lose the
     camera is not made."""
-    poly = np.asarray(poly, float)
-    while len(poly) >= 8:
+    def propose(poly, i, t, length, kind):
         n = len(poly)
+        k = kind[i]
+        e = [(i + s) % n for s in (-2, -1, 1, 2)]  # outer, side, side, outer
+        if k == 2 or kind[e[1]] != 1 - k or kind[e[2]] != 1 - k or \
+                kind[e[0]] != k or kind[e[3]] != k:
+            return None
+        # the coordinate across the face: z (index 1) for a face along x (k = 0)
+        c_face = poly[i, 1 - k]
+        c_a, c_b = poly[e[0], 1 - k], poly[e[3], 1 - k]
+        if (c_face - c_a) * (c_face - c_b) <= 0 or \
+                abs(c_a - c_b) >= min(abs(c_face - c_a), abs(c_face - c_b)):
+            return None  # a staircase, or walls at two depths: not a bump or a notch
+        la, lb = length[e[0]], length[e[3]]
+        c = (c_a * la + c_b * lb) / max(la + lb, 1e-12)
+        if abs(c_face) > abs(c):  # a bump out: a view through a door, or part of the room
+            u, v = poly[(i - 1) % n], poly[(i + 2) % n]  # the opening's two ends
+            seen = abs(math.degrees(math.atan2(u[0] * v[1] - u[1] * v[0], u @ v)))
+            if min(abs(c_face - c_a), abs(c_face - c_b)) < OPENING_DEPTH_RATIO * length[i] \
+                    or seen > OPENING_SEEN_DEG:
+                return None
+        return _replace_walls(poly, e[0], e[3], k, c)  # the face, its sides, the outer walls
+    return _shortest_first(poly, max_width, 8, propose)
+
+
+def _shortest_first(poly, limit, min_corners, propose):
+    """An outline simplified one wall at a time, shortest first among the walls shorter
+    than ``limit``, while it has at least ``min_corners`` corners: ``propose(poly, i,
+    t, length, kind)`` (:func:`_edge_kinds`) gives the outline without wall i, or None;
+    the first proposal that keeps at least 4 walls, a simple outline of positive area
+    and the camera (the origin) inside is taken, and the search starts again."""
+    poly = np.asarray(poly, float)
+    while len(poly) >= min_corners:
         t, length, kind, tol = _edge_kinds(poly)
-        done = True
         for i in np.argsort(length):
-            if length[i] >= max_width:
-                break
-            k = kind[i]
-            e = [(i + s) % n for s in (-2, -1, 1, 2)]  # outer, side, side, outer
-            if k == 2 or kind[e[1]] != 1 - k or kind[e[2]] != 1 - k or \
-                    kind[e[0]] != k or kind[e[3]] != k:
+            if length[i] >= limit:
+                return poly
+            cand = propose(poly, int(i), t, length, kind)
+            if cand is None:
                 continue
-            # the coordinate across the face: z (index 1) for a face along x (k = 0)
-            c_face = poly[i, 1 - k]
-            c_a, c_b = poly[e[0], 1 - k], poly[e[3], 1 - k]
-            if (c_face - c_a) * (c_face - c_b) <= 0 or \
-                    abs(c_a - c_b) >= min(abs(c_face - c_a), abs(c_face - c_b)):
-                continue  # a staircase, or walls at two depths: not a bump or a notch
-            la, lb = length[e[0]], length[e[3]]
-            c = (c_a * la + c_b * lb) / max(la + lb, 1e-12)
-            if abs(c_face) > abs(c):  # a bump out: a view through a door, or part of the room
-                u, v = poly[(i - 1) % n], poly[(i + 2) % n]  # the opening's two ends
-                seen = abs(math.degrees(math.atan2(u[0] * v[1] - u[1] * v[0], u @ v)))
-                if min(abs(c_face - c_a), abs(c_face - c_b)) < OPENING_DEPTH_RATIO * length[i] \
-                        or seen > OPENING_SEEN_DEG:
-                    continue
-            merged = (np.array([0.0, 1.0]) if k == 0 else np.array([1.0, 0.0]), -c)
-            a = _intersect(_edge_line(poly[(i - 3) % n], poly[e[0]]), merged)
-            b = _intersect(merged, _edge_line(poly[(i + 3) % n], poly[(i + 4) % n]))
-            if a is None or b is None:
-                continue
-            # corners e0 (start of the outer wall before) .. i+3 (its end after): the
-            # first and the last move onto the merged wall, the four between go
-            drop = {(i - 1) % n, i, (i + 1) % n, (i + 2) % n}
-            cand = np.array([a if j == e[0] else b if j == (i + 3) % n else poly[j]
-                             for j in range(n) if j not in drop])
             cand = _drop_duplicates(cand, tol)
             if len(cand) >= 4 and is_simple(cand) and polygon_area(cand) > 0 and \
                     point_in_polygon(cand, 0.0, 0.0):
-                poly, done = cand, False
+                poly = cand
                 break
-        if done:
-            break
+        else:
+            return poly
     return poly
+
+
+def _replace_walls(poly, first, last, axis, c):
+    """The outline with its walls ``first`` .. ``last`` (edge indices, in order around
+    it) replaced by one wall along ``axis`` (0: along x at z = c, 1: along z at x = c),
+    meeting the walls before and after them; None where it runs parallel to one."""
+    n = len(poly)
+    merged = (np.array([0.0, 1.0]) if axis == 0 else np.array([1.0, 0.0]), -c)
+    a = _intersect(_edge_line(poly[(first - 1) % n], poly[first]), merged)
+    b = _intersect(merged, _edge_line(poly[(last + 1) % n], poly[(last + 2) % n]))
+    if a is None or b is None:
+        return None
+    # corner ``first`` and corner ``last + 1`` move onto the new wall, those between go
+    gone = {(first + j) % n for j in range(1, (last - first) % n + 1)}
+    end = (last + 1) % n
+    return np.array([a if j == first else b if j == end else poly[j]
+                     for j in range(n) if j not in gone])
 
 
 def _edge_kinds(poly):
