@@ -27,3 +27,7 @@ FLOOR_MAX_TILT_DEG = 15.0
 #: A mesh vertex takes its plane's exact depth only within this ratio of the
 #: interpolated popped-up depth there (else the interpolated depth).
 VERTEX_SNAP_RATIO = 1.05
+
+#: Ways ``popup predict`` shows the network each panorama, averaged (1, 2 or 4:
+#: :func:`popup_cli.predict.run_views`); 2 = as it is and mirrored.
+VIEWS = 2

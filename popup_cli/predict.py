@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from popup_cli import constants
 from popup_cli.errors import InputError, MissingDependencyError
 
 __all__ = ["Model", "load_model", "predict_maps", "default_sizes", "normals_source",
@@ -104,15 +105,10 @@ class Model:
         """Every output popup knows, as a dict: ``depth``, ``normals`` (camera frame),
         ``boundary`` and, when the model has it, ``layout`` ((2, W) latitudes in radians:
         per column where the walls meet the floor, row 0, and the ceiling, row 1)."""
-        return self.run_batch(np.asarray(rgb)[None])[0]
-
-    def run_batch(self, rgbs):
-        """:meth:`run_all` of N images of one size ((N, H, W, 3) uint8) in one run of
-        the network: a list of N dicts."""
         from popup_cli.contract import encode_input, normals_to_camera
         from popup_cli.sphere import equirect_lonlat
-        h, w = rgbs.shape[1:3]
-        x = encode_input(rgbs, self.contract["channels"])
+        h, w = rgb.shape[:2]
+        x = encode_input(rgb, self.contract["channels"])
         names = ["depth", "normals", "boundary"] + (["layout"] if self.has_layout else [])
         try:
             got = self.session.run(names, {self.contract.get("input", "image"): x})
@@ -120,17 +116,13 @@ class Model:
             msg = str(exc).splitlines()[0].split("Status Message:")[-1].strip()[:160]
             raise InputError(f"the model cannot run at {h}x{w} ({msg}); try a larger "
                              f"--run-size") from None
-        got = dict(zip(names, got))
-        lon = equirect_lonlat(h, w)[0]
-        outs = []
-        for i in range(len(rgbs)):
-            out = {"normals": normals_to_camera(got["normals"][i].transpose(1, 2, 0),
-                                                self.contract, lon),
-                   "depth": got["depth"][i, 0], "boundary": got["boundary"][i, 0]}
-            if "layout" in got:
-                out["layout"] = got["layout"][i].astype(np.float64)
-            outs.append(out)
-        return outs
+        out = dict(zip(names, got))
+        out["normals"] = normals_to_camera(out["normals"][0].transpose(1, 2, 0), self.contract,
+                                           equirect_lonlat(h, w)[0])
+        out["depth"], out["boundary"] = out["depth"][0, 0], out["boundary"][0, 0]
+        if "layout" in out:
+            out["layout"] = out["layout"][0].astype(np.float64)
+        return out
 
 
 @lru_cache(maxsize=2)
@@ -223,7 +215,16 @@ def predict_maps(model, rgb, *, size=None, run_size=None, normals="network", vie
     return out["depth"], out["normals"], out["boundary"]
 
 
-VIEWS = 2  # the network sees the panorama this many ways (1, 2 or 4; see run_views)
+VIEWS = constants.VIEWS  # the network sees the panorama this many ways (see run_views)
+
+
+def check_views(views, name="views"):
+    """``views`` (None: :data:`VIEWS`) if it is 1, 2 or 4, else an InputError naming
+    the option (``name``)."""
+    views = VIEWS if views is None else views
+    if views not in (1, 2, 4):
+        raise InputError(f"{name} must be 1, 2 or 4, got {views}")
+    return views
 
 
 def run_views(model, img, views=None):
@@ -234,9 +235,7 @@ def run_views(model, img, views=None):
     back). Depth, boundary and the layout's latitudes are averaged, normals averaged
     and renormalised. A network trained with mirrors and yaw shifts (popup train's
     augmentation) errs differently on each: the mean is a cheap ensemble."""
-    views = VIEWS if views is None else views
-    if views not in (1, 2, 4):
-        raise InputError(f"views must be 1, 2 or 4, got {views}")
+    views = check_views(views)
     w = img.shape[1]
     acc = None
     # one view per run: batching them is no faster on a CPU and holds the network's
@@ -356,8 +355,7 @@ def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals=
 
     model = model or load_model()
     check_sizes(model, size, run_size)  # bad usage is said before any work
-    if views is not None and views not in (1, 2, 4):
-        raise InputError(f"views must be 1, 2 or 4, got {views}")
+    views = check_views(views)
     rgb = read_image_rgb(image_path)
     info = None
     if align:
@@ -367,7 +365,6 @@ def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals=
         if not info.aligned and warn is not None and rgb.shape[0] >= MIN_HEIGHT:
             warn(f"{Path(image_path).name}: not aligned ({info.reason}); left as it is")
     source = normals_source(model, normals)
-    views = VIEWS if views is None else views
     maps = _predict(model, rgb, size=size, run_size=run_size, normals=source, views=views)
     depth, nrm, boundary = maps["depth"], maps["normals"], maps["boundary"]
     work = depth.shape

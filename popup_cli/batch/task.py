@@ -30,7 +30,7 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from popup_cli.constants import MIN_AREA
+from popup_cli.constants import MIN_AREA, VIEWS
 
 __all__ = ["RunOptions", "process_item", "is_done", "skipped_record", "RESULT_NAME"]
 
@@ -57,7 +57,7 @@ class RunOptions:
     size: tuple | None = None
     run_size: tuple | None = None
     normals: str = "auto"
-    views: int = 2  # the network's views averaged (popup_cli.predict.run_views)
+    views: int = VIEWS  # the network's views averaged (popup_cli.predict.run_views)
     threads: int | None = None
     level: int | None = None
     camera_height: float | None = None

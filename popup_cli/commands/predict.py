@@ -9,6 +9,7 @@ import typer
 from popup_cli.commands.options import (Debug, ModelPath, Normals, Output, RunSize, Views,
                                         WorkSize)
 from popup_cli.commands.runner import check_option, say, stage
+from popup_cli.constants import VIEWS
 
 
 def predict(
@@ -18,7 +19,7 @@ def predict(
     size: WorkSize = None,
     run_size: RunSize = None,
     normals: Normals = "auto",
-    views: Views = 2,
+    views: Views = VIEWS,
     threads: Annotated[Optional[int], typer.Option(
         "--threads", help="ONNX Runtime threads (default: all cores).", show_default=False)]
     = None,
@@ -38,11 +39,11 @@ def predict(
 
     with stage("predict", debug):
         check_option("--threads", threads, low=1, high=1024)
-        check_option("--views", views, choices=(1, 2, 4))
         from popup_cli.bundle import write_bundle
         from popup_cli.fileio import is_stream
         from popup_cli.maps import parse_size
-        from popup_cli.predict import load_model, predict_bundle
+        from popup_cli.predict import check_views, load_model, predict_bundle
+        check_views(views, "--views")
 
         target = output
         if is_stream(output) and sys.stdout.isatty():

@@ -8,8 +8,8 @@ import typer
 
 from popup_cli.commands.options import (Debug, Level, MinArea, ModelPath, Normals, RunSize,
                                         Seed, Views, WorkSize)
-from popup_cli.commands.runner import check_option, say, stage
-from popup_cli.constants import MIN_AREA
+from popup_cli.commands.runner import say, stage
+from popup_cli.constants import MIN_AREA, VIEWS
 
 
 def _progress_reporter(total_box):
@@ -77,7 +77,7 @@ def run(
     size: WorkSize = None,
     run_size: RunSize = None,
     normals: Normals = "auto",
-    views: Views = 2,
+    views: Views = VIEWS,
     level: Level = None,
     camera_height: Annotated[Optional[float], typer.Option(
         "--camera-height", help="Rescale each scene so the floor is this many metres below "
@@ -119,8 +119,9 @@ def run(
     with stage("run", debug):
         from popup_cli.batch import RunOptions, run_batch
         from popup_cli.maps import parse_size
+        from popup_cli.predict import check_views
 
-        check_option("--views", views, choices=(1, 2, 4))
+        check_views(views, "--views")
         opts = RunOptions(model=model, size=parse_size(size) if size else None,
                           run_size=parse_size(run_size) if run_size else None,
                           normals=normals, views=views,

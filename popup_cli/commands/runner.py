@@ -53,7 +53,7 @@ def stage(name, debug=False):
 
 
 def check_option(option, value, *, low=None, high=None, low_open=False, high_open=False,
-                 odd=False, choices=None):
+                 odd=False):
     """Refuse an out-of-range or NaN option value in one line naming the option
     (exit 2). ``None`` (the option's default of "automatic") passes."""
     import math
@@ -70,7 +70,4 @@ def check_option(option, value, *, low=None, high=None, low_open=False, high_ope
         raise InputError(f"{option} must be {'<' if high_open else '≤'} {high}, got {value}")
     if odd and int(value) % 2 == 0:
         raise InputError(f"{option} must be odd, got {value}")
-    if choices is not None and value not in choices:
-        listed = ", ".join(str(c) for c in choices[:-1]) + f" or {choices[-1]}"
-        raise InputError(f"{option} must be {listed}, got {value}")
     return value
