@@ -394,7 +394,7 @@ def _decor(scene, rng, poly, y0, y1, door_wall):
 def _ceiling(scene, rng, lo, hi, y0, y1):
     """A flat, sloped or stepped ceiling over the box lo..hi (x-z); its style."""
     style = rng.choice(["flat", "flat", "sloped", "stepped"])
-    cmat = _material(rng, "ceiling", getattr(scene, "plain", False))
+    cmat = _material(rng, "ceiling", scene.plain)
     if style == "sloped":
         tilt = np.radians(rng.uniform(6, 18))
         axis = rng.uniform(0, np.pi)
@@ -425,7 +425,7 @@ def _ceiling(scene, rng, lo, hi, y0, y1):
 
 def _furniture(scene, rng, kind, base, w, dep, yaw, ceil, along, inward):
     """Add one piece of furniture standing at ``base`` (centre of its footprint)."""
-    plain = getattr(scene, "plain", False)
+    plain = scene.plain
     mat = _material(rng, "furniture", plain)
     r = "furniture"
     if kind == "cabinet":

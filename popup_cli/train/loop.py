@@ -65,7 +65,12 @@ def slim_checkpoint(path, out):
     if state["batch"]:
         raise InputError(f"{path}: stopped mid-epoch (batch {state['batch']}): keep its "
                          f"optimizer state to resume it")
-    _atomic_save({k: v for k, v in state.items() if k not in ("optimizer", "scheduler")}, out)
+    _atomic_save(_weights_only(state), out)
+
+
+def _weights_only(state):
+    """A checkpoint dict without its optimizer and scheduler state."""
+    return {k: v for k, v in state.items() if k not in ("optimizer", "scheduler")}
 
 
 def interpolate_checkpoints(a, b, alpha, out):
@@ -82,7 +87,7 @@ def interpolate_checkpoints(a, b, alpha, out):
         raise InputError(f"{a} and {b} are not the same network")
     mixed = {k: ((1.0 - alpha) * ma[k].double() + alpha * mb[k].double()).to(mb[k].dtype)
              if mb[k].is_floating_point() else mb[k].clone() for k in mb}
-    state = {k: v for k, v in sb.items() if k not in ("optimizer", "scheduler")}
+    state = _weights_only(sb)
     state["model"] = mixed
     state["interpolated"] = {"a": str(a), "b": str(b), "alpha": float(alpha)}
     _atomic_save(state, out)
