@@ -539,18 +539,23 @@ def _line_polygon(dist, penalty=None, directions=None, free_penalty=math.inf):
     cols = [np.r_[0.0, np.cumsum(np.tile(a, 2))] for a in
             (wt, wt * x, wt * y, wt * x * x, wt * x * y, wt * y * y)]
 
-    def cost(i, j):  # runs [i, j) of the doubled sequence, i and j arrays or ints
+    def residuals(i, j):
+        """Runs [i, j) of the doubled sequence (i and j arrays or ints): the relative
+        squared residuals, summed, of their best free line and of a line along each
+        of ``normals`` (a line of unit normal (u, v) leaves u²a + 2uvb + v²cc)."""
         sw, sx, sy, sxx, sxy, syy = (c[j] - c[i] for c in cols)
         sw = np.maximum(sw, 1e-300)
         a, b, cc = sxx - sx * sx / sw, sxy - sx * sy / sw, syy - sy * sy / sw
         lam = (a + cc) / 2 - np.sqrt(((a - cc) / 2) ** 2 + b * b)
-        free = np.maximum(lam, 0.0) / mw  # relative squared residuals, summed
-        if normals is None:
-            return free
-        # a line of unit normal (u, v) leaves u²a + 2uvb + v²cc
-        best = free + free_pen
-        for u, v in normals:
-            best = np.minimum(best, np.maximum(u * u * a + 2 * u * v * b + v * v * cc, 0.0) / mw)
+        along = [np.maximum(u * u * a + 2 * u * v * b + v * v * cc, 0.0) / mw
+                 for u, v in normals or ()]
+        return np.maximum(lam, 0.0) / mw, along
+
+    def cost(i, j):
+        free, along = residuals(i, j)
+        best = free + free_pen if along else free
+        for r in along:
+            best = np.minimum(best, r)
         return best
 
     min_run = 3
@@ -599,15 +604,11 @@ def _line_polygon(dist, penalty=None, directions=None, free_penalty=math.inf):
                     / np.sum(wt[idx]))
         return (along, dd) if dd >= 0 else (-along, -dd)
 
-    def direction(idx):  # the normal the run's cost chose (None: free)
+    def direction(i, j):  # the normal the cost of run [i, j) chose (None: free)
         if normals is None:
             return None
-        sw = wt[idx].sum()
-        qx = x[idx] - (wt[idx] @ x[idx]) / sw
-        qy = y[idx] - (wt[idx] @ y[idx]) / sw
-        along = [wt[idx] @ (u * qx + v * qy) ** 2 / mw for u, v in normals]
+        free, along = residuals(i, j)
         k = int(np.argmin(along))
-        free = _fit_line(x[idx], y[idx], wt[idx])[2] ** 2 * sw / mw
         if free + free_pen < along[k]:
             return None
         return np.array(normals[k])
@@ -615,7 +616,7 @@ def _line_polygon(dist, penalty=None, directions=None, free_penalty=math.inf):
     lines = []
     for i, j in runs:
         idx = np.arange(i, j) % n
-        along = direction(idx)
+        along = direction(i, j)
         nrm, dd = tls(idx, along)
         for _ in range(ENVELOPE_ITERATIONS):
             # furniture stands in front of a wall: refit on the points not nearer the
