@@ -199,7 +199,7 @@ def _snap(lines, mode, manhattan_frame):
 
 def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_frame=False,
                 scale=1.0, metric=False, outline="lines", boundary=None, fuse=False,
-                wall_directions=None):
+                wall_directions=None, rgb=None):
     """The room shell of a fitted panorama.
 
     When the fitted walls do not close a star-shaped polygon around the camera
@@ -252,6 +252,12 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
     wall_directions : list of float or None, optional
         The horizontal directions the image's lines vanish at, degrees in the plan
         from +x towards +z (``meta["align"]["wall_directions_deg"]``).
+    rgb : (H, W, 3) uint8 or None, optional
+        The panorama in the same frame. Given, each wall of the per-column outline
+        moves onto the image's floor and ceiling edges along it where both agree
+        within EDGE_WINDOW of the depth's distance (:func:`_fit_edges`): the line
+        segments are exact where the network's depth is not, and furniture in front
+        of a wall rarely hides its ceiling edge and its floor edge both.
 
     Returns
     -------
@@ -296,7 +302,7 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         dist, c_height = _boundary_distance(boundary, fy, w)
         out = _column_polygon(dist, fy, c_height if c_height else cy, scale, metric, mode,
                               manhattan_frame, bool(c_height) or ceiling is not None, outline,
-                              wall_directions)
+                              wall_directions, rgb)
         out["evidence"] = "boundary"
         return out
     if len(walls) == 0:
@@ -319,7 +325,7 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
 
     def fallback():  # the polygon of the columns' wall distances
         out = _column_polygon(measured, fy, cy, scale, metric, mode, manhattan_frame,
-                              ceiling is not None, outline, wall_directions)
+                              ceiling is not None, outline, wall_directions, rgb)
         if boundary is not None:
             out["evidence"] = "columns+boundary"
         return out
@@ -655,7 +661,7 @@ def _line_polygon(dist, penalty=None, directions=None, free_penalty=math.inf):
 
 
 def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen,
-                    outline="lines", wall_directions=None):
+                    outline="lines", wall_directions=None, rgb=None):
     """Fallback: per column the horizontal distance of its wall pixels between the
     floor and ceiling edges (their upper quartile, so furniture in front counts
     little), smoothed, and its outline as straight walls (``outline="lines"``,
@@ -681,11 +687,140 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
     if axes:
         poly = _bridge_openings(poly, max(OPENING_WIDTH, MIN_WALL) * fy)
         poly = _drop_short_walls(poly, MIN_WALL * fy)
+    if rgb is not None and len(poly) >= 3 and point_in_polygon(poly, 0.0, 0.0):
+        poly = _fit_edges(poly, image_edges(rgb), fy, cy)
     if len(poly) < 3 or not point_in_polygon(poly, 0.0, 0.0):
         raise ProcessingError("the walls do not close a polygon around the camera")
     out = _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen)
     out["evidence"] = "columns"
     return out
+
+
+# -- the image's floor and ceiling edges ------------------------------------------------
+
+EDGE_DIR_DEG = 2.0  # an image line's direction in the plan within this of the wall's
+EDGE_WINDOW = 1.35  # a wall moves to the image's edges at most this factor nearer or farther
+EDGE_TOL = 0.02  # lines within this relative distance of each other count as one edge
+EDGE_MIN_DEG = 2.0  # each of the wall's two edges spans at least this many degrees
+EDGE_MIN_LAT_DEG = 3.0  # floor lines below, ceiling lines above this latitude
+EDGE_NEIGHBOUR_DEG = 20.0  # a wall moves only between neighbours at least this far off
+
+
+def image_edges(rgb):
+    """The panorama's horizontal line segments, as candidate floor and ceiling edges.
+
+    rgb : (H, W, 3) uint8 in the bundle's (aligned) frame. Returns a dict of arrays, one
+    entry per segment wholly below or above the horizon: ``normal`` (N, 2) the plan
+    normal of its line pointing away from the camera, ``k`` (N,) its distance from the
+    camera per unit of height (a line at height |y| lies k·|y| away in the plan),
+    ``floor`` (N,) bool (below the horizon), ``lon`` (N,) the longitude of its middle,
+    ``span`` (N,) its angular length in radians.
+    """
+    from popup_cli.align import line_normals
+
+    n, weight, ends = line_normals(rgb)
+    lat = np.arcsin(np.clip(ends[..., 1], -1, 1))
+    horiz = np.hypot(n[:, 0], n[:, 2])
+    low = math.radians(EDGE_MIN_LAT_DEG)
+    floor, ceil = (lat < -low).all(1), (lat > low).all(1)
+    keep = (floor | ceil) & (horiz > 1e-6)
+    n, weight, ends, floor, horiz = n[keep], weight[keep], ends[keep], floor[keep], horiz[keep]
+    mid = ends.sum(1)
+    plan = n[:, [0, 2]] / horiz[:, None]
+    plan *= np.where((plan * mid[:, [0, 2]]).sum(1) < 0, -1.0, 1.0)[:, None]
+    return {"normal": plan, "k": np.abs(n[:, 1]) / horiz, "floor": floor,
+            "lon": np.arctan2(mid[:, 0], -mid[:, 2]), "span": weight}
+
+
+def _wall_frame(poly, i):
+    """Wall i of an outline: its plan normal u away from the camera, its distance d0
+    and the longitudes of its two ends (None when it faces away)."""
+    n = len(poly)
+    a, b = poly[i], poly[(i + 1) % n]
+    nrm, d = _edge_line(a, b)
+    u, d0 = (nrm, -d) if d < 0 else (-nrm, d)
+    if d0 <= 0:
+        return None
+    return u, d0, math.atan2(a[0], -a[1]), math.atan2(b[0], -b[1])
+
+
+def _wall_lines(edges, u, d0, lon_a, lon_b, fy, cy):
+    """The indices of the image's lines along a wall (plan normal u, d0 away, seen
+    between longitudes lon_a and lon_b) whose middles lie in its view and whose
+    distances (floor lines at −fy, ceiling lines at cy) are within EDGE_WINDOW of d0."""
+    view = (lon_b - lon_a) % (2 * math.pi)
+    if view > math.pi:  # the shorter arc: the camera sees the wall's face
+        lon_a, view = lon_b, 2 * math.pi - view
+    inside = (edges["lon"] - lon_a) % (2 * math.pi) < view
+    along = edges["normal"] @ u > math.cos(math.radians(EDGE_DIR_DEG))
+    dist = edges["k"] * np.where(edges["floor"], fy, cy)
+    near = np.abs(np.log(np.maximum(dist, 1e-12) / d0)) < math.log(EDGE_WINDOW)
+    return np.flatnonzero(inside & along & near)
+
+
+def _edge_offset(edges, idx, fy, cy):
+    """The distance of a wall from its image edges (lines ``idx`` along it): the
+    distance at which its floor lines and its ceiling lines both agree (EDGE_TOL) over
+    the widest span, each at least EDGE_MIN_DEG; None when no distance has both (the
+    floor edge hidden by furniture, a stepped ceiling: the depth's distance stays)."""
+    if not len(idx):
+        return None
+    flo = edges["floor"][idx]
+    logd = np.log(edges["k"][idx] * np.where(flo, fy, cy))
+    span = edges["span"][idx]
+    agree = np.abs(logd[:, None] - logd[None, :]) < EDGE_TOL
+    s_floor = agree.astype(float) @ np.where(flo, span, 0.0)
+    s_ceil = agree.astype(float) @ np.where(flo, 0.0, span)
+    score = np.minimum(s_floor, s_ceil)
+    best = int(np.argmax(score))
+    if score[best] < math.radians(EDGE_MIN_DEG):
+        return None
+    m = agree[best]
+    return float(np.exp(np.average(logd[m], weights=span[m])))
+
+
+def _fit_edges(poly, edges, fy, cy):
+    """The outline with each wall moved onto the image's floor and ceiling edges along
+    it (:func:`_edge_offset`), the widest walls in view first. A wall moves only when
+    its neighbours meet it at EDGE_NEIGHBOUR_DEG or more and the outline stays simple,
+    around the camera, with every edge its own way round. The ceiling's height stays
+    the planes' (voted from the edges' floor/ceiling pairs it followed the trim below
+    the ceiling: 3 % low on a popup synth room, and moved walls with it)."""
+    poly = np.asarray(poly, float)
+    n = len(poly)
+    if edges is None or not len(edges["k"]) or n < 3:
+        return poly
+    lon = np.arctan2(poly[:, 0], -poly[:, 1])
+    views = [(lon[(i + 1) % n] - lon[i]) % (2 * math.pi) for i in range(n)]
+    views = [min(v, 2 * math.pi - v) for v in views]
+    sin_min = math.sin(math.radians(EDGE_NEIGHBOUR_DEG))
+    for i in np.argsort(views)[::-1]:
+        f = _wall_frame(poly, i)
+        if f is None:
+            continue
+        u = f[0]
+        a, b = poly[i], poly[(i + 1) % n]
+        prev = _edge_line(poly[(i - 1) % n], a)
+        nxt = _edge_line(b, poly[(i + 2) % n])
+        if min(abs(prev[0][0] * u[1] - prev[0][1] * u[0]),
+               abs(nxt[0][0] * u[1] - nxt[0][1] * u[0])) < sin_min:
+            continue
+        d_new = _edge_offset(edges, _wall_lines(edges, *f, fy, cy), fy, cy)
+        if d_new is None:
+            continue
+        line = (u, -d_new)
+        pa, pb = _intersect(prev, line), _intersect(line, nxt)
+        if pa is None or pb is None:
+            continue
+        cand = poly.copy()
+        cand[i], cand[(i + 1) % n] = pa, pb
+        old_t = np.roll(poly, -1, 0) - poly
+        new_t = np.roll(cand, -1, 0) - cand
+        if (np.sum(old_t * new_t, 1) <= 0).any() or not is_simple(cand) or \
+                not point_in_polygon(cand, 0.0, 0.0):
+            continue
+        poly = cand
+    return poly
 
 
 def _nanpercentile_columns(a, q):
@@ -1046,7 +1181,8 @@ COLUMNS = ("auto", "boundary", "depth", "both")
 AUTO_COLUMNS = "both"
 
 
-def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", columns="auto"):
+def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", columns="auto",
+                  edges=True):
     """``popup layout`` on a fitted bundle, in place: ``meta["layout"]`` (DESIGN.md
     §8) and ``layout_depth`` (range in the bundle's depth units).
 
@@ -1076,6 +1212,10 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", c
         before that output); ``"both"``, the two per-column distances fused
         (:func:`room_layout`'s ``fuse``); ``"auto"`` (default): :data:`AUTO_COLUMNS`
         when the bundle has a boundary, else ``"depth"``.
+    edges : bool, optional
+        Whether the per-column outline's walls move onto the image's floor and
+        ceiling edges (``rgb`` of :func:`room_layout`; default True, when the bundle
+        has ``rgb``).
 
     Returns
     -------
@@ -1136,13 +1276,15 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", c
     lay = room_layout(depth, labels, planes, areas=areas, mode=mode,
                       manhattan_frame=bool(align.get("manhattan")), scale=scale, metric=metric,
                       outline=outline, boundary=boundary, fuse=used == "both",
-                      wall_directions=align.get("wall_directions_deg"))
+                      wall_directions=align.get("wall_directions_deg"),
+                      rgb=bundle["rgb"] if edges and "rgb" in bundle.arrays else None)
     rot = align.get("rotation") or np.eye(3).tolist()
     lay = {"frame": bundle.meta.get("frame"), "rotation": rot, **lay}
     bundle["layout_depth"] = layout_depth(lay, *depth.shape) / np.float32(lay["unit_scale"])
     bundle.meta["layout"] = lay
     bundle.add_stage("layout", {"mode": mode, "camera_height": camera_height,
                                 "outline": outline, "columns": used,
+                                "edges": bool(edges and "rgb" in bundle.arrays),
                                 "evidence": lay.get("evidence", "planes")})
     return lay
 

@@ -457,3 +457,68 @@ def test_bridge_openings_closes_a_doorway_view_but_keeps_the_room():
     assert len(got) == 4 and _is_rectilinear(got)
     # x = 2.5 along 3 m and x = 2.6 along 1.5 m: their length-weighted mean
     assert np.allclose(sorted(set(np.round(got[:, 0], 9))), [-2.0, (2.5 * 3 + 2.6 * 1.5) / 4.5])
+
+
+def _edges(lines):
+    """image_edges' dict from (plan normal, distance, floor?, longitude, span°) rows,
+    floor lines at height 1 and ceiling lines at height 1.5."""
+    n = np.array([r[0] for r in lines], float)
+    return {"normal": n / np.linalg.norm(n, axis=1, keepdims=True),
+            "k": np.array([r[1] / (1.0 if r[2] else 1.5) for r in lines]),
+            "floor": np.array([r[2] for r in lines]),
+            "lon": np.radians([r[3] for r in lines]),
+            "span": np.radians([r[4] for r in lines])}
+
+
+def test_fit_edges_moves_a_wall_only_where_its_floor_and_ceiling_edges_agree():
+    from popup_cli.layout import _fit_edges
+    room = np.array([[-2.0, -1.5], [2.0, -1.5], [2.0, 1.5], [-2.0, 1.5]])
+    front = (0.0, -1.0)  # the wall at z = -1.5, seen around longitude 0
+    both = _edges([(front, 1.65, True, 5, 20), (front, 1.65, False, -5, 30)])
+    moved = _fit_edges(room, both, 1.0, 1.5)
+    np.testing.assert_allclose(moved, [[-2, -1.65], [2, -1.65], [2, 1.5], [-2, 1.5]],
+                               atol=1e-9)
+    for lines in ([(front, 1.65, True, 5, 20)],  # the floor edge alone (a bench's foot)
+                  [(front, 1.65, True, 5, 20), (front, 1.75, False, 0, 20)],  # disagree
+                  [(front, 2.2, True, 5, 20), (front, 2.2, False, 0, 20)],  # too far off
+                  [(front, 1.65, True, 175, 20), (front, 1.65, False, 180, 20)],  # behind
+                  [((0.2, -1.0), 1.65, True, 5, 20), ((0.2, -1.0), 1.65, False, 0, 20)]):
+        np.testing.assert_array_equal(_fit_edges(room, _edges(lines), 1.0, 1.5), room)
+
+
+def test_layout_edges_put_the_wall_behind_a_wardrobe_onto_its_image_edges(tmp_path):
+    """popup synth room 12 of seed 31 (home sizes, as benchmarks/bench_layout_synth.py
+    --align): a wardrobe fills a corner, and the columns' depth puts the wall behind it
+    15 cm too near (2D IoU 0.934); the image's floor and ceiling edges of that wall
+    agree on its distance (0.989). --no-edges gives the depth's outline back."""
+    from popup_cli.align import align_bundle
+    from popup_cli.synth import synth_scene
+
+    def chain(edges):
+        b = synth_scene(31, 12, size=(256, 512), rooms="home")
+        true = np.array(b.meta["synth"]["floor_plan"])
+        b.arrays.pop("planes")
+        assert align_bundle(b).aligned and b.meta["align"]["manhattan"]
+        r = np.asarray(b.meta["align"]["rotation"])
+        true = (np.c_[true[:, 0], np.zeros(len(true)), true[:, 1]] @ r.T)[:, [0, 2]]
+        segment_bundle(b)
+        fit_bundle(b, rng=0)
+        lay = layout_bundle(b, camera_height=b.meta["synth"]["camera_height"], edges=edges)
+        assert b.meta["stages"][-1]["params"]["edges"] is edges
+        return polygon_iou(np.array(lay["polygon"]), true), lay, b
+
+    with_edges, lay, b = chain(True)
+    without, lay_without, _ = chain(False)
+    assert with_edges >= 0.98 and without <= 0.95, (with_edges, without)
+    assert lay["evidence"] == "columns" and lay["manhattan"] and len(lay["polygon"]) == 4
+    src = tmp_path / "fit.npz"
+    b.arrays.pop("layout_depth")
+    b.meta.pop("layout")
+    from popup_cli.bundle import write_bundle
+    write_bundle(b, src)
+    for flag, area in (("--edges", lay["area"]), ("--no-edges", lay_without["area"])):
+        proc = run_popup("layout", src, flag, "--camera-height",
+                         str(b.meta["synth"]["camera_height"]), "--json", tmp_path / "l.json")
+        assert proc.returncode == 0, proc.stderr
+        got = json.loads((tmp_path / "l.json").read_text())
+        assert got["area"] == pytest.approx(area)

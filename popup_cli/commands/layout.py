@@ -31,6 +31,10 @@ def layout(
                           "fitted planes and the network's depth), both (the two "
                           "fused), auto (both when the bundle has a boundary, else "
                           "depth).")] = "auto",
+    edges: Annotated[bool, typer.Option(
+        "--edges/--no-edges", help="Move the walls onto the image's floor and ceiling "
+                                   "edges where both agree (--no-edges: the depth's "
+                                   "distances alone).")] = True,
     debug: Debug = False,
 ):
     """The room shell: floor, ceiling and the walls as one closed polygon around
@@ -73,7 +77,8 @@ def layout(
             check_binary_target(output)
         bundle = read_bundle(input)
         mode = "manhattan" if manhattan else "atlanta" if atlanta else "auto"
-        lay = layout_bundle(bundle, camera_height=camera_height, mode=mode, columns=columns)
+        lay = layout_bundle(bundle, camera_height=camera_height, mode=mode, columns=columns,
+                            edges=edges)
         title = bundle.meta.get("source") or ""
         if json_out:
             atomic_write(json_out, (json.dumps(lay, indent=1) + "\n").encode())
