@@ -3,9 +3,11 @@
     python benchmarks/bench_layout.py [--real ../shared/real-panos]
 
 1. Median of 5 runs of layout_bundle on a fitted analytic room at 512x1024
-   (2 % depth and 5° normal noise, 12 boundary gaps), with its 2D IoU.
+   (2 % depth and 5° normal noise, 12 boundary gaps), with its 2D IoU; and on the
+   shipped model's bundle of EVL_360_B (its outline from the columns, with and
+   without the image's edges).
 2. When the real-panos folder is there: the shipped model's chain (predict,
-   aligned; segment; fit; layout, auto and --manhattan) on demo_aligned_rgb.png,
+   aligned; segment; fit; layout, auto, --manhattan and --no-edges) on demo_aligned_rgb.png,
    2D IoU of popup's polygon against HorizonNet's layout of the same image, both at
    camera height 1; and the EVL room from camera B at 1.535 m against the tape.
 """
@@ -79,25 +81,39 @@ def main():
     real = Path(args.real)
     if not (real / "demo_aligned_rgb.png").exists():
         return
+    b = chain(real / "EVL_360_B.jpg")
+    for edges in (True, False):
+        times = []
+        for _ in range(5):
+            c = type(b)(dict(b.arrays), json.loads(json.dumps(b.meta)))
+            t = time.perf_counter()
+            lay = layout_bundle(c, camera_height=1.535, edges=edges)
+            times.append(time.perf_counter() - t)
+        print(f"| EVL_360_B {'x'.join(map(str, b.shape))} from the shipped model "
+              f"({lay.get('evidence', 'walls')}{', image edges' if edges else ''}) | "
+              f"{statistics.median(times):.3f} | |")
     hz = horizonnet_polygon(real / "horizonnet_demo_aligned_rgb.layout.json")
     print()
     print("| photo | mode | corners | 2D IoU vs HorizonNet (camera height 1) |")
     print("|---|---|---|---|")
-    for mode in ("auto", "manhattan"):
+    variants = (("auto", True), ("manhattan", True), ("auto", False))
+    for mode, edges in variants:
         b = chain(real / "demo_aligned_rgb.png")
-        lay = layout_bundle(b, mode=mode)
-        print(f"| demo_aligned_rgb | {mode} | {len(lay['polygon'])} | "
+        lay = layout_bundle(b, mode=mode, edges=edges)
+        print(f"| demo_aligned_rgb | {mode}{'' if edges else ' --no-edges'} | "
+              f"{len(lay['polygon'])} | "
               f"{polygon_iou(lay['polygon'], hz):.3f} |")
     print()
     print("| EVL camera B (1.535 m) | mode | TV wall (tape 2.03 m) | whiteboard wall (tape 0.71 m) |")
     print("|---|---|---|---|")
-    for mode in ("auto", "manhattan"):
+    for mode, edges in variants:
         b = chain(real / "EVL_360_B.jpg")
-        lay = layout_bundle(b, camera_height=1.535, mode=mode)
+        lay = layout_bundle(b, camera_height=1.535, mode=mode, edges=edges)
         # what the tape measured: the distance from the camera to the wall straight
         # ahead along -z (the TV wall) and along -x (the whiteboard wall)
         tv, wb = ray_distance(np.array(lay["polygon"]), np.array([[0.0, -1.0], [-1.0, 0.0]]))
-        print(f"| EVL_360_B | {mode} | {tv:.2f} m ({tv / 2.03 - 1:+.0%}) | "
+        print(f"| EVL_360_B | {mode}{'' if edges else ' --no-edges'} | "
+              f"{tv:.2f} m ({tv / 2.03 - 1:+.0%}) | "
               f"{wb:.2f} m ({wb / 0.71 - 1:+.0%}) |")
     print()
     print("| EVL camera B, planes after fit --camera-height 1.535 | prior | TV wall's largest "

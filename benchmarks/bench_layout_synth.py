@@ -18,7 +18,7 @@ import argparse
 import numpy as np
 
 
-def one(bundle, camera_height, true, align=False, outline="lines"):
+def one(bundle, camera_height, true, align=False, outline="lines", edges=True):
     from popup_cli.errors import PopupError
     from popup_cli.fit import fit_bundle
     from popup_cli.layout import layout_bundle, polygon_iou
@@ -36,7 +36,7 @@ def one(bundle, camera_height, true, align=False, outline="lines"):
     segment_bundle(bundle)
     fit_bundle(bundle, rng=0)
     try:
-        lay = layout_bundle(bundle, camera_height=camera_height, outline=outline)
+        lay = layout_bundle(bundle, camera_height=camera_height, outline=outline, edges=edges)
     except PopupError as exc:
         return 0.0, 0.0, 0, str(exc)
     return (polygon_iou(np.array(lay["polygon"]), true), lay["area"] / polygon_area(true),
@@ -54,6 +54,8 @@ def main(argv=None):
                     "(default) or large (popup synth's earlier default)")
     ap.add_argument("--align", action="store_true",
                     help="align each panorama first, as predict does (Manhattan frame)")
+    ap.add_argument("--no-edges", dest="edges", action="store_false",
+                    help="layout --no-edges: the walls from the depth's distances alone")
     args = ap.parse_args(argv)
     from popup_cli.analytic import add_network_errors
     from popup_cli.synth import synth_scene
@@ -67,9 +69,9 @@ def main(argv=None):
         b = synth_scene(args.seed, i, size=size, rooms=args.rooms)
         s = b.meta["synth"]
         true = np.array(s["floor_plan"])
-        ex = one(b, s["camera_height"], true, args.align, args.outline)
+        ex = one(b, s["camera_height"], true, args.align, args.outline, args.edges)
         nl = one(add_network_errors(synth_scene(args.seed, i, size=size, rooms=args.rooms), seed=i),
-                 s["camera_height"], true, args.align, args.outline)
+                 s["camera_height"], true, args.align, args.outline, args.edges)
         res["exact"].append(ex[0])
         res["network-like"].append(nl[0])
         print(f"| {i} | {s['plan']} | {s['walls']} | {'yes' if s['doorway'] else ''} | "

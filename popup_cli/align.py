@@ -33,6 +33,7 @@ __all__ = ["AlignInfo", "find_alignment", "align_panorama", "align_bundle", "rot
 
 ALIGN_WIDTH = 1024  # the panorama is searched at this width (any input size)
 MIN_HEIGHT = 128  # smaller panoramas are not aligned (too few lines to trust)
+LSD_OFFSET = 0.625  # pixels to add to LSD's coordinates (see line_normals)
 MIN_LINES = 20  # fewer segments than this: no alignment
 MIN_VERTICAL_SUPPORT = 8
 # Evidence against chance (see _chance_ratio): measured on real rooms 5.5-11 for the
@@ -147,7 +148,10 @@ def line_normals(image, *, width=ALIGN_WIDTH, min_length_deg=1.5):
         if segs is None:
             continue
         segs = segs.reshape(-1, 4).astype(np.float64)
-        p = np.stack([segs[:, :2], segs[:, 2:]], 1)  # (N, 2, 2) x, y in face pixels
+        # (N, 2, 2) x, y in face pixels, pixel i spanning [i, i + 1) as the rays above:
+        # LSD's coordinates are 0.625 px less (pixel centres at integers, less its
+        # default 0.8 scale's 0.125; measured on step edges: 0.58-0.67)
+        p = np.stack([segs[:, :2], segs[:, 2:]], 1) + LSD_OFFSET
         xyz = np.concatenate([(p[..., :1] - face / 2) / f, -(p[..., 1:] - face / 2) / f,
                               np.ones(p.shape[:2] + (1,))], -1)
         xyz = xyz @ axes

@@ -701,6 +701,8 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
 EDGE_DIR_DEG = 2.0  # an image line's direction in the plan within this of the wall's
 EDGE_WINDOW = 1.35  # a wall moves to the image's edges at most this factor nearer or farther
 EDGE_TOL = 0.02  # lines within this relative distance of each other count as one edge
+EDGE_FLOOR_RISE = 1.12
+EDGE_CEILING_SHARE = 0.25
 EDGE_MIN_DEG = 2.0  # each of the wall's two edges spans at least this many degrees
 EDGE_MIN_LAT_DEG = 3.0  # floor lines below, ceiling lines above this latitude
 EDGE_NEIGHBOUR_DEG = 20.0  # a wall moves only between neighbours at least this far off
@@ -758,7 +760,7 @@ def _wall_lines(edges, u, d0, lon_a, lon_b, fy, cy):
     return np.flatnonzero(inside & along & near)
 
 
-def _edge_offset(edges, idx, fy, cy):
+def _edge_offset(edges, idx, fy, cy, view):
     """The distance of a wall from its image edges (lines ``idx`` along it): the
     distance at which its floor lines and its ceiling lines both agree (EDGE_TOL) over
     the widest span, each at least EDGE_MIN_DEG; None when no distance has both (the
@@ -768,10 +770,15 @@ def _edge_offset(edges, idx, fy, cy):
     flo = edges["floor"][idx]
     logd = np.log(edges["k"][idx] * np.where(flo, fy, cy))
     span = edges["span"][idx]
-    agree = np.abs(logd[:, None] - logd[None, :]) < EDGE_TOL
-    s_floor = agree.astype(float) @ np.where(flo, span, 0.0)
+    diff = logd[None, :] - logd[:, None]  # [i, j]: line j's distance over line i's
+    agree = np.abs(diff) < EDGE_TOL
+    # a wall's floor-side lines lie at or above the floor (its foot, the top of a
+    # baseboard or a cable duct): taken at the floor, at or beyond the wall
+    above = (diff > -EDGE_TOL) & (diff < math.log(EDGE_FLOOR_RISE))
+    s_floor = above.astype(float) @ np.where(flo, span, 0.0)
     s_ceil = agree.astype(float) @ np.where(flo, 0.0, span)
-    score = np.minimum(s_floor, s_ceil)
+    score = np.where(flo | (s_ceil < EDGE_CEILING_SHARE * view), 0.0,
+                     np.minimum(s_floor, s_ceil))
     best = int(np.argmax(score))
     if score[best] < math.radians(EDGE_MIN_DEG):
         return None
@@ -805,7 +812,7 @@ def _fit_edges(poly, edges, fy, cy):
         if min(abs(prev[0][0] * u[1] - prev[0][1] * u[0]),
                abs(nxt[0][0] * u[1] - nxt[0][1] * u[0])) < sin_min:
             continue
-        d_new = _edge_offset(edges, _wall_lines(edges, *f, fy, cy), fy, cy)
+        d_new = _edge_offset(edges, _wall_lines(edges, *f, fy, cy), fy, cy, views[i])
         if d_new is None:
             continue
         line = (u, -d_new)

@@ -178,7 +178,7 @@ def test_popup_synth_rooms_with_exact_maps():
     """popup synth rooms (furniture against the walls, doorways, sloped and stepped
     ceilings) through segment | fit | layout from their exact maps, against their true
     floor plans: over 16 rooms of the "large" sizes (benchmarks/bench_layout_synth.py
-    --rooms large) 13 at 2D IoU ≥ 0.97, median 0.995, worst 0.958; pinned on the first
+    --rooms large) 13 at 2D IoU ≥ 0.97, median 0.992, worst 0.950; pinned on the first
     six. (Home-sized rooms hide more of themselves behind their corners and furniture:
     a T-shaped room seen from its foot shows a third of its bar; see the README.)"""
     from popup_cli.layout import polygon_iou
@@ -478,8 +478,14 @@ def test_fit_edges_moves_a_wall_only_where_its_floor_and_ceiling_edges_agree():
     moved = _fit_edges(room, both, 1.0, 1.5)
     np.testing.assert_allclose(moved, [[-2, -1.65], [2, -1.65], [2, 1.5], [-2, 1.5]],
                                atol=1e-9)
+    # the floor-side line may lie farther (the top of a baseboard taken at the floor)
+    duct = _edges([(front, 1.80, True, 5, 20), (front, 1.65, False, -5, 30)])
+    np.testing.assert_allclose(_fit_edges(room, duct, 1.0, 1.5)[:2], [[-2, -1.65], [2, -1.65]],
+                               atol=1e-9)
     for lines in ([(front, 1.65, True, 5, 20)],  # the floor edge alone (a bench's foot)
-                  [(front, 1.65, True, 5, 20), (front, 1.75, False, 0, 20)],  # disagree
+                  [(front, 1.65, True, 5, 20), (front, 1.75, False, 0, 20)],  # floor nearer
+                  [(front, 1.95, True, 5, 20), (front, 1.65, False, 0, 20)],  # too far above
+                  [(front, 1.65, True, 5, 20), (front, 1.65, False, 0, 5)],  # ceiling too short
                   [(front, 2.2, True, 5, 20), (front, 2.2, False, 0, 20)],  # too far off
                   [(front, 1.65, True, 175, 20), (front, 1.65, False, 180, 20)],  # behind
                   [((0.2, -1.0), 1.65, True, 5, 20), ((0.2, -1.0), 1.65, False, 0, 20)]):
@@ -522,3 +528,34 @@ def test_layout_edges_put_the_wall_behind_a_wardrobe_onto_its_image_edges(tmp_pa
         assert proc.returncode == 0, proc.stderr
         got = json.loads((tmp_path / "l.json").read_text())
         assert got["area"] == pytest.approx(area)
+
+
+def test_image_edges_lie_on_the_rooms_floor_and_ceiling_edges():
+    """The line segments' distances from a rendered popup synth room (256×512, flat
+    ceiling, exact camera and ceiling heights): each wall's longest ceiling line within
+    0.6 % of the wall (measured 0.08-0.47 %; LSD's coordinates shifted by
+    align.LSD_OFFSET: without the shift 1.0-1.5 %), and a floor line within 1.5 %
+    (the floor also holds a rug's edge and the baseboard's top)."""
+    from popup_cli.layout import image_edges
+    from popup_cli.synth import synth_scene
+    b = synth_scene(31, 12, size=(256, 512), rooms="home")
+    s = b.meta["synth"]
+    fy, cy = s["camera_height"], s["ceiling_y"]
+    e = image_edges(b["rgb"])
+    plan = np.array(s["floor_plan"])
+    for a, c in zip(plan, np.roll(plan, -1, 0)):
+        t = (c - a) / np.linalg.norm(c - a)
+        u = np.array([t[1], -t[0]])
+        u = u if u @ a > 0 else -u
+        d = float(u @ a)
+        lon_a, lon_c = np.arctan2(a[0], -a[1]), np.arctan2(c[0], -c[1])
+        view = (lon_c - lon_a) % (2 * np.pi)
+        lo, view = (lon_c, 2 * np.pi - view) if view > np.pi else (lon_a, view)
+        mine = (e["normal"] @ u > np.cos(np.radians(2))) & \
+            ((e["lon"] - lo) % (2 * np.pi) < view)
+        ceil = np.flatnonzero(mine & ~e["floor"])
+        near = ceil[np.abs(e["k"][ceil] * cy / d - 1) < 0.1]
+        k = near[np.argmax(e["span"][near])]
+        assert e["k"][k] * cy == pytest.approx(d, rel=0.006), d
+        floor = np.flatnonzero(mine & e["floor"])
+        assert np.abs(e["k"][floor] * fy / d - 1).min() < 0.015, d
