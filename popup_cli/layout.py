@@ -1358,15 +1358,14 @@ def plan_svg(layout, title=""):
            '<rect width="100%" height="100%" fill="white"/>',
            f'<polygon points="{pts}" fill="#f3efe6" stroke="#222" stroke-width="6" '
            f'stroke-linejoin="miter"/>']
-    for mid, t, inward, text in _wall_labels(layout, ushort):
-        u, v = px(mid + inward * 18 / k)
-        ang = math.degrees(math.atan2(t[1], t[0]))
-        if ang > 90 or ang < -90:
-            ang += 180
+    cu, cv = px(np.zeros(2))
+    # Helvetica at 18 units: about 0.56 em per character of these labels, 18 high
+    for u, v, ang, text in _wall_labels(
+            layout, ushort, px, lambda s: (0.56 * 18 * len(s), 18.0), rotate=True,
+            keep_out=[(cu - 10, cv - 24, cu + 70, cv + 10)]):
         out.append(f'<text x="{u:.1f}" y="{v:.1f}" font-size="18" text-anchor="middle" '
                    f'dominant-baseline="middle" transform="rotate({ang:.1f} {u:.1f} {v:.1f})"'
                    f'>{text}</text>')
-    cu, cv = px(np.zeros(2))
     out.append(f'<circle cx="{cu:.1f}" cy="{cv:.1f}" r="7" fill="#c0392b"/>')
     out.append(f'<text x="{cu + 12:.1f}" y="{cv - 10:.1f}" font-size="14" fill="#c0392b">'
                f'camera</text>')
@@ -1386,9 +1385,10 @@ def plan_svg(layout, title=""):
               f'{"" if layout["metric"] else " (lengths in camera heights)"}')
     out.append(f'<text x="{size - 30}" y="{y0 + 8}" font-size="16" text-anchor="end">'
                f'{_xml(title)}</text>')
-    out.append(f'<text x="{size - 30}" y="{y0 + 34}" font-size="16" text-anchor="end">'
+    # the long lines below the scale bar's labels (they ran over its "N m" label)
+    out.append(f'<text x="{size - 30}" y="{y0 + 58}" font-size="16" text-anchor="end">'
                f'{legend}</text>')
-    out.append(f'<text x="{size - 30}" y="{y0 + 58}" font-size="13" text-anchor="end" '
+    out.append(f'<text x="{size - 30}" y="{y0 + 82}" font-size="13" text-anchor="end" '
                f'fill="#666">{len(layout["walls"])} walls, '
                f'{"right angles" if layout["manhattan"] else "general angles"}; unit: {unit}'
                f'</text>')
@@ -1396,14 +1396,65 @@ def plan_svg(layout, title=""):
     return "\n".join(out) + "\n"
 
 
-def _wall_labels(layout, unit):
-    """Per wall: its midpoint, direction, unit normal towards the camera's side and
-    its length label, for both plan renderers."""
-    for wall in layout["walls"]:
+def _wall_labels(layout, unit, px, text_size, rotate, size=800, keep_out=()):
+    """Where each wall's length label goes, for both plan renderers: per wall (in the
+    layout's order) the label's centre (u, v) in pixels, its angle in degrees (0
+    unless ``rotate``: along the wall, upright) and its text.
+
+    ``text_size(text)`` gives the label's (width, height) in pixels. Labels are placed
+    longest wall first, each at the first free place of: just inside its wall, just
+    outside, slid along the wall by up to its own width either way, then farther off;
+    free means within the canvas, clear of the other labels, of every wall line and of
+    the ``keep_out`` boxes ((u0, v0, u1, v1): the camera's mark). A label with no free
+    place keeps the first (short walls in a corner crowded on every side)."""
+    poly = np.asarray(layout["polygon"], float)
+    corners = np.array([px(p) for p in poly])
+    seg = []  # points along the wall lines, 2 px apart
+    for a, b in zip(corners, np.roll(corners, -1, 0)):
+        m = max(2, int(np.linalg.norm(b - a) / 2))
+        seg.append(a + (b - a) * np.linspace(0, 1, m)[:, None])
+    seg = np.concatenate(seg)
+    boxes = [np.asarray(b, float) for b in keep_out]
+    out = [None] * len(layout["walls"])
+    lengths = [w["length"] for w in layout["walls"]]
+    for i in np.argsort(lengths)[::-1]:
+        wall = layout["walls"][i]
         a, b = np.array(wall["from"]), np.array(wall["to"])
-        mid, t = (a + b) / 2, b - a
-        n = np.array([-t[1], t[0]]) / max(np.linalg.norm(t), 1e-12)
-        yield mid, t, (n if n @ (-mid) > 0 else -n), f'{wall["length"]:.2f} {unit}'
+        mid, t = (a + b) / 2, (b - a) / max(np.linalg.norm(b - a), 1e-12)
+        n = np.array([-t[1], t[0]])
+        inward = n if n @ (-mid) > 0 else -n
+        text = f'{wall["length"]:.2f} {unit}'
+        w, h = text_size(text)
+        ang = math.degrees(math.atan2(t[1], t[0])) if rotate else 0.0
+        if ang > 90 or ang < -90:
+            ang -= math.copysign(180.0, ang)
+        c, s = abs(math.cos(math.radians(ang))), abs(math.sin(math.radians(ang)))
+        ex, ey = c * w / 2 + s * h / 2, s * w / 2 + c * h / 2  # the label's half box
+        across = abs(inward[0]) * ex + abs(inward[1]) * ey + 8
+        centre = np.array(px(mid))
+        tries = [(side * (across + ring * (h + 6)), slide * w)
+                 for ring in range(3) for slide in (0.0, 0.6, -0.6, 1.2, -1.2)
+                 for side in (1, -1)]
+        first = None
+        for off, slide in tries:
+            p = centre + inward * off + t * slide
+            box = np.array([p[0] - ex, p[1] - ey, p[0] + ex, p[1] + ey])
+            first = p if first is None else first
+            if box[0] < 2 or box[1] < 2 or box[2] > size - 2 or box[3] > size - 2:
+                continue
+            pad = box + np.array([-3, -3, 3, 3])
+            if any(pad[0] < o[2] and o[0] < pad[2] and pad[1] < o[3] and o[1] < pad[3]
+                   for o in boxes):
+                continue
+            if ((seg[:, 0] > pad[0]) & (seg[:, 0] < pad[2]) & (seg[:, 1] > pad[1]) &
+                    (seg[:, 1] < pad[3])).any():
+                continue
+            break
+        else:
+            p = first
+        boxes.append(np.array([p[0] - ex, p[1] - ey, p[0] + ex, p[1] + ey]))
+        out[i] = (float(p[0]), float(p[1]), ang, text)
+    return out
 
 
 def _xml(text):
@@ -1437,14 +1488,17 @@ def plan_png(layout, title=""):
     cv2.polylines(img, [np.round(pts * 16).astype(np.int32)], True, (34, 34, 34), 6,
                   cv2.LINE_AA, shift=4)
     font = cv2.FONT_HERSHEY_SIMPLEX
-    for mid, _, inward, text in _wall_labels(layout, ushort):
-        (tw, th), _ = cv2.getTextSize(text, font, 0.5, 1)
-        # clear of the wall line: half the label's extent across the wall, plus a gap
-        across = abs(inward[0]) * tw / 2 + abs(inward[1]) * th / 2 + 12
-        u, v = px(mid + inward * across / k)
-        cv2.putText(img, text, (int(u - tw / 2), int(v + th / 2)), font, 0.5, (0, 0, 0), 1,
-                    cv2.LINE_AA)
     cu, cv = px(np.zeros(2))
+
+    def text_size(text):
+        (tw, th), base = cv2.getTextSize(text, font, 0.5, 1)
+        return tw, th + base
+
+    for u, v, _, text in _wall_labels(layout, ushort, px, text_size, rotate=False,
+                                      keep_out=[(cu - 10, cv - 10, cu + 10, cv + 10)]):
+        (tw, th), base = cv2.getTextSize(text, font, 0.5, 1)
+        cv2.putText(img, text, (int(round(u - tw / 2)), int(round(v + (th - base) / 2))),
+                    font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
     cv2.circle(img, (int(cu), int(cv)), 7, (43, 57, 192), -1, cv2.LINE_AA)
     cv2.fillPoly(img, [np.array([[60, 30], [70, 60], [60, 54], [50, 60]], np.int32)],
                  (34, 34, 34), cv2.LINE_AA)

@@ -559,3 +559,44 @@ def test_image_edges_lie_on_the_rooms_floor_and_ceiling_edges():
         assert e["k"][k] * cy == pytest.approx(d, rel=0.006), d
         floor = np.flatnonzero(mine & e["floor"])
         assert np.abs(e["k"][floor] * fy / d - 1).min() < 0.015, d
+
+
+def test_plan_labels_stay_clear_of_each_other_and_of_the_walls():
+    """A plan with short walls in a row (the hotel room's jogs: 0.44-0.84 camera
+    heights beside 5.2): every wall's length label, in both renderers' sizes, lies
+    clear of every other label, of every wall line and of the camera's mark, and
+    each stays near its own wall."""
+    from popup_cli.layout import _plan_geometry, _result, _wall_labels
+    poly = np.array([[-1.28, 1.87], [-1.28, 1.02], [-3.83, 1.02], [-3.83, -1.39],
+                     [1.4, -1.39], [1.4, 1.9], [0.74, 1.9], [0.74, 2.34], [-0.69, 2.34],
+                     [-0.69, 1.87]])
+    lay = _result(poly, 1.0, 0.98, 1.0, False, "auto", True, True)
+    _, px, _, _ = _plan_geometry(lay)
+    corners = np.array([px(p) for p in poly])
+    cu, cv = px(np.zeros(2))
+    for rotate, size in ((True, lambda s: (0.56 * 18 * len(s), 18.0)),
+                         (False, lambda s: (9.0 * len(s), 16.0))):
+        got = _wall_labels(lay, "h", px, size, rotate,
+                           keep_out=[(cu - 10, cv - 10, cu + 10, cv + 10)])
+        boxes = []
+        for (u, v, ang, text), wall in zip(got, lay["walls"]):
+            w, h = size(text)
+            c, s = abs(np.cos(np.radians(ang))), abs(np.sin(np.radians(ang)))
+            ex, ey = c * w / 2 + s * h / 2, s * w / 2 + c * h / 2
+            boxes.append((u - ex, v - ey, u + ex, v + ey))
+            if rotate:  # upright along its wall
+                t = np.subtract(wall["to"], wall["from"])
+                assert abs(np.sin(np.radians(ang) - np.arctan2(t[1], t[0]))) < 1e-9
+                assert -90 <= ang <= 90
+            # near its own wall: the box's centre within 2.5 label heights of it
+            a, b = np.array(px(wall["from"])), np.array(px(wall["to"]))
+            q = np.clip(np.dot([u, v] - a, b - a) / np.dot(b - a, b - a), 0, 1)
+            assert np.linalg.norm(a + q * (b - a) - [u, v]) < 2.5 * h + w / 2, text
+        for i, p in enumerate(boxes):
+            for q in boxes[i + 1:] + [(cu - 7, cv - 7, cu + 7, cv + 7)]:
+                assert p[2] <= q[0] or q[2] <= p[0] or p[3] <= q[1] or q[3] <= p[1]
+            for a, b in zip(corners, np.roll(corners, -1, 0)):
+                pts = a + (b - a) * np.linspace(0, 1, 400)[:, None]
+                inside = (pts[:, 0] > p[0]) & (pts[:, 0] < p[2]) & (pts[:, 1] > p[1]) & \
+                    (pts[:, 1] < p[3])
+                assert not inside.any()
