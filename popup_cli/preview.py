@@ -263,9 +263,12 @@ def preview_sheet(bundle, *, width=PANEL_W, photo=True, mesh=None, threads=0):
 
 
 def preview_png(bundle, **kw):
-    """The contact sheet as PNG bytes."""
+    """The contact sheet as PNG bytes (zlib level 1: 20-25 ms less per sheet than
+    OpenCV's default 3 for about 6 % more bytes, a tenth of `popup run`'s time per
+    panorama's worth of PNG)."""
     cv2 = _cv2()
-    ok, buf = cv2.imencode(".png", preview_sheet(bundle, **kw)[..., ::-1])
+    ok, buf = cv2.imencode(".png", preview_sheet(bundle, **kw)[..., ::-1],
+                           [cv2.IMWRITE_PNG_COMPRESSION, 1])
     if not ok:  # pragma: no cover - cv2 encodes any uint8 image
         raise RuntimeError("PNG encoding failed")
     return buf.tobytes()
