@@ -8,7 +8,9 @@ Two inputs per room: the exact maps (depth, derived normals and boundary) throug
 ``segment | fit | layout --camera-height``, and the same maps with network-like errors
 (``analytic.add_network_errors``: blur, 6 % low-frequency depth error, ~10° normal
 error, boundary gaps). Prints per room the 2D IoU, the metric area ratio, the corner
-count and whether the fitted walls or the per-column fallback made the polygon.
+count and whether the fitted walls or the per-column fallback made the polygon; for the
+exact maps also the 3D IoU (rooms with flat ceilings: the plan's prism between the floor
+and the ceiling) and the distance from the true corner farthest from any layout corner.
 """
 
 from __future__ import annotations
@@ -38,9 +40,22 @@ def one(bundle, camera_height, true, align=False, outline="lines", edges=True):
     try:
         lay = layout_bundle(bundle, camera_height=camera_height, outline=outline, edges=edges)
     except PopupError as exc:
-        return 0.0, 0.0, 0, str(exc)
-    return (polygon_iou(np.array(lay["polygon"]), true), lay["area"] / polygon_area(true),
-            len(lay["polygon"]), lay.get("evidence", "walls"))
+        return 0.0, 0.0, 0, str(exc), None, None
+    poly = np.array(lay["polygon"])
+    iou = polygon_iou(poly, true)
+    s = bundle.meta["synth"]
+    iou3d = None
+    if s["ceiling"] == "flat":  # a prism: 2D intersection times the common height
+        a_t, a_l = polygon_area(true), lay["area"]
+        inter2 = iou * (a_t + a_l) / (1 + iou)
+        h_t, h_l = s["ceiling_y"] + camera_height, lay["ceiling_y"] - lay["floor_y"]
+        common = max(0.0, min(s["ceiling_y"], lay["ceiling_y"]) -
+                     max(-camera_height, lay["floor_y"]))
+        iou3d = inter2 * common / (a_t * h_t + a_l * h_l - inter2 * common)
+    # the farthest true corner from its nearest layout corner (metres)
+    corner = float(np.linalg.norm(true[:, None] - poly[None], axis=-1).min(1).max())
+    return iou, lay["area"] / polygon_area(true), len(poly), lay.get("evidence", "walls"), \
+        iou3d, corner
 
 
 def main(argv=None):
@@ -62,9 +77,11 @@ def main(argv=None):
 
     size = tuple(int(v) for v in args.size.split("x"))
     print("| room | plan | walls | doorway | ceiling | exact: 2D IoU | area ratio | corners | "
-          "from | network-like: 2D IoU | area ratio | corners | from |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "from | 3D IoU | corner error (m) | network-like: 2D IoU | area ratio | corners | "
+          "from |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     res = {"exact": [], "network-like": []}
+    iou3d, corners = [], []
     for i in range(args.count):
         b = synth_scene(args.seed, i, size=size, rooms=args.rooms)
         s = b.meta["synth"]
@@ -74,14 +91,29 @@ def main(argv=None):
                  s["camera_height"], true, args.align, args.outline, args.edges)
         res["exact"].append(ex[0])
         res["network-like"].append(nl[0])
+        if ex[4] is not None:
+            iou3d.append(ex[4])
+        if ex[5] is not None:
+            corners.append(ex[5])
+        i3 = "—" if ex[4] is None else f"{ex[4]:.3f}"
+        ce = "—" if ex[5] is None else f"{ex[5]:.3f}"
         print(f"| {i} | {s['plan']} | {s['walls']} | {'yes' if s['doorway'] else ''} | "
-              f"{s['ceiling']} | {ex[0]:.3f} | {ex[1]:.3f} | {ex[2]} | {ex[3]} | {nl[0]:.3f} | "
+              f"{s['ceiling']} | {ex[0]:.3f} | {ex[1]:.3f} | {ex[2]} | {ex[3]} | {i3} | {ce} | "
+              f"{nl[0]:.3f} | "
               f"{nl[1]:.3f} | {nl[2]} | {nl[3]} |", flush=True)
     for k, v in res.items():
         v = np.array(v)
         print(f"\n{k}: 2D IoU median {np.median(v):.3f}, mean {v.mean():.3f}, worst "
               f"{v.min():.3f}; ≥ 0.97: {(v >= 0.97).sum()} of {len(v)}, ≥ 0.90: "
               f"{(v >= 0.90).sum()} of {len(v)}")
+    if iou3d:
+        v = np.array(iou3d)
+        print(f"\nexact, flat ceilings: 3D IoU median {np.median(v):.3f}, worst {v.min():.3f}; "
+              f"≥ 0.95: {(v >= 0.95).sum()} of {len(v)}")
+    if corners:
+        v = np.array(corners)
+        print(f"\nexact: farthest true corner from a layout corner median {np.median(v):.3f} m; "
+              f"within 5 cm: {(v <= 0.05).sum()} of {len(v)}")
 
 
 if __name__ == "__main__":
