@@ -496,7 +496,7 @@ def test_layout_edges_put_the_wall_behind_a_wardrobe_onto_its_image_edges(tmp_pa
     """popup synth room 12 of seed 31 (home sizes, as benchmarks/bench_layout_synth.py
     --align): a wardrobe fills a corner, and the columns' depth puts the wall behind it
     15 cm too near (2D IoU 0.934); the image's floor and ceiling edges of that wall
-    agree on its distance (0.989). --no-edges gives the depth's outline back."""
+    agree on its distance (0.993). --no-edges gives the depth's outline back."""
     from popup_cli.align import align_bundle
     from popup_cli.synth import synth_scene
 
