@@ -701,9 +701,9 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
 EDGE_DIR_DEG = 2.0  # an image line's direction in the plan within this of the wall's
 EDGE_WINDOW = 1.35  # a wall moves to the image's edges at most this factor nearer or farther
 EDGE_TOL = 0.02  # lines within this relative distance of each other count as one edge
-EDGE_FLOOR_RISE = 1.12
-EDGE_CEILING_SHARE = 0.25
-EDGE_MIN_DEG = 2.0  # each of the wall's two edges spans at least this many degrees
+EDGE_FLOOR_RISE = 1.12  # floor-side lines up to this factor beyond the ceiling edge confirm it
+EDGE_CEILING_SHARE = 0.25  # the ceiling edge's lines span at least this share of the view
+EDGE_MIN_DEG = 2.0  # the floor-side and the ceiling lines each span at least this
 EDGE_MIN_LAT_DEG = 3.0  # floor lines below, ceiling lines above this latitude
 EDGE_NEIGHBOUR_DEG = 20.0  # a wall moves only between neighbours at least this far off
 
@@ -761,10 +761,13 @@ def _wall_lines(edges, u, d0, lon_a, lon_b, fy, cy):
 
 
 def _edge_offset(edges, idx, fy, cy, view):
-    """The distance of a wall from its image edges (lines ``idx`` along it): the
-    distance at which its floor lines and its ceiling lines both agree (EDGE_TOL) over
-    the widest span, each at least EDGE_MIN_DEG; None when no distance has both (the
-    floor edge hidden by furniture, a stepped ceiling: the depth's distance stays)."""
+    """The distance of a wall from its image edges (lines ``idx`` along it, seen over
+    ``view`` radians), or None: the distance of its ceiling lines (taken at cy; those
+    within EDGE_TOL of each other, spanning EDGE_CEILING_SHARE of the view) that its
+    floor-side lines (taken at −fy) confirm at that distance or up to EDGE_FLOOR_RISE
+    beyond, as a wall's foot and the top of its baseboard lie; the pair with the most
+    span of both, each at least EDGE_MIN_DEG. None when no ceiling edge has them (a
+    floor edge hidden by furniture, no ceiling line): the depth's distance stays."""
     if not len(idx):
         return None
     flo = edges["floor"][idx]
@@ -791,8 +794,8 @@ def _fit_edges(poly, edges, fy, cy):
     it (:func:`_edge_offset`), the widest walls in view first. A wall moves only when
     its neighbours meet it at EDGE_NEIGHBOUR_DEG or more and the outline stays simple,
     around the camera, with every edge its own way round. The ceiling's height stays
-    the planes' (voted from the edges' floor/ceiling pairs it followed the trim below
-    the ceiling: 3 % low on a popup synth room, and moved walls with it)."""
+    the planes' (voted from the walls' floor/ceiling line pairs it settled on a wrong
+    pairing, 3 % low on a popup synth room, and moved the walls with it)."""
     poly = np.asarray(poly, float)
     n = len(poly)
     if edges is None or not len(edges["k"]) or n < 3:
