@@ -28,6 +28,8 @@ def main(argv=None):
     ap.add_argument("--model", default=None, help="ONNX model (default: the shipped one)")
     ap.add_argument("--data", default="data/synth128v3")
     ap.add_argument("--count", type=int, default=50)
+    ap.add_argument("--no-edges", dest="edges", action="store_false",
+                    help="layout --no-edges: the walls from the maps alone")
     args = ap.parse_args(argv)
     import cv2
 
@@ -64,7 +66,8 @@ def main(argv=None):
                 continue
             c = type(b)(dict(b.arrays), {**b.meta})
             try:
-                lay = layout_bundle(c, camera_height=s["camera_height"], columns=cols)
+                lay = layout_bundle(c, camera_height=s["camera_height"], columns=cols,
+                                    edges=args.edges)
                 rows[cols].append((polygon_iou(np.array(lay["polygon"]), plan),
                                    lay["area"] / polygon_area(plan)))
             except PopupError:
