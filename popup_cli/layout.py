@@ -414,7 +414,11 @@ def _trace_polygon(dist):
     return approx.astype(np.float64)
 
 
-LINE_PENALTY = 0.1  # a new wall must explain this much relative squared residual (see below)
+# a new wall must explain this much squared residual (see _line_polygon), the outline
+# taken at LINE_UNIT units per camera height (so that the walls do not depend on the
+# depth's unit: metres after fit --camera-height, the network's own units without it)
+LINE_PENALTY = 0.08
+LINE_UNIT = 1.5
 MAX_OUTLINE_POINTS = 256
 
 
@@ -505,7 +509,7 @@ CORNER_REACH = 0.35  # lines meet within this share of the distance of the point
 # directions (align's wall_directions_deg) costs this many walls more than one along
 # them: such a wall must explain that much more of the outline (0: every run its best
 # line, popup's outline before)
-FREE_WALL_PENALTY = 4.0
+FREE_WALL_PENALTY = 5.0
 # and its walls at least this long, in camera heights (0: any)
 MIN_WALL = 0.4
 # and its bumps and notches narrower than this, in camera heights, bridged (0: none)
@@ -674,8 +678,13 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
     else:
         directions, free = None, math.inf
     axes = directions is not None
-    poly = _line_polygon(dist, directions=directions, free_penalty=free) \
+    # the outline in units of LINE_UNIT per camera height: the dynamic programming's
+    # residuals are lengths², so the same room in metres and in the network's own
+    # units (fit --camera-height or not) would otherwise get different walls
+    unit = LINE_UNIT / fy
+    poly = _line_polygon(dist * unit, directions=directions, free_penalty=free) \
         if outline == "lines" else None
+    poly = poly / unit if poly is not None else None
     if poly is None:
         poly = _trace_polygon(dist)
     if mode == "manhattan":

@@ -254,13 +254,49 @@ def test_outline_lines_continue_a_wall_behind_a_wardrobe():
 
 
 def test_outline_lines_smooth_a_wavy_network_depth():
+    # (distances in LINE_UNIT = 1.5 units per camera height: RECT seen from 1.5 m)
     from popup_cli.layout import _line_polygon, _trace_polygon
     w = 512
     lon = (np.arange(w) + 0.5) / w * 2 * np.pi - np.pi
+    for amp, most in ((0.02, 4), (0.03, 6)):  # the 4 walls back from a 2 % wave
+        wavy = _column_distances(RECT, w) * (1 + amp * np.sin(3 * lon + 1)
+                                             + amp / 2 * np.sin(7 * lon))
+        lines, trace = _line_polygon(wavy), _trace_polygon(wavy)
+        assert len(lines) <= most < len(trace), (amp, len(lines), len(trace))
+        assert polygon_iou(lines, RECT) > 0.96
+    # a 4 % + 2 % wave: 10 corners, as many as Douglas-Peucker's, still the room
     wavy = _column_distances(RECT, w) * (1 + 0.04 * np.sin(3 * lon + 1) + 0.02 * np.sin(7 * lon))
-    lines, trace = _line_polygon(wavy), _trace_polygon(wavy)
-    assert len(lines) <= 8 < len(trace) and polygon_iou(lines, RECT) > 0.93, (len(lines),
-                                                                               len(trace))
+    lines = _line_polygon(wavy)
+    assert len(lines) <= len(_trace_polygon(wavy)) and polygon_iou(lines, RECT) > 0.94
+
+
+def test_the_walls_do_not_depend_on_the_depth_unit():
+    """The same maps in metres (fit --camera-height) and in the network's own units (fit,
+    then layout --camera-height) give the same room: the per-column outline is taken at a
+    fixed number of units per camera height (a bug until session 9: 0001_rgb came out
+    with 6 corners and 38 m² one way and 8 and 44 m² the other)."""
+    from popup_cli.analytic import add_network_errors
+    truth = analytic_room(256, seed=0)
+    h = truth.meta["analytic"]["camera_height"]
+    b = add_network_errors(analytic_room(256, seed=0), seed=0)
+    for key in ("labels", "planes"):
+        b.arrays.pop(key)
+    segment_bundle(b)
+    fit_bundle(b, rng=0)
+    lays = []
+    for k in (1.0, 0.62, 1.9):
+        c = type(b)(arrays={key: v.copy() for key, v in b.arrays.items()},
+                    meta=json.loads(json.dumps(b.meta)))
+        for key in ("depth", "plane_depth"):
+            c.arrays[key] = (c.arrays[key] * k).astype(np.float32)
+        c.arrays["boundary"] = (c.arrays["boundary"] / k).astype(np.float32)  # 1/m
+        c.arrays["planes"] = c.arrays["planes"] * np.array([1, 1, 1, k], np.float32)
+        lays.append(layout_bundle(c, camera_height=h))
+    assert lays[0]["evidence"] == "columns"  # the outline this is about
+    for lay in lays[1:]:
+        assert lay["evidence"] == lays[0]["evidence"]
+        np.testing.assert_allclose(lay["polygon"], lays[0]["polygon"], atol=1e-4)
+        assert lay["area"] == pytest.approx(lays[0]["area"], rel=1e-4)
 
 
 def _shell_boundary(truth, w, noise_deg=0.0, seed=0):
