@@ -697,7 +697,8 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
         poly = _bridge_openings(poly, max(OPENING_WIDTH, MIN_WALL) * fy)
         poly = _drop_short_walls(poly, MIN_WALL * fy)
     if rgb is not None and len(poly) >= 3 and point_in_polygon(poly, 0.0, 0.0):
-        poly = _fit_edges(poly, image_edges(rgb), fy, cy)
+        edges = image_edges(rgb)
+        poly = _fit_edges(_merge_jogs(poly, edges, fy, cy), edges, fy, cy)
     if len(poly) < 3 or not point_in_polygon(poly, 0.0, 0.0):
         raise ProcessingError("the walls do not close a polygon around the camera")
     out = _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen)
@@ -725,7 +726,8 @@ def image_edges(rgb):
     normal of its line pointing away from the camera, ``k`` (N,) its distance from the
     camera per unit of height (a line at height |y| lies k·|y| away in the plan),
     ``floor`` (N,) bool (below the horizon), ``lon`` (N,) the longitude of its middle,
-    ``span`` (N,) its angular length in radians.
+    ``span`` (N,) its angular length in radians, ``ends`` (N, 2) the longitudes of its
+    two ends.
     """
     from popup_cli.align import line_normals
 
@@ -740,7 +742,8 @@ def image_edges(rgb):
     plan = n[:, [0, 2]] / horiz[:, None]
     plan *= np.where((plan * mid[:, [0, 2]]).sum(1) < 0, -1.0, 1.0)[:, None]
     return {"normal": plan, "k": np.abs(n[:, 1]) / horiz, "floor": floor,
-            "lon": np.arctan2(mid[:, 0], -mid[:, 2]), "span": weight}
+            "lon": np.arctan2(mid[:, 0], -mid[:, 2]), "span": weight,
+            "ends": np.arctan2(ends[..., 0], -ends[..., 2])}
 
 
 def _wall_frame(poly, i):
@@ -796,6 +799,81 @@ def _edge_offset(edges, idx, fy, cy, view):
         return None
     m = agree[best]
     return float(np.exp(np.average(logd[m], weights=span[m])))
+
+
+def _arc(lon_a, lon_b):
+    """The shorter arc between two longitudes: (its start, its length in radians)."""
+    view = (lon_b - lon_a) % (2 * math.pi)
+    return (lon_b, 2 * math.pi - view) if view > math.pi else (lon_a, view)
+
+
+def _covered(ends, lon_a, view):
+    """The share of the arc from ``lon_a`` over ``view`` radians that the lines with
+    end longitudes ``ends`` (N, 2) cover (their union, on a grid of 1/2°)."""
+    if not len(ends):
+        return 0.0
+    grid = lon_a + np.linspace(0.0, view, max(2, int(math.degrees(view) * 2) + 1))
+    start, s = (np.array(x)[:, None] for x in zip(*(_arc(a, b) for a, b in ends)))
+    return float(((grid[None, :] - start) % (2 * math.pi) <= s).any(0).mean())
+
+
+EDGE_JOG_MAX = 1.0  # a jog this short (camera heights; 0: none) under one straight ceiling edge goes
+
+
+def _merge_jogs(poly, edges, fy, cy):
+    """The outline with its short jogs removed where the image's ceiling edge runs
+    straight across them: two parallel walls joined by a jog at most EDGE_JOG_MAX
+    camera heights long become one wall at the distance of the ceiling lines along
+    both (taken at cy, within EDGE_TOL of each other, covering EDGE_CEILING_SHARE of
+    each wall's view, lying within the jog; a real step of a wall steps its ceiling
+    edge too). The column
+    outline makes such jogs where the depth along a wall is uneven: a bed or a
+    wardrobe in front of part of it, a network's wavy depth."""
+    poly = np.asarray(poly, float)
+    if not EDGE_JOG_MAX or edges is None or not len(edges["k"]):
+        return poly
+    cos_par = math.cos(math.radians(2 * EDGE_DIR_DEG))
+    changed = True
+    while changed and len(poly) >= 6:
+        changed = False
+        n = len(poly)
+        for i in range(n):
+            fa, fb = _wall_frame(poly, i), _wall_frame(poly, (i + 2) % n)
+            jog = np.linalg.norm(poly[(i + 2) % n] - poly[(i + 1) % n])
+            if fa is None or fb is None or fa[0] @ fb[0] < cos_par or jog > EDGE_JOG_MAX * fy:
+                continue
+            u = (fa[0] + fb[0]) / np.linalg.norm(fa[0] + fb[0])
+            idx = _wall_lines(edges, u, (fa[1] + fb[1]) / 2, fa[2], fb[3], fy, cy)
+            idx = idx[~edges["floor"][idx]]
+            if not len(idx):
+                continue
+            logd = np.log(edges["k"][idx] * cy)
+            best = None
+            for j in np.argsort(-edges["span"][idx]):  # each line's cluster, longest first
+                m = np.abs(logd - logd[j]) < EDGE_TOL
+                ok = all(_covered(edges["ends"][idx[m]], *_arc(f[2], f[3])) >=
+                         EDGE_CEILING_SHARE for f in (fa, fb))
+                if ok:
+                    best = float(np.exp(np.average(logd[m], weights=edges["span"][idx[m]])))
+                    break
+            lo, hi = sorted((fa[1], fb[1]))
+            if best is None or not lo * (1 - EDGE_TOL) <= best <= hi * (1 + EDGE_TOL):
+                continue  # (the one wall lies within the jog: its near or far side)
+            prev = _edge_line(poly[(i - 1) % n], poly[i])
+            nxt = _edge_line(poly[(i + 3) % n], poly[(i + 4) % n])
+            line = (u, -best)
+            pa, pb = _intersect(prev, line), _intersect(line, nxt)
+            if pa is None or pb is None:
+                continue
+            keep = [k for k in range(n) if k not in {i % n, (i + 1) % n, (i + 2) % n, (i + 3) % n}]
+            cand = np.array([pa, pb] + [poly[k] for k in
+                                        [(i + 4 + t) % n for t in range(len(keep))]])
+            if len(cand) < 3 or not is_simple(cand) or not point_in_polygon(cand, 0.0, 0.0) \
+                    or polygon_area(cand) <= 0:
+                continue
+            poly, changed = cand, True
+            break
+    return poly
 
 
 def _fit_edges(poly, edges, fy, cy):
@@ -1233,8 +1311,8 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", c
         when the bundle has a boundary, else ``"depth"``.
     edges : bool, optional
         Whether the per-column outline's walls move onto the image's floor and
-        ceiling edges (``rgb`` of :func:`room_layout`; default True, when the bundle
-        has ``rgb``).
+        ceiling edges and its short jogs under one straight ceiling edge go
+        (``rgb`` of :func:`room_layout`; default True, when the bundle has ``rgb``).
 
     Returns
     -------

@@ -503,7 +503,30 @@ def _edges(lines):
             "k": np.array([r[1] / (1.0 if r[2] else 1.5) for r in lines]),
             "floor": np.array([r[2] for r in lines]),
             "lon": np.radians([r[3] for r in lines]),
-            "span": np.radians([r[4] for r in lines])}
+            "span": np.radians([r[4] for r in lines]),
+            "ends": np.radians([[r[3] - r[4] / 2, r[3] + r[4] / 2] for r in lines])}
+
+
+def test_merge_jogs_joins_walls_under_one_straight_ceiling_edge():
+    """A jog of the column outline (a bed along part of a wall) under one straight
+    ceiling edge is no step of the wall: both walls become one at the edge's distance;
+    a real step steps its ceiling edge too and stays, and so does a long jog."""
+    from popup_cli.layout import _merge_jogs
+    jog = np.array([[-2, -3], [3, -3], [3, -1], [2.4, -1], [2.4, 1.5], [-2, 1.5]], float)
+    right = (1.0, 0.0)  # walls facing +x, seen from longitude 45° to 122°
+    one = _edges([(right, 2.6, False, 83, 74)])
+    got = _merge_jogs(jog, one, 1.0, 1.5)
+    room = [[-2, -3], [2.6, -3], [2.6, 1.5], [-2, 1.5]]
+    assert len(got) == 4 and _corner_error(got, room) < 1e-9
+    # a ceiling line longer than both walls' views is cut to them (the corners stay)
+    assert _corner_error(_merge_jogs(jog, _edges([(right, 2.6, False, 90, 120)]), 1.0, 1.5),
+                         room) < 1e-9
+    for lines in ([(right, 3.0, False, 58, 25), (right, 2.4, False, 95, 50)],  # a real step
+                  [(right, 2.6, False, 95, 50)],  # the edge along one wall only
+                  [(right, 2.6, True, 83, 74)],  # a floor line (furniture's foot)
+                  [((1.0, 0.2), 2.6, False, 83, 74)]):  # not along the walls
+        np.testing.assert_array_equal(_merge_jogs(jog, _edges(lines), 1.0, 1.5), jog)
+    np.testing.assert_array_equal(_merge_jogs(jog, one, 0.5, 1.5), jog)  # 1.2 heights long
 
 
 def test_fit_edges_moves_a_wall_only_where_its_floor_and_ceiling_edges_agree():

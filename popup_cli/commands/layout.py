@@ -33,8 +33,9 @@ def layout(
                           "depth).")] = "auto",
     edges: Annotated[bool, typer.Option(
         "--edges/--no-edges", help="Move the walls onto the image's floor and ceiling "
-                                   "edges where both agree (--no-edges: the depth's "
-                                   "distances alone).")] = True,
+                                   "edges where both agree, and drop short jogs "
+                                   "under one straight ceiling edge (--no-edges: the "
+                                   "depth's distances alone).")] = True,
     debug: Debug = False,
 ):
     """The room shell: floor, ceiling and the walls as one closed polygon around
