@@ -523,6 +523,7 @@ def test_merge_jogs_joins_walls_under_one_straight_ceiling_edge():
                          room) < 1e-9
     for lines in ([(right, 3.0, False, 58, 25), (right, 2.4, False, 95, 50)],  # a real step
                   [(right, 2.6, False, 95, 50)],  # the edge along one wall only
+                  [(right, 3.2, False, 83, 74)],  # beyond both walls (a soffit's edge)
                   [(right, 2.6, True, 83, 74)],  # a floor line (furniture's foot)
                   [((1.0, 0.2), 2.6, False, 83, 74)]):  # not along the walls
         np.testing.assert_array_equal(_merge_jogs(jog, _edges(lines), 1.0, 1.5), jog)
