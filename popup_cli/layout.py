@@ -698,7 +698,8 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
         poly = _drop_short_walls(poly, MIN_WALL * fy)
     if rgb is not None and len(poly) >= 3 and point_in_polygon(poly, 0.0, 0.0):
         edges = image_edges(rgb)
-        poly = _fit_edges(_merge_jogs(poly, edges, fy, cy), edges, fy, cy)
+        poly = _merge_jogs(_fill_notches(poly, edges, fy, cy), edges, fy, cy)
+        poly = _fit_edges(poly, edges, fy, cy)
     if len(poly) < 3 or not point_in_polygon(poly, 0.0, 0.0):
         raise ProcessingError("the walls do not close a polygon around the camera")
     out = _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen)
@@ -817,7 +818,8 @@ def _covered(ends, lon_a, view):
     return float(((grid[None, :] - start) % (2 * math.pi) <= s).any(0).mean())
 
 
-EDGE_JOG_MAX = 1.0  # a jog this short (camera heights; 0: none) under one straight ceiling edge goes
+EDGE_JOG_MAX = 1.0  # a jog this short (camera heights) under one straight ceiling edge goes (0: no jog
+# merging and no notch filling: _merge_jogs, _fill_notches)
 
 
 def _merge_jogs(poly, edges, fy, cy):
@@ -870,6 +872,68 @@ def _merge_jogs(poly, edges, fy, cy):
                                         [(i + 4 + t) % n for t in range(len(keep))]])
             if len(cand) < 3 or not is_simple(cand) or not point_in_polygon(cand, 0.0, 0.0) \
                     or polygon_area(cand) <= 0:
+                continue
+            poly, changed = cand, True
+            break
+    return poly
+
+
+def _ceiling_cover(edges, u, d0, lon_a, lon_b, arc, fy, cy, beyond):
+    """The distance of the image's ceiling lines along a wall (plan normal u, d0 away,
+    its lines' middles between lon_a and lon_b) that cover EDGE_CEILING_SHARE of
+    ``arc`` (start, length) at one distance (within EDGE_TOL) beyond ``beyond``; None
+    when no such lines. The longest line's cluster first."""
+    idx = _wall_lines(edges, u, d0, lon_a, lon_b, fy, cy)
+    idx = idx[~edges["floor"][idx]]
+    if not len(idx):
+        return None
+    logd = np.log(edges["k"][idx] * cy)
+    for j in np.argsort(-edges["span"][idx]):
+        if logd[j] <= math.log(beyond * (1 + EDGE_TOL)):
+            continue
+        m = np.abs(logd - logd[j]) < EDGE_TOL
+        if _covered(edges["ends"][idx[m]], *arc) >= EDGE_CEILING_SHARE:
+            return float(np.exp(np.average(logd[m], weights=edges["span"][idx[m]])))
+    return None
+
+
+def _fill_notches(poly, edges, fy, cy):
+    """The outline with its notches at corners filled where the image's ceiling edges
+    run on behind them: walls A, B, C, D in turn, A parallel to C and B to D, B and C
+    nearer than D and A (furniture standing in the corner: a wardrobe, shelves), the
+    ceiling edge along A continuing across B's view or the one along D across C's,
+    beyond the notch: B and C go and A meets D at their corner. A room's own
+    inner corner (an L) has walls up to its ceiling and so no edge behind them."""
+    poly = np.asarray(poly, float)
+    if not EDGE_JOG_MAX or edges is None or not len(edges["k"]):
+        return poly
+    cos_par = math.cos(math.radians(2 * EDGE_DIR_DEG))
+    changed = True
+    while changed and len(poly) >= 5:
+        changed = False
+        n = len(poly)
+        for i in range(n):
+            f = [_wall_frame(poly, (i + t) % n) for t in range(4)]
+            if any(x is None for x in f) or f[0][0] @ f[2][0] < cos_par or \
+                    f[1][0] @ f[3][0] < cos_par or f[2][1] >= f[0][1] or f[1][1] >= f[3][1]:
+                continue
+            a_line = _edge_line(poly[i], poly[(i + 1) % n])
+            d_line = _edge_line(poly[(i + 3) % n], poly[(i + 4) % n])
+            p = _intersect(a_line, d_line)
+            if p is None or np.linalg.norm(p) <= np.linalg.norm(poly[(i + 2) % n]):
+                continue
+            # A's ceiling edge across B's view, or D's across C's (the furniture's top
+            # may hide the one nearer the camera's eye line)
+            if _ceiling_cover(edges, f[0][0], f[0][1], f[0][2], f[1][3],
+                              _arc(f[1][2], f[1][3]), fy, cy, f[2][1]) is None and \
+                    _ceiling_cover(edges, f[3][0], f[3][1], f[2][2], f[3][3],
+                                   _arc(f[2][2], f[2][3]), fy, cy, f[1][1]) is None:
+                continue
+            drop = {(i + 1) % n, (i + 2) % n, (i + 3) % n}
+            cand = np.array([p if k == (i + 2) % n else poly[k] for k in range(n)
+                             if k not in drop or k == (i + 2) % n])
+            if not is_simple(cand) or not point_in_polygon(cand, 0.0, 0.0) or \
+                    polygon_area(cand) <= polygon_area(poly):
                 continue
             poly, changed = cand, True
             break

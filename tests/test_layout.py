@@ -507,6 +507,26 @@ def _edges(lines):
             "ends": np.radians([[r[3] - r[4] / 2, r[3] + r[4] / 2] for r in lines])}
 
 
+def test_fill_notches_fills_a_corner_behind_furniture_under_the_ceiling_edge():
+    """A notch at a corner of the column outline (a wardrobe standing there) goes where
+    the ceiling edge of either wall runs on behind it; a room's own inner corner, whose
+    walls show only their own ceiling edges, stays."""
+    from popup_cli.layout import _fill_notches
+    notch = np.array([[-1.4, -0.3], [-1.4, -0.9], [3.5, -0.9], [3.5, 1.5], [-3.2, 1.5],
+                      [-3.2, -0.3]], float)
+    room = [[-3.2, -0.9], [3.5, -0.9], [3.5, 1.5], [-3.2, 1.5]]
+    front, left = (0.0, -1.0), (-1.0, 0.0)
+    for lines in ([(front, 0.9, False, 0, 147)],  # the front wall's edge across the notch
+                  [(left, 3.2, False, -94, 40)]):  # the left wall's
+        got = _fill_notches(notch, _edges(lines), 1.0, 1.5)
+        assert len(got) == 4 and _corner_error(got, room) < 1e-9, lines
+    own = [(front, 0.3, False, -81, 6), (left, 1.4, False, -67, 20),  # the notch's own
+           (front, 0.9, False, 10, 130), (left, 3.2, False, -100, 28)]  # and the walls'
+    for lines in (own, [(front, 0.9, True, 0, 147)],  # a floor line (furniture's foot)
+                  [((0.0, 1.0), 1.5, False, 180, 60)]):  # the back wall's only
+        np.testing.assert_array_equal(_fill_notches(notch, _edges(lines), 1.0, 1.5), notch)
+
+
 def test_merge_jogs_joins_walls_under_one_straight_ceiling_edge():
     """A jog of the column outline (a bed along part of a wall) under one straight
     ceiling edge is no step of the wall: both walls become one at the edge's distance;
