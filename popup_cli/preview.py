@@ -5,6 +5,8 @@ Panels (each an equirectangular 2:1 image, or a render of the same size):
     rgb            | depth (colour map, scale bar in metres) | normals
     boundary map   | plane segments over the rgb             | popped-up depth
     mesh, inside   | mesh from above (cut at camera height)  | mesh by plane, from above
+                     (+ the room layout's walls, when the
+                     bundle has meta["layout"])
 
 Renders use Open3D's ray casting (no GPU, no display). Panels whose map the
 bundle lacks say so. ``photo=False`` leaves the photograph out (grey instead of
@@ -136,8 +138,13 @@ def _shell_lines(img, shell):
     return out
 
 
-def _renders(mesh, w, h, threads=0):
-    """Three (h, w, 3) renders of the popped-up mesh: inside, plan view, dollhouse."""
+LAYOUT_COLOUR = (255, 200, 40)  # the room layout's walls drawn over the view from above
+
+
+def _renders(mesh, w, h, threads=0, layout=None):
+    """Three (h, w, 3) renders of the popped-up mesh: inside, plan view, dollhouse;
+    ``layout`` (a bundle's ``meta["layout"]``): its walls drawn over the plan view, at
+    the cut (eye level), where the mesh's walls are cut."""
     from popup_cli.mesh import Mesh, plane_palette
     from popup_cli.render import raycast_scene, render_mesh
 
@@ -157,15 +164,28 @@ def _renders(mesh, w, h, threads=0):
                          fov_deg=100, background=BG, scene=scene, threads=threads)
     # the views from above see the room cut open at eye level (y = 0): the same
     # scene, each ray starting at the section (one scene for all three views)
-    top = render_mesh(mesh, (0, 2.2 * radius, 1e-3), (0, floor, 0), width=w, height=h,
+    top_eye, top_at = (0, 2.2 * radius, 1e-3), (0, floor, 0)
+    top = render_mesh(mesh, top_eye, top_at, width=w, height=h,
                       fov_deg=90, background=BG, scene=scene, threads=threads, below=0.0)
+    top_label = "from above, cut at eye level"
+    if layout and layout.get("polygon"):
+        from popup_cli.render import project_points
+        cv2 = _cv2()
+        poly = np.asarray(layout["polygon"], float) / float(layout.get("unit_scale") or 1.0)
+        px = project_points(np.c_[poly[:, 0], np.zeros(len(poly)), poly[:, 1]], top_eye,
+                            top_at, width=w, height=h, fov_deg=90)
+        if np.isfinite(px).all():
+            top = top.copy()
+            cv2.polylines(top, [np.round(px - 0.5).astype(np.int32).reshape(-1, 1, 2)], True,
+                          LAYOUT_COLOUR, 1, cv2.LINE_AA)
+            top_label += "; room layout"
     k = int(mesh.labels.max()) if len(mesh.labels) else 0
     by_plane = Mesh(mesh.vertices, mesh.faces, plane_palette(k)[mesh.labels], mesh.labels)
     eye = np.array([0.9, 1.3, 1.5]) * radius
     doll = render_mesh(by_plane, eye, (0, floor * 0.6, 0), width=w, height=h, fov_deg=70,
                        background=BG, scene=scene, threads=threads, below=0.0)
     return [_label(inside, "mesh, inside (looking -z)"),
-            _label(top, "from above, cut at eye level"),
+            _label(top, top_label),
             _label(doll, "planes, dollhouse view")]
 
 
@@ -255,7 +275,7 @@ def preview_sheet(bundle, *, width=PANEL_W, photo=True, mesh=None, threads=0):
         if not photo:
             from popup_cli.mesh import Mesh
             mesh = Mesh(mesh.vertices, mesh.faces, np.full_like(mesh.colors, 160), mesh.labels)
-        panels += _renders(mesh, w, h, threads)
+        panels += _renders(mesh, w, h, threads, layout=bundle.meta.get("layout"))
     else:
         panels += [_placeholder(h, w, "no depth to mesh")] * 3
     grid = np.vstack([np.hstack(panels[i:i + 3]) for i in (0, 3, 6)])

@@ -10,12 +10,11 @@ import numpy as np
 
 from popup_cli.sphere import vector_length
 
-__all__ = ["look_at_rays", "raycast_scene", "render_mesh"]
+__all__ = ["look_at_rays", "project_points", "raycast_scene", "render_mesh"]
 
 
-def look_at_rays(eye, target, *, width=640, height=480, fov_deg=90.0, up=(0.0, 1.0, 0.0)):
-    """Rays (height, width, 6) of a pinhole camera at ``eye`` looking at ``target``
-    (origin xyz then unit direction, as Open3D's ``RaycastingScene`` wants)."""
+def _basis(eye, target, up):
+    """The eye and the unit forward, right and up axes of a camera looking at target."""
     eye, target, up = (np.asarray(a, np.float64) for a in (eye, target, up))
     fwd = target - eye
     fwd /= np.linalg.norm(fwd)
@@ -23,7 +22,29 @@ def look_at_rays(eye, target, *, width=640, height=480, fov_deg=90.0, up=(0.0, 1
     if np.linalg.norm(right) < 1e-6:
         right = np.cross(fwd, (0.0, 0.0, -1.0))
     right /= np.linalg.norm(right)
-    true_up = np.cross(right, fwd)
+    return eye, fwd, right, np.cross(right, fwd)
+
+
+def project_points(points, eye, target, *, width=640, height=480, fov_deg=90.0,
+                   up=(0.0, 1.0, 0.0)):
+    """(N, 2) pixel positions (column, row; pixel centres at .5) of 3-D points in the
+    image of :func:`look_at_rays`' camera (its inverse); NaN for points behind it."""
+    eye, fwd, right, true_up = _basis(eye, target, up)
+    v = np.asarray(points, np.float64).reshape(-1, 3) - eye
+    z = v @ fwd
+    f = 0.5 * width / np.tan(np.radians(fov_deg) / 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        col = width / 2 + f * (v @ right) / z
+        row = height / 2 - f * (v @ true_up) / z
+    out = np.stack([col, row], 1)
+    out[z <= 1e-9] = np.nan
+    return out
+
+
+def look_at_rays(eye, target, *, width=640, height=480, fov_deg=90.0, up=(0.0, 1.0, 0.0)):
+    """Rays (height, width, 6) of a pinhole camera at ``eye`` looking at ``target``
+    (origin xyz then unit direction, as Open3D's ``RaycastingScene`` wants)."""
+    eye, fwd, right, true_up = _basis(eye, target, up)
     f = 0.5 * width / np.tan(np.radians(fov_deg) / 2)
     xs = (np.arange(width) + 0.5 - width / 2) / f
     ys = (height / 2 - np.arange(height) - 0.5) / f

@@ -117,3 +117,34 @@ def test_the_networks_room_boundary_is_drawn_on_the_photo(fitted):
     assert red[row_f, 20:490].mean() > 0.95 and green[row_c, 20:490].mean() > 0.95
     changed = np.abs(got - plain).sum(-1) > 0
     assert changed[40:].sum() < 3 * w  # the two lines and nothing else
+
+
+def test_project_points_inverts_look_at_rays():
+    from popup_cli.render import look_at_rays, project_points
+    for eye, target in (((0, 5.0, 1e-3), (0, -1.5, 0)), ((0.3, 0.2, -0.1), (2.0, -0.5, -3.0))):
+        rays = look_at_rays(eye, target, width=64, height=48, fov_deg=90)
+        rows, cols = np.array([0, 7, 23, 47]), np.array([0, 31, 40, 63])
+        r = rays[rows, cols].astype(np.float64)
+        pts = r[:, :3] + np.array([0.5, 1.0, 2.0, 7.0])[:, None] * r[:, 3:]
+        got = project_points(pts, eye, target, width=64, height=48, fov_deg=90)
+        np.testing.assert_allclose(got, np.c_[cols + 0.5, rows + 0.5], atol=1e-4)
+    behind = project_points([[0, 9.0, 0]], (0, 5.0, 1e-3), (0, -1.5, 0))
+    assert np.isnan(behind).all()
+
+
+def test_the_room_layout_is_drawn_over_the_view_from_above(fitted):
+    from popup_cli.layout import layout_bundle
+    from popup_cli.preview import LAYOUT_COLOUR
+    b = Bundle(dict(fitted.arrays), dict(fitted.meta))
+    plain = panel(preview_sheet(b, photo=False), 2, 1).astype(int)
+    layout_bundle(b)
+    top = panel(preview_sheet(b, photo=False), 2, 1).astype(int)
+    near = np.abs(top - LAYOUT_COLOUR).sum(axis=2) < 60  # the mesh is grey: only the walls
+    assert not (np.abs(plain - LAYOUT_COLOUR).sum(axis=2) < 60)[40:].any()
+    assert near[40:].sum() > 300
+    # drawn along the mesh's walls cut at eye level: most of the line lies on or next
+    # to the room's cut edge (rendered pixels beside the background)
+    rendered = (plain != BG).any(axis=2)
+    edge = rendered & ~cv2.erode(rendered.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    close = cv2.dilate(edge.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool)
+    assert close[near].mean() > 0.8
