@@ -33,6 +33,18 @@ def horizonnet_polygon(path):
     return np.c_[r * np.sin(lon), -r * np.cos(lon)]
 
 
+def timed_layout(bundle, repeat=5, **kw):
+    """layout_bundle on fresh copies of ``bundle``: (the last layout, median seconds)."""
+    from popup_cli.layout import layout_bundle
+    times = []
+    for _ in range(repeat):
+        c = type(bundle)(dict(bundle.arrays), json.loads(json.dumps(bundle.meta)))
+        t = time.perf_counter()
+        lay = layout_bundle(c, **kw)
+        times.append(time.perf_counter() - t)
+    return lay, statistics.median(times)
+
+
 SEGMENT_NORMALS = "off"
 
 
@@ -67,31 +79,21 @@ def main():
         b.arrays.pop(key)
     segment_bundle(b)
     fit_bundle(b, rng=0)
-    times = []
-    for _ in range(5):
-        c = type(b)(dict(b.arrays), json.loads(json.dumps(b.meta)))
-        t = time.perf_counter()
-        lay = layout_bundle(c, camera_height=truth.meta["analytic"]["camera_height"])
-        times.append(time.perf_counter() - t)
+    lay, secs = timed_layout(b, camera_height=truth.meta["analytic"]["camera_height"])
     iou = polygon_iou(lay["polygon"], truth.meta["analytic"]["floor_plan"])
     print("| input | layout (s) | 2D IoU vs truth |")
     print("|---|---|---|")
-    print(f"| analytic room 512x1024, noisy, fitted | {statistics.median(times):.3f} | "
+    print(f"| analytic room 512x1024, noisy, fitted | {secs:.3f} | "
           f"{iou:.4f} |")
     real = Path(args.real)
     if not (real / "demo_aligned_rgb.png").exists():
         return
     b = chain(real / "EVL_360_B.jpg")
     for edges in (True, False):
-        times = []
-        for _ in range(5):
-            c = type(b)(dict(b.arrays), json.loads(json.dumps(b.meta)))
-            t = time.perf_counter()
-            lay = layout_bundle(c, camera_height=1.535, edges=edges)
-            times.append(time.perf_counter() - t)
+        lay, secs = timed_layout(b, camera_height=1.535, edges=edges)
         print(f"| EVL_360_B {'x'.join(map(str, b.shape))} from the shipped model "
               f"({lay.get('evidence', 'walls')}{', image edges' if edges else ''}) | "
-              f"{statistics.median(times):.3f} | |")
+              f"{secs:.3f} | |")
     hz = horizonnet_polygon(real / "horizonnet_demo_aligned_rgb.layout.json")
     print()
     print("| photo | mode | corners | 2D IoU vs HorizonNet (camera height 1) |")

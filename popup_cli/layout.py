@@ -1460,7 +1460,10 @@ def _nice_step(span):
     return 100.0
 
 
-def _plan_geometry(layout, size=800, margin=90):
+PLAN_SIZE = 800  # the plan's square drawing area, pixels (SVG user units); a 120 legend below
+
+
+def _plan_geometry(layout, size=PLAN_SIZE, margin=90):
     """Primitives of the plan in pixels: north (−z) up, x to the right."""
     poly = np.asarray(layout["polygon"], float)
     lo, hi = poly.min(0), poly.max(0)
@@ -1505,7 +1508,7 @@ def plan_svg(layout, title=""):
     poly, px, k, span = _plan_geometry(layout)
     unit = "m" if layout["metric"] else "camera heights"
     ushort = "m" if layout["metric"] else "h"
-    size = 800
+    size = PLAN_SIZE
     pts = " ".join(f"{u:.1f},{v:.1f}" for u, v in (px(p) for p in poly))
     out = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{size}" height="{size + 120}" '
            f'viewBox="0 0 {size} {size + 120}" font-family="Helvetica, Arial, sans-serif">',
@@ -1550,7 +1553,7 @@ def plan_svg(layout, title=""):
     return "\n".join(out) + "\n"
 
 
-def _wall_labels(layout, unit, px, text_size, rotate, size=800, keep_out=()):
+def _wall_labels(layout, unit, px, text_size, rotate, size=PLAN_SIZE, keep_out=()):
     """Where each wall's length label goes, for both plan renderers: per wall (in the
     layout's order) the label's centre (u, v) in pixels, its angle in degrees (0
     unless ``rotate``: along the wall, upright) and its text.
@@ -1633,7 +1636,7 @@ def plan_png(layout, title=""):
     import cv2
 
     poly, px, k, span = _plan_geometry(layout)
-    size = 800
+    size = PLAN_SIZE
     ushort = "m" if layout["metric"] else "h"
     img = np.full((size + 120, size, 3), 255, np.uint8)
     pts = np.array([px(p) for p in poly], np.float64)
