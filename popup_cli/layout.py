@@ -1336,6 +1336,49 @@ def layout_depth(layout, h, w):
     return np.where(np.isfinite(out), out, 0).astype(np.float32)
 
 
+def shell_planes(layout):
+    """The shell's planes in ``planes``' convention ((M, 4) float64, unit n facing the
+    camera, n·X + d = 0; layout units): the floor, the ceiling, then each wall."""
+    rows = [[0.0, 1.0, 0.0, -float(layout["floor_y"])],
+            [0.0, -1.0, 0.0, float(layout["ceiling_y"])]]
+    rows += [list(map(float, wall["normal"])) + [float(wall["d"])] for wall in layout["walls"]]
+    return np.array(rows, np.float64)
+
+
+def onto_shell(bundle, tol):
+    """The bundle's popped-up depth with every pixel within ``tol`` (relative) of the
+    room shell moved onto it: ``(depth, labels, planes)`` for :func:`build_mesh`,
+    the shell's surfaces (floor, ceiling, walls: :func:`shell_planes`, in the depth's
+    units) appended to the planes as K+1, K+2, ... Pixels nearer than the shell by more
+    (furniture) or farther (a view through a doorway or window) keep their own depth
+    and plane. Needs ``layout_depth`` and ``meta["layout"]`` (``popup layout``)."""
+    lay = bundle.meta.get("layout")
+    if lay is None or "layout_depth" not in bundle:
+        raise InputError("bundle has no layout (needed to snap onto the shell): run "
+                         "popup layout first")
+    if not 0 < tol < 1:
+        raise InputError(f"the shell tolerance must lie between 0 and 1, got {tol}")
+    shell = bundle["layout_depth"].astype(np.float32)
+    pd = bundle["plane_depth"] if "plane_depth" in bundle else bundle.require("depth")[0]
+    h, w = pd.shape
+    labels = bundle.get("labels")
+    labels = np.zeros((h, w), np.int32) if labels is None else labels.astype(np.int32)
+    planes = bundle.get("planes")
+    planes = np.zeros((0, 4), np.float32) if planes is None else planes
+    sp = shell_planes(lay)
+    sp[:, 3] /= float(lay.get("unit_scale") or 1.0)  # into the depth's units
+    with np.errstate(divide="ignore", invalid="ignore"):
+        near = (shell > 0) & (pd > 0) & (np.abs(pd / shell - 1) < tol)
+    # each snapped pixel's surface: the shell plane its shell point lies on
+    b = equirect_rays(h, w)[near]
+    pts = b * shell[near][:, None]
+    which = np.argmin(np.abs(pts @ sp[:, :3].T + sp[:, 3]), axis=1)
+    out_d, out_l = pd.copy(), labels.copy()
+    out_d[near] = shell[near]
+    out_l[near] = len(planes) + 1 + which
+    return out_d, out_l, np.vstack([planes, sp]).astype(np.float32)
+
+
 COLUMNS = ("auto", "boundary", "depth", "both")
 #: What ``columns="auto"`` uses for a bundle with the network's room boundary (chosen by
 #: measurement, README "Room layout").

@@ -222,7 +222,7 @@ def build_mesh(plane_depth, *, labels=None, planes=None, rgb=None, level=None,
     return Mesh(verts, out_faces.astype(np.int32, copy=False), colors, labels_v, info)
 
 
-def mesh_bundle(bundle, *, record=True, **kwargs):
+def mesh_bundle(bundle, *, record=True, onto_shell=None, **kwargs):
     """``popup mesh`` on a :class:`popup_cli.bundle.Bundle`: :func:`build_mesh` of its
     popped-up depth (or its depth before ``fit``), labels, planes and colours.
 
@@ -234,6 +234,10 @@ def mesh_bundle(bundle, *, record=True, **kwargs):
     record : bool, optional
         Record the stage in ``meta`` (level, vertex and face counts); False for
         a preview, which is not a stage.
+    onto_shell : float or None, optional
+        After ``popup layout``: pixels within this relative distance of the room
+        shell sit on it (its floor, ceiling and walls as planes; furniture and views
+        through openings keep their own depth): :func:`popup_cli.layout.onto_shell`.
     **kwargs
         Go to :func:`build_mesh` (``level``, ``color``, ``keep_occlusions``, ...).
 
@@ -252,12 +256,17 @@ def mesh_bundle(bundle, *, record=True, **kwargs):
         pd = bundle["plane_depth"]
     else:
         (pd,) = bundle.require("depth", stage="mesh")
-    mesh = build_mesh(pd, labels=bundle.get("labels"), planes=bundle.get("planes"),
-                      rgb=bundle.get("rgb"), **kwargs)
+    labels, planes = bundle.get("labels"), bundle.get("planes")
+    if onto_shell is not None:
+        from popup_cli.layout import onto_shell as snap
+        pd, labels, planes = snap(bundle, onto_shell)
+    mesh = build_mesh(pd, labels=labels, planes=planes, rgb=bundle.get("rgb"), **kwargs)
     if record:
-        bundle.add_stage("mesh", {"level": mesh.info["level"],
-                                  "n_vertices": mesh.info["n_vertices"],
-                                  "n_faces": mesh.info["n_faces"]})
+        params = {"level": mesh.info["level"], "n_vertices": mesh.info["n_vertices"],
+                  "n_faces": mesh.info["n_faces"]}
+        if onto_shell is not None:
+            params["onto_shell"] = float(onto_shell)
+        bundle.add_stage("mesh", params)
     return mesh
 
 

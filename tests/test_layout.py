@@ -96,6 +96,48 @@ def test_layout_depth_matches_the_room():
     assert np.median(rel) < 1e-3 and (rel < 0.01).mean() > 0.97
 
 
+def test_onto_shell_puts_the_rooms_own_pixels_on_its_shell(tmp_path):
+    """mesh --onto-shell: pixels near the shell take its depth and one plane per
+    surface (floor, ceiling, each wall); furniture keeps its own depth and planes."""
+    from popup_cli.layout import onto_shell, shell_planes
+    from popup_cli.mesh import mesh_bundle
+    bare = analytic_room(128, seed=1, n_boxes=0)
+    lay = layout_bundle(bare)
+    d, lab, planes = onto_shell(bare, 0.05)
+    k = len(bare["planes"])
+    assert (lab > k).mean() > 0.97 and planes.shape == (k + 2 + len(lay["walls"]), 4)
+    np.testing.assert_allclose(planes[k:, :3], shell_planes(lay)[:, :3], atol=1e-6)
+    snapped = lab > k
+    np.testing.assert_array_equal(d[snapped], bare["layout_depth"][snapped])
+    # each snapped pixel's point lies on its own shell plane
+    from popup_cli.sphere import equirect_rays
+    pts = equirect_rays(*d.shape)[snapped] * d[snapped][:, None]
+    pl = planes[lab[snapped] - 1]
+    assert np.abs((pts * pl[:, :3]).sum(1) + pl[:, 3]).max() < 1e-3 * d.max()
+    floor = planes[k]
+    assert floor[1] == 1 and floor[3] == pytest.approx(-lay["floor_y"] / lay["unit_scale"])
+    # furniture (the boxes, well in front of the walls) keeps its own depth
+    room = analytic_room(128, seed=1)
+    layout_bundle(room)
+    d2, lab2, _ = onto_shell(room, 0.05)
+    box = room["depth"] < 0.8 * room["layout_depth"]
+    assert box.mean() > 0.01 and (lab2[box] <= len(room["planes"])).all()
+    np.testing.assert_array_equal(d2[box], room["depth"][box])  # (not fitted: its depth)
+    assert len(mesh_bundle(room, onto_shell=0.05).faces) > 0
+    # from the command line; a bundle without a layout is refused with one line
+    src, out = tmp_path / "b.npz", tmp_path / "m.ply"
+    src.write_bytes(bundle_to_bytes(analytic_room(64, seed=1)))
+    r = run_popup("mesh", src, "--onto-shell", "0.1", "-o", out)
+    assert r.returncode == 2 and not out.exists()
+    assert r.stderr.strip() == ("popup mesh: error: bundle has no layout (needed to snap "
+                                "onto the shell): run popup layout first")
+    assert run_popup("layout", src, "-o", tmp_path / "l.npz").returncode == 0
+    assert run_popup("mesh", tmp_path / "l.npz", "--onto-shell", "0.1", "-o", out
+                     ).returncode == 0 and out.stat().st_size > 0
+    r = run_popup("mesh", tmp_path / "l.npz", "--onto-shell", "1.5", "-o", out)
+    assert r.returncode == 2 and "between 0 and 1" in r.stderr
+
+
 def test_shell_mesh_is_closed():
     b = analytic_room(128, seed=3)
     lay = layout_bundle(b)

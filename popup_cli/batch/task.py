@@ -69,6 +69,7 @@ class RunOptions:
     overwrite: bool = False
     align: bool = True  # level the panorama before the network (DESIGN.md §7)
     texture: bool = True  # room.glb textured with the input photo (else vertex colours)
+    onto_shell: float | None = None  # room.glb's pixels this near the layout's shell on it
 
 
 def _input_stamp(path):
@@ -152,7 +153,8 @@ def _build(path, tmp, opts):
     except PopupError as exc:  # no room shell is not a failed panorama
         lay = None
         bundle.meta["layout_error"] = str(exc)
-    mesh = mesh_bundle(bundle, level=opts.level)
+    mesh = mesh_bundle(bundle, level=opts.level,
+                       onto_shell=opts.onto_shell if lay is not None else None)
     _write(tmp, BUNDLE_NAME, bundle_to_bytes(bundle, compress=True))
     if opts.texture:
         from popup_cli.mesh import texture_jpeg, with_texture_coords

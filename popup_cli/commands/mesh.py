@@ -42,6 +42,11 @@ def mesh(
     shell: Annotated[bool, typer.Option(
         "--shell", help="The closed low-poly room of popup layout (floor, ceiling, walls) "
                         "instead of the full popped-up mesh; in the layout's units.")] = False,
+    onto_shell: Annotated[Optional[float], typer.Option(
+        "--onto-shell", help="After popup layout: pixels within this relative distance "
+                             "of the room shell (e.g. 0.1) sit exactly on its floor, "
+                             "ceiling and walls; furniture and views through doors keep "
+                             "their own depth.", show_default=False)] = None,
     frame: Annotated[str, typer.Option(
         "--frame", help="aligned (the bundle's frame: +y up after popup align) or input "
                         "(rotated back into the camera's own frame).")] = "aligned",
@@ -84,7 +89,8 @@ def mesh(
         else:
             m = mesh_bundle(bundle, record=False, level=level,
                             keep_occlusions=keep_occlusions, color=color,
-                            occlusion_ratio=occlusion_ratio, fill_cracks=not no_fill_cracks)
+                            occlusion_ratio=occlusion_ratio, fill_cracks=not no_fill_cracks,
+                            onto_shell=onto_shell)
         tex = None
         if texture is not None:
             if fmt not in ("glb", "obj"):

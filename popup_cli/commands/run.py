@@ -90,6 +90,11 @@ def run(
                              "texture (smaller files).")] = False,
     no_align: Annotated[bool, typer.Option(
         "--no-align", help="Do not level the panoramas first (popup align).")] = False,
+    onto_shell: Annotated[Optional[float], typer.Option(
+        "--onto-shell", help="room.glb's pixels within this relative distance of the "
+                             "room layout's shell (e.g. 0.1) sit exactly on its floor, "
+                             "ceiling and walls (popup mesh --onto-shell).",
+        show_default=False)] = None,
     no_preview: Annotated[bool, typer.Option(
         "--no-preview", help="Skip preview.png (saves ~0.5 s per panorama).")] = False,
     no_photo: Annotated[bool, typer.Option(
@@ -122,13 +127,16 @@ def run(
         from popup_cli.predict import check_views
 
         check_views(views, "--views")
+        if onto_shell is not None and not 0 < onto_shell < 1:
+            from popup_cli.errors import InputError
+            raise InputError(f"--onto-shell must lie between 0 and 1, got {onto_shell}")
         opts = RunOptions(model=model, size=parse_size(size) if size else None,
                           run_size=parse_size(run_size) if run_size else None,
                           normals=normals, views=views,
                           threads=threads, level=level, camera_height=camera_height,
                           min_area=min_area, ply=ply, preview=not no_preview,
                           photo=not no_photo, seed=seed, overwrite=overwrite,
-                          align=not no_align, texture=not no_texture)
+                          align=not no_align, texture=not no_texture, onto_shell=onto_shell)
         if model is not None:
             from popup_cli.predict import load_model
             load_model(model, 1)  # a bad model is bad usage: say so once, before any work
