@@ -124,6 +124,19 @@ def _check_meta(meta):
             raise InputError(f"bundle meta[{key!r}] must be {want!r}, got {meta.get(key)!r}")
     if not isinstance(meta.get("stages", []), list):
         raise InputError("bundle meta['stages'] must be a list")
+    if "align" in meta:  # DESIGN.md §7: every later stage trusts its rotation
+        from popup_cli.align import check_rotation
+        al = meta["align"]
+        try:
+            if not isinstance(al, dict):
+                raise ValueError
+            check_rotation(np.asarray(al["rotation"], np.float64))
+            dirs = np.asarray(al.get("wall_directions_deg", []), np.float64)
+            if dirs.ndim != 1 or not np.isfinite(dirs).all():
+                raise ValueError
+        except (KeyError, TypeError, ValueError, InputError):
+            raise InputError("bundle meta['align'] must be an object with a 3×3 rotation "
+                             "(DESIGN.md §7)") from None
 
 
 def validate_arrays(arrays):

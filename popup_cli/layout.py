@@ -1336,6 +1336,38 @@ def layout_depth(layout, h, w):
     return np.where(np.isfinite(out), out, 0).astype(np.float32)
 
 
+def check_layout(layout):
+    """A bundle's ``meta["layout"]`` (DESIGN.md §8) checked before use: the same dict,
+    or InputError saying what is wrong (a layout from a file is data, not trusted)."""
+    def bad(why):
+        return InputError(f"bundle's layout is not a popup layout: {why} (run popup "
+                          f"layout again)")
+
+    if not isinstance(layout, dict):
+        raise bad("not a JSON object")
+    try:
+        poly = np.asarray(layout["polygon"], np.float64)
+        fy, cy = float(layout["floor_y"]), float(layout["ceiling_y"])
+        scale = float(layout.get("unit_scale", 1.0))
+        walls = layout.get("walls", [])
+        planes = np.array([[*map(float, w["normal"]), float(w["d"])] for w in walls],
+                          np.float64).reshape(-1, 4)
+    except KeyError as exc:
+        raise bad(f"it has no {exc}") from None
+    except (TypeError, ValueError):
+        raise bad("its polygon, floor_y, ceiling_y, unit_scale or walls are not the "
+                  "numbers DESIGN.md §8 gives them") from None
+    if poly.ndim != 2 or poly.shape[1] != 2 or len(poly) < 3 or not np.isfinite(poly).all():
+        raise bad("'polygon' must hold at least 3 finite [x, z] corners")
+    if not (math.isfinite(fy) and math.isfinite(cy) and fy < 0 < cy):
+        raise bad("'floor_y' must be below the camera and 'ceiling_y' above it")
+    if not (math.isfinite(scale) and scale > 0):
+        raise bad("'unit_scale' must be a positive number")
+    if not np.isfinite(planes).all() or len(poly) > 10_000 or len(walls) > 10_000:
+        raise bad("'walls' must hold finite normals and distances")
+    return layout
+
+
 def shell_planes(layout):
     """The shell's planes in ``planes``' convention ((M, 4) float64, unit n facing the
     camera, n·X + d = 0; layout units): the floor, the ceiling, then each wall."""
@@ -1352,12 +1384,13 @@ def onto_shell(bundle, tol):
     units) appended to the planes as K+1, K+2, ... Pixels nearer than the shell by more
     (furniture) or farther (a view through a doorway or window) keep their own depth
     and plane. Needs ``layout_depth`` and ``meta["layout"]`` (``popup layout``)."""
+    if not 0 < tol < 1:
+        raise InputError(f"the shell tolerance must lie between 0 and 1, got {tol}")
     lay = bundle.meta.get("layout")
     if lay is None or "layout_depth" not in bundle:
         raise InputError("bundle has no layout (needed to snap onto the shell): run "
                          "popup layout first")
-    if not 0 < tol < 1:
-        raise InputError(f"the shell tolerance must lie between 0 and 1, got {tol}")
+    check_layout(lay)
     shell = bundle["layout_depth"].astype(np.float32)
     pd = bundle["plane_depth"] if "plane_depth" in bundle else bundle.require("depth")[0]
     h, w = pd.shape

@@ -168,8 +168,10 @@ def _renders(mesh, w, h, threads=0, layout=None):
     top = render_mesh(mesh, top_eye, top_at, width=w, height=h,
                       fov_deg=90, background=BG, scene=scene, threads=threads, below=0.0)
     top_label = "from above, cut at eye level"
-    if layout and layout.get("polygon"):
+    if layout:
+        from popup_cli.layout import check_layout
         from popup_cli.render import project_points
+        check_layout(layout)
         cv2 = _cv2()
         poly = np.asarray(layout["polygon"], float) / float(layout.get("unit_scale") or 1.0)
         px = project_points(np.c_[poly[:, 0], np.zeros(len(poly)), poly[:, 1]], top_eye,

@@ -129,6 +129,18 @@ def d(tmp_path_factory):
     planes = fitted["planes"].copy()
     planes[0, 3] = -1.0
     _npz(d / "planes_neg_d.npz", {**fitted, "planes": planes})
+    # a layout that is not one (meta comes from a file: data, not trusted)
+    shell = fitted["depth"].copy()
+    for name, lay in (("layout_strings", {"polygon": "x", "floor_y": "a", "ceiling_y": 1}),
+                      ("layout_no_polygon", {"floor_y": -1.0, "ceiling_y": 1.0}),
+                      ("layout_upside_down", {"polygon": [[-1, -1], [1, -1], [1, 1]],
+                                              "floor_y": 1.0, "ceiling_y": -1.0,
+                                              "walls": []})):
+        _npz(d / f"{name}.npz", {**fitted, "layout_depth": shell,
+                                 "meta": meta_array(layout=lay)})
+    for name, al in (("align_string", "up"), ("align_not_rotation",
+                                             {"rotation": [[2, 0, 0], [0, 1, 0], [0, 0, 1]]})):
+        _npz(d / f"{name}.npz", {**fitted, "meta": meta_array(align=al)})
     _npz(d / "huge_header.npz", {"meta": meta_array(),
                                  "depth": ({"descr": "<f4", "fortran_order": False,
                                             "shape": (100000, 200000)}, b"\0" * 1800)})
@@ -378,6 +390,21 @@ CASES = [
     ("synth --count 0", ["synth", "{d}/synth_out", "--count", "0"], 2, r"--count"),
     ("unknown option", ["fit", "{d}/fitted.npz", "--bogus"], 2, r"No such option: --bogus"),
     ("unknown command", ["frobnicate"], 2, r"No such command"),
+    ("mesh --onto-shell layout of strings", ["mesh", "{d}/layout_strings.npz", "--onto-shell",
+                                             "0.1", "-o", "{out}"], 2,
+     r"^popup mesh: error: bundle's layout is not a popup layout: its polygon, floor_y"),
+    ("mesh --shell layout without polygon", ["mesh", "{d}/layout_no_polygon.npz", "--shell",
+                                             "-o", "{out}"], 2,
+     r"bundle's layout is not a popup layout: it has no 'polygon' \(run popup layout again\)$"),
+    ("preview layout upside down", ["preview", "{d}/layout_upside_down.npz", "-o", "{out}"],
+     2, r"'floor_y' must be below the camera and 'ceiling_y' above it"),
+    ("mesh --texture align not an object", ["mesh", "{d}/align_string.npz", "--texture",
+                                            str(ROOT / "examples" / "room.png"), "-o", "{out}"],
+     2, r"^popup mesh: error: bundle meta\['align'\] must be an object with a 3×3 rotation"),
+    ("layout align not a rotation", ["layout", "{d}/align_not_rotation.npz", "-o", "{out}"],
+     2, r"meta\['align'\] must be an object with a 3×3 rotation \(DESIGN.md §7\)$"),
+    ("mesh --onto-shell 0", ["mesh", "{d}/layout_upside_down.npz", "--onto-shell", "0",
+                             "-o", "{out}"], 2, r"shell tolerance must lie between 0 and 1"),
 ]
 
 

@@ -81,10 +81,11 @@ def mesh(
         if frame not in ("aligned", "input"):
             raise InputError(f"--frame must be aligned or input, got {frame!r}")
         if shell:
-            from popup_cli.layout import shell_mesh
+            from popup_cli.layout import check_layout, shell_mesh
             if "layout" not in bundle.meta:
                 raise InputError("bundle has no layout (needed by mesh --shell): run popup "
                                  "layout first")
+            check_layout(bundle.meta["layout"])
             m = shell_mesh(bundle.meta["layout"], bundle.get("rgb"))
         else:
             m = mesh_bundle(bundle, record=False, level=level,
