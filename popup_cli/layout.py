@@ -1343,28 +1343,38 @@ def check_layout(layout):
         return InputError(f"bundle's layout is not a popup layout: {why} (run popup "
                           f"layout again)")
 
+    def number(v):
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer,
+                                                                  np.floating)):
+            raise TypeError
+        return float(v)
+
     if not isinstance(layout, dict):
         raise bad("not a JSON object")
     try:
-        poly = np.asarray(layout["polygon"], np.float64)
-        fy, cy = float(layout["floor_y"]), float(layout["ceiling_y"])
-        scale = float(layout.get("unit_scale", 1.0))
-        walls = layout.get("walls", [])
-        planes = np.array([[*map(float, w["normal"]), float(w["d"])] for w in walls],
-                          np.float64).reshape(-1, 4)
+        poly = np.array([[number(x), number(z)] for x, z in layout["polygon"]], np.float64)
+        fy, cy = number(layout["floor_y"]), number(layout["ceiling_y"])
+        scale = number(layout.get("unit_scale", 1.0))
+        walls = layout["walls"]
+        planes = np.array([[number(a) for a in w["normal"]] + [number(w["d"])]
+                           for w in walls], np.float64)
     except KeyError as exc:
         raise bad(f"it has no {exc}") from None
     except (TypeError, ValueError):
         raise bad("its polygon, floor_y, ceiling_y, unit_scale or walls are not the "
                   "numbers DESIGN.md §8 gives them") from None
-    if poly.ndim != 2 or poly.shape[1] != 2 or len(poly) < 3 or not np.isfinite(poly).all():
+    if len(poly) < 3 or len(poly) > 10_000 or not np.isfinite(poly).all():
         raise bad("'polygon' must hold at least 3 finite [x, z] corners")
     if not (math.isfinite(fy) and math.isfinite(cy) and fy < 0 < cy):
         raise bad("'floor_y' must be below the camera and 'ceiling_y' above it")
     if not (math.isfinite(scale) and scale > 0):
         raise bad("'unit_scale' must be a positive number")
-    if not np.isfinite(planes).all() or len(poly) > 10_000 or len(walls) > 10_000:
-        raise bad("'walls' must hold finite normals and distances")
+    if planes.ndim != 2 or planes.shape[1] != 4 or len(planes) != len(poly) or \
+            not np.isfinite(planes).all() or \
+            np.abs(np.linalg.norm(planes[:, :3], axis=1) - 1).max() > 1e-3 or \
+            np.abs(planes[:, 1]).max() > 1e-3:
+        raise bad("'walls' must hold one vertical wall per corner, each a unit normal "
+                  "[nx, 0, nz] and a distance d")
     return layout
 
 
@@ -1397,7 +1407,8 @@ def onto_shell(bundle, tol):
     labels = bundle.get("labels")
     labels = np.zeros((h, w), np.int32) if labels is None else labels.astype(np.int32)
     planes = bundle.get("planes")
-    planes = np.zeros((0, 4), np.float32) if planes is None else planes
+    if planes is None:  # (labels without planes name nothing)
+        planes, labels = np.zeros((0, 4), np.float32), np.zeros((h, w), np.int32)
     sp = shell_planes(lay)
     sp[:, 3] /= float(lay.get("unit_scale") or 1.0)  # into the depth's units
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -135,7 +135,13 @@ def d(tmp_path_factory):
                       ("layout_no_polygon", {"floor_y": -1.0, "ceiling_y": 1.0}),
                       ("layout_upside_down", {"polygon": [[-1, -1], [1, -1], [1, 1]],
                                               "floor_y": 1.0, "ceiling_y": -1.0,
-                                              "walls": []})):
+                                              "walls": []}),
+                      ("layout_flat_normals", {"polygon": [[-2, -2], [2, -2], [2, 2], [-2, 2]],
+                                               "floor_y": -1, "ceiling_y": 1.5,
+                                               "walls": [{"normal": [1, 0], "d": 2}] * 4}),
+                      ("layout_string_floor", {"polygon": [[-2, -2], [2, -2], [2, 2]],
+                                               "floor_y": "-1", "ceiling_y": 1.5,
+                                               "walls": [{"normal": [0, 0, 1], "d": 2}] * 3})):
         _npz(d / f"{name}.npz", {**fitted, "layout_depth": shell,
                                  "meta": meta_array(layout=lay)})
     for name, al in (("align_string", "up"), ("align_not_rotation",
@@ -403,6 +409,12 @@ CASES = [
      2, r"^popup mesh: error: bundle meta\['align'\] must be an object with a 3×3 rotation"),
     ("layout align not a rotation", ["layout", "{d}/align_not_rotation.npz", "-o", "{out}"],
      2, r"meta\['align'\] must be an object with a 3×3 rotation \(DESIGN.md §7\)$"),
+    ("mesh --onto-shell walls of 2-d normals", ["mesh", "{d}/layout_flat_normals.npz",
+                                                "--onto-shell", "0.1", "-o", "{out}"], 2,
+     r"'walls' must hold one vertical wall per corner, each a unit normal"),
+    ("mesh --shell floor_y a string", ["mesh", "{d}/layout_string_floor.npz", "--shell",
+                                       "-o", "{out}"], 2,
+     r"are not the numbers DESIGN.md §8 gives them"),
     ("mesh --onto-shell 0", ["mesh", "{d}/layout_upside_down.npz", "--onto-shell", "0",
                              "-o", "{out}"], 2, r"shell tolerance must lie between 0 and 1"),
 ]
