@@ -763,9 +763,7 @@ def _wall_lines(edges, u, d0, lon_a, lon_b, fy, cy):
     """The indices of the image's lines along a wall (plan normal u, d0 away, seen
     between longitudes lon_a and lon_b) whose middles lie in its view and whose
     distances (floor lines at −fy, ceiling lines at cy) are within EDGE_WINDOW of d0."""
-    view = (lon_b - lon_a) % (2 * math.pi)
-    if view > math.pi:  # the shorter arc: the camera sees the wall's face
-        lon_a, view = lon_b, 2 * math.pi - view
+    lon_a, view = _arc(lon_a, lon_b)  # the shorter arc: the camera sees the wall's face
     inside = (edges["lon"] - lon_a) % (2 * math.pi) < view
     along = edges["normal"] @ u > math.cos(math.radians(EDGE_DIR_DEG))
     dist = edges["k"] * np.where(edges["floor"], fy, cy)
@@ -845,19 +843,8 @@ def _merge_jogs(poly, edges, fy, cy):
             if fa is None or fb is None or fa[0] @ fb[0] < cos_par or jog > EDGE_JOG_MAX * fy:
                 continue
             u = (fa[0] + fb[0]) / np.linalg.norm(fa[0] + fb[0])
-            idx = _wall_lines(edges, u, (fa[1] + fb[1]) / 2, fa[2], fb[3], fy, cy)
-            idx = idx[~edges["floor"][idx]]
-            if not len(idx):
-                continue
-            logd = np.log(edges["k"][idx] * cy)
-            best = None
-            for j in np.argsort(-edges["span"][idx]):  # each line's cluster, longest first
-                m = np.abs(logd - logd[j]) < EDGE_TOL
-                ok = all(_covered(edges["ends"][idx[m]], *_arc(f[2], f[3])) >=
-                         EDGE_CEILING_SHARE for f in (fa, fb))
-                if ok:
-                    best = float(np.exp(np.average(logd[m], weights=edges["span"][idx[m]])))
-                    break
+            best = _ceiling_cover(edges, u, (fa[1] + fb[1]) / 2, fa[2], fb[3],
+                                  [_arc(f[2], f[3]) for f in (fa, fb)], fy, cy)
             lo, hi = sorted((fa[1], fb[1]))
             if best is None or not lo * (1 - EDGE_TOL) <= best <= hi * (1 + EDGE_TOL):
                 continue  # (the one wall lies within the jog: its near or far side)
@@ -867,9 +854,8 @@ def _merge_jogs(poly, edges, fy, cy):
             pa, pb = _intersect(prev, line), _intersect(line, nxt)
             if pa is None or pb is None:
                 continue
-            keep = [k for k in range(n) if k not in {i % n, (i + 1) % n, (i + 2) % n, (i + 3) % n}]
-            cand = np.array([pa, pb] + [poly[k] for k in
-                                        [(i + 4 + t) % n for t in range(len(keep))]])
+            # corners i .. i + 3 give way to pa, pb; the others follow in order
+            cand = np.array([pa, pb] + [poly[(i + 4 + t) % n] for t in range(n - 4)])
             if len(cand) < 3 or not is_simple(cand) or not point_in_polygon(cand, 0.0, 0.0) \
                     or polygon_area(cand) <= 0:
                 continue
@@ -878,21 +864,21 @@ def _merge_jogs(poly, edges, fy, cy):
     return poly
 
 
-def _ceiling_cover(edges, u, d0, lon_a, lon_b, arc, fy, cy, beyond):
+def _ceiling_cover(edges, u, d0, lon_a, lon_b, arcs, fy, cy, beyond=None):
     """The distance of the image's ceiling lines along a wall (plan normal u, d0 away,
-    its lines' middles between lon_a and lon_b) that cover EDGE_CEILING_SHARE of
-    ``arc`` (start, length) at one distance (within EDGE_TOL) beyond ``beyond``; None
-    when no such lines. The longest line's cluster first."""
+    its lines' middles between lon_a and lon_b) that cover EDGE_CEILING_SHARE of each
+    of ``arcs`` ((start, length) pairs) at one distance (within EDGE_TOL), beyond
+    ``beyond`` when given; None when no such lines. The longest line's cluster first."""
     idx = _wall_lines(edges, u, d0, lon_a, lon_b, fy, cy)
     idx = idx[~edges["floor"][idx]]
     if not len(idx):
         return None
     logd = np.log(edges["k"][idx] * cy)
     for j in np.argsort(-edges["span"][idx]):
-        if logd[j] <= math.log(beyond * (1 + EDGE_TOL)):
+        if beyond is not None and logd[j] <= math.log(beyond * (1 + EDGE_TOL)):
             continue
         m = np.abs(logd - logd[j]) < EDGE_TOL
-        if _covered(edges["ends"][idx[m]], *arc) >= EDGE_CEILING_SHARE:
+        if all(_covered(edges["ends"][idx[m]], *arc) >= EDGE_CEILING_SHARE for arc in arcs):
             return float(np.exp(np.average(logd[m], weights=edges["span"][idx[m]])))
     return None
 
@@ -925,9 +911,9 @@ def _fill_notches(poly, edges, fy, cy):
             # A's ceiling edge across B's view, or D's across C's (the furniture's top
             # may hide the one nearer the camera's eye line)
             if _ceiling_cover(edges, f[0][0], f[0][1], f[0][2], f[1][3],
-                              _arc(f[1][2], f[1][3]), fy, cy, f[2][1]) is None and \
+                              [_arc(f[1][2], f[1][3])], fy, cy, f[2][1]) is None and \
                     _ceiling_cover(edges, f[3][0], f[3][1], f[2][2], f[3][3],
-                                   _arc(f[2][2], f[2][3]), fy, cy, f[1][1]) is None:
+                                   [_arc(f[2][2], f[2][3])], fy, cy, f[1][1]) is None:
                 continue
             drop = {(i + 1) % n, (i + 2) % n, (i + 3) % n}
             cand = np.array([p if k == (i + 2) % n else poly[k] for k in range(n)
@@ -952,8 +938,7 @@ def _fit_edges(poly, edges, fy, cy):
     if edges is None or not len(edges["k"]) or n < 3:
         return poly
     lon = np.arctan2(poly[:, 0], -poly[:, 1])
-    views = [(lon[(i + 1) % n] - lon[i]) % (2 * math.pi) for i in range(n)]
-    views = [min(v, 2 * math.pi - v) for v in views]
+    views = [_arc(lon[i], lon[(i + 1) % n])[1] for i in range(n)]
     sin_min = math.sin(math.radians(EDGE_NEIGHBOUR_DEG))
     for i in np.argsort(views)[::-1]:
         f = _wall_frame(poly, i)

@@ -165,8 +165,9 @@ def _renders(mesh, w, h, threads=0, layout=None):
     # the views from above see the room cut open at eye level (y = 0): the same
     # scene, each ray starting at the section (one scene for all three views)
     top_eye, top_at = (0, 2.2 * radius, 1e-3), (0, floor, 0)
-    top = render_mesh(mesh, top_eye, top_at, width=w, height=h,
-                      fov_deg=90, background=BG, scene=scene, threads=threads, below=0.0)
+    top_cam = {"width": w, "height": h, "fov_deg": 90}  # the render's, and the overlay's
+    top = render_mesh(mesh, top_eye, top_at, **top_cam, background=BG, scene=scene,
+                      threads=threads, below=0.0)
     top_label = "from above, cut at eye level"
     if layout:
         from popup_cli.layout import check_layout
@@ -175,7 +176,7 @@ def _renders(mesh, w, h, threads=0, layout=None):
         cv2 = _cv2()
         poly = np.asarray(layout["polygon"], float) / float(layout.get("unit_scale") or 1.0)
         px = project_points(np.c_[poly[:, 0], np.zeros(len(poly)), poly[:, 1]], top_eye,
-                            top_at, width=w, height=h, fov_deg=90)
+                            top_at, **top_cam)
         if np.isfinite(px).all():
             top = top.copy()
             cv2.polylines(top, [np.round(px - 0.5).astype(np.int32).reshape(-1, 1, 2)], True,
