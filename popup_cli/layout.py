@@ -11,7 +11,9 @@ image column:
    below the ceiling's lower edge: furniture rarely reaches the ceiling and a
    doorway has a lintel above it, so walls are found behind clutter and openings
    do not cut the polygon. Where the ceiling is not seen, the wall meeting the
-   floor is used, then the farthest vertical plane in the column.
+   floor is used, then the farthest vertical plane in the column. A vertical
+   plane wholly above the camera with ceiling below it is the face of a stepped
+   ceiling (a soffit), part of the ceiling, not a wall.
 3. The columns' walls form runs around the camera; runs narrower than a few
    columns are absorbed by their neighbours and runs of one wall line merged.
    Consecutive walls meet at the intersection of their lines; two parallel ones
@@ -23,7 +25,10 @@ image column:
 5. When the fitted walls do not close a room that agrees with the measured
    per-column wall distances (a network's rough planes, the usual case on
    photos), the room is outlined from those distances: the fewest straight
-   walls that explain them (:func:`_line_polygon`), doorways bridged.
+   walls that explain them (:func:`_line_polygon`; points seen beyond its first
+   outline weigh more in a second pass, and a wall seen past a nearer corner
+   meets it in a jog straight back from that corner), doorways bridged (also
+   a network's blurred, stepped or slanted view through one).
 
 Lengths come out in metres when the camera height is known, else in units of
 the camera height (``"metric": false``).
@@ -77,6 +82,34 @@ def _wall_line(planes, k):
     n = planes[k, [0, 2]].astype(np.float64)
     norm = np.linalg.norm(n)
     return n / norm, float(planes[k, 3]) / norm
+
+
+SOFFIT_SHARE = 0.5  # a vertical plane with ceiling below it along this share of its foot ...
+SOFFIT_RISE = 0.25  # ... and wholly this many camera heights above the camera is a soffit
+
+
+def _soffits(labels, depth, lat, is_ceiling, is_wall, fy):
+    """The vertical planes that are the faces of a stepped ceiling (a soffit or
+    bulkhead): wholly above the camera, with ceiling pixels just below their lower
+    edge (the lower part of the ceiling runs on beyond them towards the walls). A
+    wall above tall furniture has the furniture below it, not the ceiling."""
+    h, w = labels.shape
+    k = len(is_wall)
+    lab = labels - 1
+    ceil_px = is_ceiling[np.maximum(lab, 0)] & (labels > 0)
+    y = depth * np.sin(lat)
+    out = np.zeros(k, bool)
+    for i in np.flatnonzero(is_wall):
+        m = (lab == i) & (labels > 0) & (depth > 0)
+        if not m.any() or y[m].min() < SOFFIT_RISE * fy:
+            continue
+        cols = np.flatnonzero(m.any(0))
+        bottom = h - 1 - np.argmax(m[::-1, cols], axis=0)  # lowest row per column
+        below = np.zeros(len(cols), bool)
+        for step in (1, 2, 3):
+            below |= ceil_px[np.clip(bottom + step, 0, h - 1), cols]
+        out[i] = below.mean() >= SOFFIT_SHARE
+    return out
 
 
 def _column_walls(labels, is_ceiling, is_floor, is_wall, depth, lat):
@@ -310,6 +343,13 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
     k = len(planes)
     is_c, is_f, is_w = np.zeros(k, bool), np.zeros(k, bool), np.zeros(k, bool)
     is_c[downs], is_f[ups], is_w[walls] = True, True, True
+    # a stepped ceiling's vertical face is part of the ceiling, not a wall
+    soffit = _soffits(labels, depth, lat, is_c, is_w, fy)
+    is_c |= soffit
+    is_w &= ~soffit
+    walls = np.flatnonzero(is_w)
+    if len(walls) == 0:
+        raise ProcessingError("no vertical planes (walls) were fitted: cannot make a layout")
     cols = _column_walls(labels, is_c, is_f, is_w, depth, lat)
     lines = {int(i): _wall_line(planes, i) for i in walls}
 
@@ -505,6 +545,7 @@ def _opening_free(x, y, d):
 
 
 CORNER_REACH = 0.35  # lines meet within this share of the distance of the points between runs
+OCCLUSION_JOG = True  # parallel walls meet in a jog at the nearer one's end (False: mid-ray)
 # in a Manhattan frame (auto mode) a wall along none of the image's vanishing
 # directions (align's wall_directions_deg) costs this many walls more than one along
 # them: such a wall must explain that much more of the outline (0: every run its best
@@ -518,6 +559,11 @@ OPENING_DEPTH_RATIO = 0.5  # a bump out at least this deep for its width (a view
 OPENING_SEEN_DEG = 75.0  # and its opening seen within this angle from the camera
 ENVELOPE_TOL = 0.03
 ENVELOPE_ITERATIONS = 3
+# points this much (relative) beyond the outline, at least FREE_SPACE_RUN of them in a
+# row, weigh FREE_SPACE_WEIGHT times in a second pass (1: no second pass, as before)
+FREE_SPACE_TOL = 0.08
+FREE_SPACE_RUN = 4
+FREE_SPACE_WEIGHT = 10.0
 
 
 def _line_polygon(dist, penalty=None, directions=None, free_penalty=math.inf):
@@ -544,10 +590,8 @@ def _line_polygon(dist, penalty=None, directions=None, free_penalty=math.inf):
     n = len(d)
     if n < 12:
         return None
-    wt = 1.0 / np.maximum(d, 1e-9) ** 2
-    # prefix sums over the sequence taken twice (runs may cross the start)
-    cols = [np.r_[0.0, np.cumsum(np.tile(a, 2))] for a in
-            (wt, wt * x, wt * y, wt * x * x, wt * x * y, wt * y * y)]
+    wt = base = 1.0 / np.maximum(d, 1e-9) ** 2
+    cols = None
 
     def residuals(i, j):
         """Runs [i, j) of the doubled sequence (i and j arrays or ints): the relative
@@ -569,7 +613,7 @@ def _line_polygon(dist, penalty=None, directions=None, free_penalty=math.inf):
         return best
 
     min_run = 3
-    mw = float(np.mean(wt))
+    mw = float(np.mean(base))
     normals = None if directions is None else \
         [(-math.sin(math.radians(t)), math.cos(math.radians(t))) for t in directions]
     pen = (LINE_PENALTY if penalty is None else penalty) * n / 256  # residuals are summed over points: scale with their count
@@ -579,8 +623,16 @@ def _line_polygon(dist, penalty=None, directions=None, free_penalty=math.inf):
     # (reversed, so that for an end the runs from starts 0, 1, ... are one slice)
     ends = np.arange(2 * n + 1)[:, None]
     first = ends - np.arange(n, -1, -1)[None, :]  # run [first, end): lengths n .. 0
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        band = np.where(first >= 0, cost(np.maximum(first, 0), ends), np.inf)
+    band = None
+
+    def prepare(weights):
+        nonlocal wt, cols, band
+        wt = weights
+        # prefix sums over the sequence taken twice (runs may cross the start)
+        cols = [np.r_[0.0, np.cumsum(np.tile(a, 2))] for a in
+                (wt, wt * x, wt * y, wt * x * x, wt * x * y, wt * y * y)]
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            band = np.where(first >= 0, cost(np.maximum(first, 0), ends), np.inf)
 
     def segment(start):
         best = np.full(n + 1, np.inf)
@@ -597,16 +649,6 @@ def _line_polygon(dist, penalty=None, directions=None, free_penalty=math.inf):
             j = int(prev[j])
         return best[n], sorted((start + c) % n for c in [0] + cuts)
 
-    total, cuts = segment(0)
-    for s in cuts[1:2]:  # the optimum again from a start on one of its own cuts
-        t2, c2 = segment(s)
-        if t2 < total - 1e-12:
-            total, cuts = t2, c2
-    cuts = sorted(set(cuts))
-    if len(cuts) < 3:
-        return None
-    runs = [(cuts[k], cuts[(k + 1) % len(cuts)] + (n if k == len(cuts) - 1 else 0))
-            for k in range(len(cuts))]
     def tls(idx, along=None):  # along: the normal of an axis line, None a free one
         if along is None:
             return _fit_line(x[idx], y[idx], wt[idx])[:2]
@@ -623,8 +665,28 @@ def _line_polygon(dist, penalty=None, directions=None, free_penalty=math.inf):
             return None
         return np.array(normals[k])
 
-    lines = []
-    for i, j in runs:
+    def outline(weights):
+        """The polygon of the optimal runs under these weights."""
+        prepare(weights)
+        total, cuts = segment(0)
+        for s in cuts[1:2]:  # the optimum again from a start on one of its own cuts
+            t2, c2 = segment(s)
+            if t2 < total - 1e-12:
+                total, cuts = t2, c2
+        cuts = sorted(set(cuts))
+        if len(cuts) < 3:
+            return None
+        runs = [(cuts[k], cuts[(k + 1) % len(cuts)] + (n if k == len(cuts) - 1 else 0))
+                for k in range(len(cuts))]
+        return corners_of(runs)
+
+    def corners_of(runs):
+        lines = []
+        for i, j in runs:
+            lines.append(run_line(i, j))
+        return join(runs, lines)
+
+    def run_line(i, j):
         idx = np.arange(i, j) % n
         along = direction(i, j)
         nrm, dd = tls(idx, along)
@@ -636,32 +698,81 @@ def _line_polygon(dist, penalty=None, directions=None, free_penalty=math.inf):
             if len(keep) < max(min_run, len(idx) // 2) or len(keep) == len(idx):
                 break
             nrm, dd = tls(keep, along)
-        lines.append((nrm, dd))
-    corners = []
-    for k, (_, j) in enumerate(runs):
-        a, b = lines[k], lines[(k + 1) % len(lines)]
-        p = _intersect(a, b) if abs(a[0][0] * b[0][1] - a[0][1] * b[0][0]) > \
-            math.sin(math.radians(10)) else None
-        la, lb = lon[(j - 1) % n], lon[j % n]  # the ray between the runs
-        ray_lon = la + ((lb - la) % (2 * np.pi)) / 2
-        seen = np.array([x[(j - 1) % n] + x[j % n], y[(j - 1) % n] + y[j % n]]) / 2
-        # a corner is where the points pass from one wall to the next: lines that meet
-        # far from there (two walls of a smooth bulge) are joined along the ray instead
-        reach = CORNER_REACH * np.linalg.norm(seen)
-        if p is None or np.linalg.norm(p - seen) > reach:
-            pa, pb = _ray_point(a, ray_lon), _ray_point(b, ray_lon)
-            if pa is None or pb is None or max(np.linalg.norm(pa - seen),
-                                               np.linalg.norm(pb - seen)) > reach:
-                # lines nearly along the ray: the feet of the seen point on each
-                pa, pb = (seen - (ln[0] @ seen + ln[1]) * ln[0] for ln in (a, b))
-            corners.extend([pa, pb])
-        else:
-            corners.append(p)
-    poly = _drop_duplicates(np.array(corners, float), 1e-6 * float(np.median(d)))
-    if len(poly) < 3 or polygon_area(poly) <= 0 or not is_simple(poly) or \
-            not point_in_polygon(poly, 0.0, 0.0):
-        return None
-    return poly
+        return nrm, dd
+
+    def join(runs, lines):
+        corners = []
+        for k, (_, j) in enumerate(runs):
+            a, b = lines[k], lines[(k + 1) % len(lines)]
+            p = _intersect(a, b) if abs(a[0][0] * b[0][1] - a[0][1] * b[0][0]) > \
+                math.sin(math.radians(10)) else None
+            la, lb = lon[(j - 1) % n], lon[j % n]  # the ray between the runs
+            ray_lon = la + ((lb - la) % (2 * np.pi)) / 2
+            seen = np.array([x[(j - 1) % n] + x[j % n], y[(j - 1) % n] + y[j % n]]) / 2
+            # a corner is where the points pass from one wall to the next: lines that
+            # meet far from there (two walls of a smooth bulge) are joined along the
+            # ray instead
+            reach = CORNER_REACH * np.linalg.norm(seen)
+            if p is None and OCCLUSION_JOG:
+                # parallel walls, one seen past the end of the other (a corner hides
+                # the wall between them): the nearer wall ends at that corner, on the
+                # ray of its last point, and the hidden wall runs from there straight
+                # back to the farther one (a jog anywhere else would stand in front
+                # of the farther wall's seen points or leave the nearer one's)
+                near_a = a[1] <= b[1]
+                k_near = (j - 1) % n if near_a else j % n
+                near, far = (a, b) if near_a else (b, a)
+                pt = np.array([x[k_near], y[k_near]])
+                c = _ray_point(near, lon[k_near])
+                if c is not None and np.linalg.norm(c - pt) <= CORNER_REACH * d[k_near]:
+                    foot = c - (far[0] @ c + far[1]) * far[0]
+                    corners.extend([c, foot] if near_a else [foot, c])
+                    continue
+            if p is None or np.linalg.norm(p - seen) > reach:
+                pa, pb = _ray_point(a, ray_lon), _ray_point(b, ray_lon)
+                if pa is None or pb is None or max(np.linalg.norm(pa - seen),
+                                                   np.linalg.norm(pb - seen)) > reach:
+                    # lines nearly along the ray: the feet of the seen point on each
+                    pa, pb = (seen - (ln[0] @ seen + ln[1]) * ln[0] for ln in (a, b))
+                corners.extend([pa, pb])
+            else:
+                corners.append(p)
+        poly = _drop_duplicates(np.array(corners, float), 1e-6 * float(np.median(d)))
+        if len(poly) < 3 or polygon_area(poly) <= 0 or not is_simple(poly) or \
+                not point_in_polygon(poly, 0.0, 0.0):
+            return None
+        return poly
+
+    poly = outline(base)
+    if poly is None or FREE_SPACE_WEIGHT <= 1:
+        return poly
+    # seen free space: the walls' points lie on or inside the room. Points well beyond
+    # the polygon (a wall seen past a nearer corner, absorbed as a few cheap far
+    # points into a neighbour's line) count FREE_SPACE_WEIGHT times in a second pass
+    reach = ray_distance(poly, np.stack([x, y], 1) / np.maximum(d, 1e-12)[:, None])
+    out = _long_runs(d > (1 + FREE_SPACE_TOL) * reach, FREE_SPACE_RUN)
+    if not out.any():
+        return poly
+    again = outline(np.where(out, FREE_SPACE_WEIGHT, 1.0) * base)
+    return poly if again is None else again
+
+
+def _long_runs(mask, min_len):
+    """``mask`` with its circular runs shorter than ``min_len`` cleared."""
+    n = len(mask)
+    if mask.all() or not mask.any():
+        return mask.copy()
+    out = np.zeros(n, bool)
+    start = int(np.flatnonzero(~mask)[0])
+    run = []
+    for i in (start + np.arange(n + 1)) % n:
+        if mask[i] and i != start:
+            run.append(int(i))
+            continue
+        if len(run) >= min_len:
+            out[run] = True
+        run = []
+    return out
 
 
 def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen,
@@ -695,6 +806,7 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
                                grazing_deg=GRAZING_EDGE_DEG)
     if axes:
         poly = _bridge_openings(poly, max(OPENING_WIDTH, MIN_WALL) * fy)
+        poly = _bridge_views(poly, max(OPENING_WIDTH, MIN_WALL) * fy)
         poly = _drop_short_walls(poly, MIN_WALL * fy)
     if rgb is not None and len(poly) >= 3 and point_in_polygon(poly, 0.0, 0.0):
         edges = image_edges(rgb)
@@ -1170,6 +1282,61 @@ def _bridge_openings(poly, max_width):
                 return None
         return _replace_walls(poly, e[0], e[3], k, c)  # the face, its sides, the outer walls
     return _shortest_first(poly, max_width, 8, propose)
+
+
+OPENING_CHAIN = 5  # a doorway's view bridged across at most this many walls (0: none)
+
+
+def _bridge_views(poly, max_width):
+    """A Manhattan-frame outline with its narrow views out bridged whatever their
+    shape: two walls on one line along an axis (within a quarter of the view's depth)
+    with up to OPENING_CHAIN walls between them that all lie beyond that line, the
+    opening narrower than ``max_width``, at least OPENING_DEPTH_RATIO of its width deep
+    and seen within OPENING_SEEN_DEG: the walls between go and the two merge at their
+    length-weighted coordinate, narrowest opening first. A network's blurred view
+    through a doorway comes out slanted or stepped, which :func:`_bridge_openings`'
+    face-and-two-sides bump does not match. A removal that would leave fewer than 4
+    walls, fold the outline or lose the camera is not made."""
+    poly = np.asarray(poly, float)
+    while len(poly) >= 6 and OPENING_CHAIN > 0:
+        n = len(poly)
+        _, length, kind, tol = _edge_kinds(poly)
+        found = []
+        for a in range(n):
+            k = kind[a]
+            if k == 2:
+                continue
+            for m in range(2, min(OPENING_CHAIN, n - 4) + 1):  # walls between
+                b = (a + m + 1) % n
+                if kind[b] != k:
+                    continue
+                c_a, c_b = poly[a, 1 - k], poly[b, 1 - k]
+                inner = poly[[(a + 2 + s) % n for s in range(m - 1)], 1 - k]
+                u, v = poly[(a + 1) % n], poly[b]  # the opening's two ends
+                sign = 1.0 if c_a + c_b > 0 else -1.0  # away from the camera
+                depth = float(np.min(sign * (inner - (c_a + c_b) / 2))) if len(inner) else 0.0
+                reach = float(np.max(sign * (inner - (c_a + c_b) / 2))) if len(inner) else 0.0
+                width = abs(u[k] - v[k])
+                if depth <= 0 or abs(c_a - c_b) > 0.25 * reach or width >= max_width or \
+                        reach < OPENING_DEPTH_RATIO * width:
+                    continue
+                seen = abs(math.degrees(math.atan2(u[0] * v[1] - u[1] * v[0], u @ v)))
+                if seen > OPENING_SEEN_DEG:
+                    continue
+                la, lb = length[a], length[b]
+                found.append((width, a, b, k, (c_a * la + c_b * lb) / max(la + lb, 1e-12)))
+        for _, a, b, k, c in sorted(found):
+            cand = _replace_walls(poly, a, b, k, c)
+            if cand is None:
+                continue
+            cand = _drop_duplicates(cand, tol)
+            if len(cand) >= 4 and is_simple(cand) and polygon_area(cand) > 0 and \
+                    point_in_polygon(cand, 0.0, 0.0):
+                poly = cand
+                break
+        else:
+            return poly
+    return poly
 
 
 def _shortest_first(poly, limit, min_corners, propose):

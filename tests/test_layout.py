@@ -722,3 +722,69 @@ def test_plan_labels_stay_clear_of_each_other_and_of_the_walls():
                 inside = (pts[:, 0] > p[0]) & (pts[:, 0] < p[2]) & (pts[:, 1] > p[1]) & \
                     (pts[:, 1] < p[3])
                 assert not inside.any()
+
+
+U_ROOM = [[-2.25, -1.53], [2.07, -1.53], [2.07, 1.27], [0.55, 1.27], [0.55, 0.5], [-0.72, 0.5],
+          [-0.72, 1.27], [-2.25, 1.27]]
+
+
+def test_outline_keeps_the_walls_seen_past_a_nearer_corner(monkeypatch):
+    """A U-shaped room seen from its base: each arm's far wall shows past the notch's
+    corners as a few far points. Those points are seen free space, so the outline
+    gives them walls (a second pass that weighs points beyond the first outline more),
+    and each hidden wall runs straight back from the corner that hides it (before:
+    the arm cut off diagonally and the jogs midway, in front of the seen walls)."""
+    import popup_cli.layout as lay
+    dist = _column_distances(U_ROOM)
+    poly = lay._line_polygon(dist, directions=[0.0, 90.0], free_penalty=5.0)
+    assert len(poly) == 8 and polygon_iou(poly, U_ROOM) > 0.96, poly
+    # the hidden walls stand at the notch's corners, x = 0.55 and x = −0.72
+    xs = sorted({round(float(v), 1) for v in poly[:, 0]})
+    assert xs == [-2.2, -0.7, 0.5, 2.1], xs
+    monkeypatch.setattr(lay, "FREE_SPACE_WEIGHT", 1.0)
+    monkeypatch.setattr(lay, "OCCLUSION_JOG", False)
+    old = lay._line_polygon(dist, directions=[0.0, 90.0], free_penalty=5.0)
+    assert polygon_iou(old, U_ROOM) < 0.90
+
+
+def test_a_stepped_ceilings_face_is_not_a_wall():
+    """A popup synth L-shaped room whose ceiling steps down 0.28 m above the camera
+    at x = 1.86: the step's vertical face meets the upper ceiling as a wall would, but
+    it has ceiling below it, so the wall behind (x = 2.59) bounds the room (before:
+    the face did, 2D IoU 0.86)."""
+    from popup_cli.align import align_bundle
+    from popup_cli.synth import synth_scene
+    b = synth_scene(31, 1, size=(256, 512), rooms="home")
+    s = b.meta["synth"]
+    assert s["ceiling"] == "stepped"
+    align_bundle(b)
+    r = np.asarray(b.meta["align"]["rotation"])
+    true = np.array(s["floor_plan"])
+    true = (np.c_[true[:, 0], np.zeros(len(true)), true[:, 1]] @ r.T)[:, [0, 2]]
+    b.arrays.pop("planes")
+    segment_bundle(b)
+    fit_bundle(b, rng=0)
+    lay = layout_bundle(b, camera_height=s["camera_height"])
+    assert polygon_iou(np.array(lay["polygon"]), true) > 0.98
+    # (the wall is at 2.59, a door frame on it 5 cm nearer: the walls' planes)
+    assert max(p[0] for p in lay["polygon"]) == pytest.approx(true[:, 0].max(), abs=0.06)
+
+
+def test_bridge_views_closes_a_blurred_doorway_view_and_keeps_an_arm():
+    """A network's blurred view through a doorway comes out stepped or slanted, not as
+    a face and two sides; it is bridged all the same when narrow and deep. A wide
+    view (a room's other arm) stays."""
+    from popup_cli.layout import _bridge_views
+    rect = [[-4.3, -3.2], [0.6, -3.2], [0.6, 1.1], [-4.3, 1.1]]
+    stepped = np.array([[-4.3, -3.2], [-1.75, -3.2], [-1.75, -4.7], [-0.95, -4.7],
+                        [-0.95, -5.6], [-0.4, -5.6], [-0.4, -3.2], [0.6, -3.2], [0.6, 1.1],
+                        [-4.3, 1.1]])
+    out = _bridge_views(stepped, 1.44)
+    assert len(out) == 4 and polygon_iou(out, rect) > 0.99, out
+    slanted = np.array([[-4.3, -3.2], [-1.75, -3.2], [-1.75, -5.0], [-1.0, -5.0],
+                        [-0.55, -5.6], [-0.55, -3.2], [0.6, -3.2], [0.6, 1.1], [-4.3, 1.1]])
+    out = _bridge_views(slanted, 1.44)
+    assert polygon_iou(out, rect) > 0.99, out
+    arm = np.array([[-4.3, -3.2], [-2.5, -3.2], [-2.5, -5.6], [-0.5, -5.6], [-0.5, -3.2],
+                    [0.6, -3.2], [0.6, 1.1], [-4.3, 1.1]])
+    assert len(_bridge_views(arm, 1.44)) == 8
