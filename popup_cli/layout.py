@@ -112,6 +112,13 @@ def _soffits(labels, depth, lat, is_ceiling, is_wall, fy):
     return out
 
 
+def _ceiling_run_end(ceil_px, wall_px, floor_px):
+    """Per column the first row below the top run of ceiling pixels (0: none)."""
+    rows = np.arange(ceil_px.shape[0])[:, None]
+    top_run = np.cumprod(ceil_px | ((rows < 1) & ~wall_px & ~floor_px), axis=0).astype(bool)
+    return top_run.sum(0)
+
+
 def _column_walls(labels, is_ceiling, is_floor, is_wall, depth, lat):
     """Per column the wall plane id (0-based) meeting the ceiling, else the floor,
     else the farthest wall pixel; −1 where none."""
@@ -122,9 +129,7 @@ def _column_walls(labels, is_ceiling, is_floor, is_wall, depth, lat):
     floor_px = is_floor[np.maximum(lab, 0)] & (labels > 0)
     wall_px = is_wall[np.maximum(lab, 0)] & (labels > 0)
     rows = np.arange(h)[:, None]
-    # the first non-ceiling row below the top run of ceiling pixels
-    top_run = np.cumprod(ceil_px | ((rows < 1) & ~wall_px & ~floor_px), axis=0).astype(bool)
-    below_c = top_run.sum(0)  # index of the first row after the run
+    below_c = _ceiling_run_end(ceil_px, wall_px, floor_px)
     rev = (floor_px[::-1] | ((rows < 1) & ~wall_px[::-1] & ~ceil_px[::-1]))
     above_f = h - 1 - np.cumprod(rev, axis=0).astype(bool).sum(0)
     cols = np.arange(w)
@@ -359,7 +364,7 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
 
     # the measured wall distance per column: the fallback's polygon and the check
     # of the fitted walls' polygon both use it
-    measured = _column_wall_distance(depth, labels, is_w, lat)
+    measured = _column_wall_distance(depth, labels, is_w, lat, is_c, is_f)
     if boundary is not None:  # fuse: both estimates of the walls' distances
         measured = np.sqrt(measured * _boundary_distance(boundary, fy, w)[0])
 
@@ -561,7 +566,7 @@ ENVELOPE_TOL = 0.03
 ENVELOPE_ITERATIONS = 3
 # points this much (relative) beyond the outline, at least FREE_SPACE_RUN of them in a
 # row, weigh FREE_SPACE_WEIGHT times in a second pass (1: no second pass, as before)
-FREE_SPACE_TOL = 0.08
+FREE_SPACE_TOL = 0.15
 FREE_SPACE_RUN = 4
 FREE_SPACE_WEIGHT = 10.0
 
@@ -1102,15 +1107,42 @@ def _nanpercentile_columns(a, q):
     return out
 
 
-def _column_wall_distance(depth, labels, is_w, lat):
+CEILING_REACH = True  # the walls at least where the ceiling ends (False: as before)
+CEILING_MEET_TOL = 0.1  # a wall meets the ceiling's edge within this relative distance
+
+
+def _column_wall_distance(depth, labels, is_w, lat, is_c=None, is_f=None):
     """Per column the horizontal distance of its wall pixels and of its pixels
-    near the horizon (their upper quartile: furniture in front counts little),
+    near the horizon (their upper quartile: furniture in front counts little), and
+    no nearer than where the ceiling seen from above ends (tall furniture hides a
+    wall from the floor up to near the ceiling, never the ceiling's own edge on it),
     gaps interpolated, median-smoothed over ~1/64 of the circle."""
     h, w = depth.shape
     wall = is_w[np.maximum(labels - 1, 0)] & (labels > 0) & (depth > 0)
     band = (np.abs(lat) < np.radians(35)) & (depth > 0)
     r = np.where(wall | band, depth * np.cos(lat), np.nan)
     dist = _nanpercentile_columns(r, 75)
+    if CEILING_REACH and is_c is not None and is_c.any():
+        lab = np.maximum(labels - 1, 0)
+        ceil_px = is_c[lab] & (labels > 0) & (depth > 0)
+        end = _ceiling_run_end(ceil_px, wall, is_f[lab] & (labels > 0))
+        cols = np.flatnonzero((end > 0) & (end < h // 2 - 3))
+        last = end[cols] - 1  # the ceiling's last row in the column, above the horizon
+        reach = depth[last, cols] * np.cos(lat[last, cols])
+        # only where a wall is seen meeting it (just below, at the same distance):
+        # the ceiling's edge on a wall, not on a blurred or unlabelled boundary
+        # (and then the wall's own distance there: the ceiling's last pixel lies up to
+        # a row short of the edge)
+        meets = np.zeros(len(cols), bool)
+        at = np.zeros(len(cols))
+        for step in (2, 1, 0):
+            row = end[cols] + step
+            wd = depth[row, cols] * np.cos(lat[row, cols])
+            ok = wall[row, cols] & (np.abs(wd - reach) <= CEILING_MEET_TOL * reach)
+            at[ok] = wd[ok]
+            meets |= ok
+        cols, reach = cols[meets], at[meets]
+        dist[cols] = np.where(np.isnan(dist[cols]), reach, np.fmax(dist[cols], reach))
     if np.isnan(dist).all():
         raise ProcessingError("no walls in sight: cannot make a layout")
     return _fill_and_smooth(dist)

@@ -788,3 +788,32 @@ def test_bridge_views_closes_a_blurred_doorway_view_and_keeps_an_arm():
     arm = np.array([[-4.3, -3.2], [-2.5, -3.2], [-2.5, -5.6], [-0.5, -5.6], [-0.5, -3.2],
                     [0.6, -3.2], [0.6, 1.1], [-4.3, 1.1]])
     assert len(_bridge_views(arm, 1.44)) == 8
+
+
+def test_column_distance_reaches_where_the_ceiling_meets_a_wall_behind_a_wardrobe(monkeypatch):
+    """A wardrobe (1.5 m out, its top 0.5 m above the camera) hides a wall 3 m out
+    from the floor up to 0.3 m under the ceiling: the wall's pixels are few, so their
+    upper quartile is the wardrobe's; the ceiling's edge meets the wall at 3 m, and the
+    column's wall distance is taken no nearer than that."""
+    import popup_cli.layout as lay
+    from popup_cli.sphere import equirect_lonlat
+    h, w = 128, 256
+    lon, lat = equirect_lonlat(h, w)
+    wall_r, ceil_y, floor_y, ward_r, ward_top = 3.0, 1.2, -1.5, 1.5, 0.5
+    r = np.full((h, w), wall_r)  # horizontal distance of the first surface hit
+    labels = np.full((h, w), 2, np.int32)  # 1 ceiling, 2 wall, 3 wardrobe, 4 floor
+    ward = (np.abs(np.degrees(lon)) < 30) & (ward_r * np.tan(lat) < ward_top)
+    r[ward], labels[ward] = ward_r, 3
+    up = np.tan(lat) * r > ceil_y
+    r[up], labels[up] = ceil_y / np.tan(lat[up]), 1
+    down = np.tan(lat) * r < floor_y
+    r[down], labels[down] = floor_y / np.tan(lat[down]), 4
+    depth = r / np.cos(lat)
+    is_c, is_w, is_f = (np.array(v) for v in ([1, 0, 0, 0], [0, 1, 1, 0], [0, 0, 0, 1]))
+    is_c, is_w, is_f = is_c.astype(bool), is_w.astype(bool), is_f.astype(bool)
+    behind = np.abs(np.degrees(lon[0])) < 20
+    dist = lay._column_wall_distance(depth, labels, is_w, lat, is_c, is_f)
+    assert np.allclose(dist[behind], wall_r, rtol=0.02)
+    monkeypatch.setattr(lay, "CEILING_REACH", False)
+    dist = lay._column_wall_distance(depth, labels, is_w, lat, is_c, is_f)
+    assert np.all(dist[behind] < 0.6 * wall_r)
