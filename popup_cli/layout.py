@@ -811,7 +811,8 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
                                grazing_deg=GRAZING_EDGE_DEG)
     if axes:
         poly = _bridge_openings(poly, max(OPENING_WIDTH, MIN_WALL) * fy)
-        poly = _bridge_views(poly, max(OPENING_WIDTH, MIN_WALL) * fy)
+    poly = _bridge_views(poly, max(OPENING_WIDTH, MIN_WALL) * fy)
+    if axes:
         poly = _drop_short_walls(poly, MIN_WALL * fy)
     if rgb is not None and len(poly) >= 3 and point_in_polygon(poly, 0.0, 0.0):
         edges = image_edges(rgb)
@@ -1317,48 +1318,53 @@ def _bridge_openings(poly, max_width):
 
 
 OPENING_CHAIN = 5  # a doorway's view bridged across at most this many walls (0: none)
+OPENING_PARALLEL_DEG = 5.0  # the walls on either side of it parallel within this
 
 
 def _bridge_views(poly, max_width):
-    """A Manhattan-frame outline with its narrow views out bridged whatever their
-    shape: two walls on one line along an axis (within a quarter of the view's depth)
-    with up to OPENING_CHAIN walls between them that all lie beyond that line, the
-    opening narrower than ``max_width``, at least OPENING_DEPTH_RATIO of its width deep
-    and seen within OPENING_SEEN_DEG: the walls between go and the two merge at their
-    length-weighted coordinate, narrowest opening first. A network's blurred view
+    """An outline with its narrow views out bridged whatever their shape: two walls
+    on one line (parallel within OPENING_PARALLEL_DEG, offsets within a quarter of the
+    view's depth) with up to OPENING_CHAIN walls between them that all lie beyond that
+    line, the opening narrower than ``max_width``, at least OPENING_DEPTH_RATIO of its
+    width deep and seen within OPENING_SEEN_DEG: the walls between go and the two merge
+    on their length-weighted line, narrowest opening first. A network's blurred view
     through a doorway comes out slanted or stepped, which :func:`_bridge_openings`'
-    face-and-two-sides bump does not match. A removal that would leave fewer than 4
-    walls, fold the outline or lose the camera is not made."""
+    face-and-two-sides bump along an axis does not match. A removal that would leave
+    fewer than 4 walls, fold the outline or lose the camera is not made."""
     poly = np.asarray(poly, float)
+    cos_par = math.cos(math.radians(OPENING_PARALLEL_DEG))
     while len(poly) >= 6 and OPENING_CHAIN > 0:
         n = len(poly)
-        _, length, kind, tol = _edge_kinds(poly)
+        t, length, _, tol = _edge_kinds(poly)
+        unit = t / np.maximum(length, 1e-12)[:, None]
         found = []
         for a in range(n):
-            k = kind[a]
-            if k == 2:
-                continue
             for m in range(2, min(OPENING_CHAIN, n - 4) + 1):  # walls between
                 b = (a + m + 1) % n
-                if kind[b] != k:
+                if unit[a] @ unit[b] < cos_par:
                     continue
-                c_a, c_b = poly[a, 1 - k], poly[b, 1 - k]
-                inner = poly[[(a + 2 + s) % n for s in range(m - 1)], 1 - k]
+                la, lb = length[a], length[b]
+                along = unit[a] * la + unit[b] * lb
+                along /= max(np.linalg.norm(along), 1e-12)
+                nrm = np.array([-along[1], along[0]])
+                # each wall's offset along nrm at its midpoint
+                c_a = nrm @ (poly[a] + poly[(a + 1) % n]) / 2
+                c_b = nrm @ (poly[b] + poly[(b + 1) % n]) / 2
+                c = (c_a * la + c_b * lb) / max(la + lb, 1e-12)
+                sign = 1.0 if c > 0 else -1.0  # away from the camera
+                inner = poly[[(a + 2 + s) % n for s in range(m - 1)]] @ nrm
+                depth, reach = float(np.min(sign * (inner - c))), float(np.max(sign * (inner - c)))
                 u, v = poly[(a + 1) % n], poly[b]  # the opening's two ends
-                sign = 1.0 if c_a + c_b > 0 else -1.0  # away from the camera
-                depth = float(np.min(sign * (inner - (c_a + c_b) / 2))) if len(inner) else 0.0
-                reach = float(np.max(sign * (inner - (c_a + c_b) / 2))) if len(inner) else 0.0
-                width = abs(u[k] - v[k])
+                width = abs(along @ (u - v))
                 if depth <= 0 or abs(c_a - c_b) > 0.25 * reach or width >= max_width or \
                         reach < OPENING_DEPTH_RATIO * width:
                     continue
                 seen = abs(math.degrees(math.atan2(u[0] * v[1] - u[1] * v[0], u @ v)))
                 if seen > OPENING_SEEN_DEG:
                     continue
-                la, lb = length[a], length[b]
-                found.append((width, a, b, k, (c_a * la + c_b * lb) / max(la + lb, 1e-12)))
-        for _, a, b, k, c in sorted(found):
-            cand = _replace_walls(poly, a, b, k, c)
+                found.append((width, a, b, (nrm, -c)))
+        for _, a, b, line in sorted(found, key=lambda f: f[:3]):
+            cand = _replace_with_line(poly, a, b, line)
             if cand is None:
                 continue
             cand = _drop_duplicates(cand, tol)
@@ -1400,8 +1406,13 @@ def _replace_walls(poly, first, last, axis, c):
     """The outline with its walls ``first`` .. ``last`` (edge indices, in order around
     it) replaced by one wall along ``axis`` (0: along x at z = c, 1: along z at x = c),
     meeting the walls before and after them; None where it runs parallel to one."""
-    n = len(poly)
     merged = (np.array([0.0, 1.0]) if axis == 0 else np.array([1.0, 0.0]), -c)
+    return _replace_with_line(poly, first, last, merged)
+
+
+def _replace_with_line(poly, first, last, merged):
+    """:func:`_replace_walls` with any line ``merged`` = (n, d), n·p + d = 0."""
+    n = len(poly)
     a = _intersect(_edge_line(poly[(first - 1) % n], poly[first]), merged)
     b = _intersect(merged, _edge_line(poly[(last + 1) % n], poly[(last + 2) % n]))
     if a is None or b is None:
