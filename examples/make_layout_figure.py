@@ -48,8 +48,10 @@ def main():
     view = render_mesh(mesh, eye, np.array([0.0, lay["floor_y"], 0.0]), width=800, height=920,
                        fov_deg=55.0, background=(255, 255, 255))
     sheet = np.hstack([plan, view[..., ::-1]])
+    Path(args.out).mkdir(parents=True, exist_ok=True)
     out = Path(args.out) / "layout_real.png"
-    cv2.imwrite(str(out), sheet)
+    if not cv2.imwrite(str(out), sheet):
+        raise SystemExit(f"could not write {out}")
     print(f"wrote {out}")
     heights = {"EVL_360_B.jpg": 1.535, "EVL_360_C.jpg": 1.585}  # camera_data.txt
     plans = []
@@ -63,7 +65,8 @@ def main():
         plans.append(cv2.resize(cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR),
                                 (640, 368), interpolation=cv2.INTER_AREA))
     out = Path(args.out) / "plans_real.png"
-    cv2.imwrite(str(out), np.vstack([np.hstack(plans[:3]), np.hstack(plans[3:])]))
+    if not cv2.imwrite(str(out), np.vstack([np.hstack(plans[:3]), np.hstack(plans[3:])])):
+        raise SystemExit(f"could not write {out}")
     print(f"wrote {out}")
 
 

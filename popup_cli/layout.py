@@ -1130,19 +1130,15 @@ def _column_wall_distance(depth, labels, is_w, lat, is_c=None, is_f=None):
         cols = np.flatnonzero((end > 0) & (end < h // 2 - 3))
         last = end[cols] - 1  # the ceiling's last row in the column, above the horizon
         reach = depth[last, cols] * np.cos(lat[last, cols])
-        # only where a wall is seen meeting it (just below, at the same distance):
-        # the ceiling's edge on a wall, not on a blurred or unlabelled boundary
-        # (and then the wall's own distance there: the ceiling's last pixel lies up to
-        # a row short of the edge)
-        meets = np.zeros(len(cols), bool)
-        at = np.zeros(len(cols))
+        # where a wall is seen meeting it (just below, at the same distance), the
+        # wall's own distance there (the ceiling's last pixel lies up to a row short of
+        # the edge); elsewhere (the ceiling's edge hidden behind the top of furniture)
+        # the ceiling's seen extent, a bound the room reaches at least
         for step in (2, 1, 0):
             row = end[cols] + step
             wd = depth[row, cols] * np.cos(lat[row, cols])
             ok = wall[row, cols] & (np.abs(wd - reach) <= CEILING_MEET_TOL * reach)
-            at[ok] = wd[ok]
-            meets |= ok
-        cols, reach = cols[meets], at[meets]
+            reach[ok] = wd[ok]
         dist[cols] = np.where(np.isnan(dist[cols]), reach, np.fmax(dist[cols], reach))
     if np.isnan(dist).all():
         raise ProcessingError("no walls in sight: cannot make a layout")

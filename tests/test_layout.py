@@ -614,11 +614,15 @@ def test_fit_edges_moves_a_wall_only_where_its_floor_and_ceiling_edges_agree():
         np.testing.assert_array_equal(_fit_edges(room, _edges(lines), 1.0, 1.5), room)
 
 
-def test_layout_edges_put_the_wall_behind_a_wardrobe_onto_its_image_edges(tmp_path):
+def test_layout_edges_put_the_wall_behind_a_wardrobe_onto_its_image_edges(tmp_path,
+                                                                          monkeypatch):
     """popup synth room 12 of seed 31 (home sizes, as benchmarks/bench_layout_synth.py
-    --align): a wardrobe fills a corner, and the columns' depth puts the wall behind it
-    15 cm too near (2D IoU 0.934); the image's floor and ceiling edges of that wall
-    agree on its distance (0.993). --no-edges gives the depth's outline back."""
+    --align): a wardrobe fills a corner, and the columns' wall pixels put the wall
+    behind it 15 cm too near (2D IoU 0.934); the image's floor and ceiling edges of that
+    wall agree on its distance (0.993), and so, from the maps alone, does the ceiling's
+    edge on it above the wardrobe (layout.CEILING_REACH, 0.978). --no-edges gives the
+    maps' outline back."""
+    import popup_cli.layout as layout_module
     from popup_cli.align import align_bundle
     from popup_cli.synth import synth_scene
 
@@ -637,7 +641,10 @@ def test_layout_edges_put_the_wall_behind_a_wardrobe_onto_its_image_edges(tmp_pa
 
     with_edges, lay, b = chain(True)
     without, lay_without, _ = chain(False)
-    assert with_edges >= 0.98 and without <= 0.95, (with_edges, without)
+    assert with_edges >= 0.98 and without >= 0.97, (with_edges, without)
+    with monkeypatch.context() as m:
+        m.setattr(layout_module, "CEILING_REACH", False)
+        assert chain(False)[0] <= 0.95
     assert lay["evidence"] == "columns" and lay["manhattan"] and len(lay["polygon"]) == 4
     src = tmp_path / "fit.npz"
     b.arrays.pop("layout_depth")
