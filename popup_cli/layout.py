@@ -364,13 +364,15 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
 
     # the measured wall distance per column: the fallback's polygon and the check
     # of the fitted walls' polygon both use it
-    measured = _column_wall_distance(depth, labels, is_w, lat, is_c, is_f)
+    reach = _ceiling_reach(depth, labels, is_w, lat, is_c, is_f)
+    measured = _column_wall_distance(depth, labels, is_w, lat, is_c, is_f, reach)
     if boundary is not None:  # fuse: both estimates of the walls' distances
         measured = np.sqrt(measured * _boundary_distance(boundary, fy, w)[0])
 
     def fallback():  # the polygon of the columns' wall distances
         out = _column_polygon(measured, fy, cy, scale, metric, mode, manhattan_frame,
-                              ceiling is not None, outline, wall_directions, rgb)
+                              ceiling is not None, outline, wall_directions, rgb,
+                              ceiling_reach=reach)
         if boundary is not None:
             out["evidence"] = "columns+boundary"
         return out
@@ -781,7 +783,7 @@ def _long_runs(mask, min_len):
 
 
 def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen,
-                    outline="lines", wall_directions=None, rgb=None):
+                    outline="lines", wall_directions=None, rgb=None, ceiling_reach=None):
     """Fallback: per column the horizontal distance of its wall pixels between the
     floor and ceiling edges (their upper quartile, so furniture in front counts
     little), smoothed, and its outline as straight walls (``outline="lines"``,
@@ -810,8 +812,8 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
         poly = _snap_near_axes(poly, SNAP_DEG, min_free=0.5 * float(np.median(dist)),
                                grazing_deg=GRAZING_EDGE_DEG)
     if axes:
-        poly = _bridge_openings(poly, max(OPENING_WIDTH, MIN_WALL) * fy)
-    poly = _bridge_views(poly, max(OPENING_WIDTH, MIN_WALL) * fy)
+        poly = _bridge_openings(poly, max(OPENING_WIDTH, MIN_WALL) * fy, ceiling_reach)
+    poly = _bridge_views(poly, max(OPENING_WIDTH, MIN_WALL) * fy, ceiling_reach)
     if axes:
         poly = _drop_short_walls(poly, MIN_WALL * fy)
     if rgb is not None and len(poly) >= 3 and point_in_polygon(poly, 0.0, 0.0):
@@ -1112,34 +1114,48 @@ CEILING_REACH = True  # the walls at least where the ceiling ends (False: as bef
 CEILING_MEET_TOL = 0.1  # a wall meets the ceiling's edge within this relative distance
 
 
-def _column_wall_distance(depth, labels, is_w, lat, is_c=None, is_f=None):
+def _ceiling_reach(depth, labels, is_w, lat, is_c, is_f):
+    """Per column the horizontal distance to which the ceiling, seen from straight
+    up, runs (NaN where it does not reach the upper half's lower rows): where a wall
+    is seen meeting it (just below, at the same distance), the wall's own distance
+    there (the ceiling's last pixel lies up to a row short of the edge); elsewhere
+    (its edge hidden behind the top of furniture) its seen extent, a distance the
+    room reaches at least."""
+    h, w = depth.shape
+    out = np.full(w, np.nan)
+    if is_c is None or not is_c.any():
+        return out
+    lab = np.maximum(labels - 1, 0)
+    wall = is_w[lab] & (labels > 0) & (depth > 0)
+    ceil_px = is_c[lab] & (labels > 0) & (depth > 0)
+    end = _ceiling_run_end(ceil_px, wall, is_f[lab] & (labels > 0))
+    cols = np.flatnonzero((end > 0) & (end < h // 2 - 3))
+    last = end[cols] - 1  # the ceiling's last row in the column, above the horizon
+    reach = depth[last, cols] * np.cos(lat[last, cols])
+    for step in (2, 1, 0):
+        row = end[cols] + step
+        wd = depth[row, cols] * np.cos(lat[row, cols])
+        ok = wall[row, cols] & (np.abs(wd - reach) <= CEILING_MEET_TOL * reach)
+        reach[ok] = wd[ok]
+    out[cols] = reach
+    return out
+
+
+def _column_wall_distance(depth, labels, is_w, lat, is_c=None, is_f=None, reach=None):
     """Per column the horizontal distance of its wall pixels and of its pixels
     near the horizon (their upper quartile: furniture in front counts little), and
-    no nearer than where the ceiling seen from above ends (tall furniture hides a
-    wall from the floor up to near the ceiling, never the ceiling's own edge on it),
-    gaps interpolated, median-smoothed over ~1/64 of the circle."""
+    no nearer than the ceiling's reach (:func:`_ceiling_reach`; tall furniture hides
+    a wall from the floor up to near the ceiling, never the ceiling's own edge on
+    it), gaps interpolated, median-smoothed over ~1/64 of the circle."""
     h, w = depth.shape
     wall = is_w[np.maximum(labels - 1, 0)] & (labels > 0) & (depth > 0)
     band = (np.abs(lat) < np.radians(35)) & (depth > 0)
     r = np.where(wall | band, depth * np.cos(lat), np.nan)
     dist = _nanpercentile_columns(r, 75)
-    if CEILING_REACH and is_c is not None and is_c.any():
-        lab = np.maximum(labels - 1, 0)
-        ceil_px = is_c[lab] & (labels > 0) & (depth > 0)
-        end = _ceiling_run_end(ceil_px, wall, is_f[lab] & (labels > 0))
-        cols = np.flatnonzero((end > 0) & (end < h // 2 - 3))
-        last = end[cols] - 1  # the ceiling's last row in the column, above the horizon
-        reach = depth[last, cols] * np.cos(lat[last, cols])
-        # where a wall is seen meeting it (just below, at the same distance), the
-        # wall's own distance there (the ceiling's last pixel lies up to a row short of
-        # the edge); elsewhere (the ceiling's edge hidden behind the top of furniture)
-        # the ceiling's seen extent, a bound the room reaches at least
-        for step in (2, 1, 0):
-            row = end[cols] + step
-            wd = depth[row, cols] * np.cos(lat[row, cols])
-            ok = wall[row, cols] & (np.abs(wd - reach) <= CEILING_MEET_TOL * reach)
-            reach[ok] = wd[ok]
-        dist[cols] = np.where(np.isnan(dist[cols]), reach, np.fmax(dist[cols], reach))
+    if CEILING_REACH and is_c is not None:
+        if reach is None:
+            reach = _ceiling_reach(depth, labels, is_w, lat, is_c, is_f)
+        dist = np.where(np.isnan(dist), reach, np.fmax(dist, reach))
     if np.isnan(dist).all():
         raise ProcessingError("no walls in sight: cannot make a layout")
     return _fill_and_smooth(dist)
@@ -1277,7 +1293,7 @@ def _drop_short_walls(poly, min_len):
     return _shortest_first(poly, min_len, 5, propose)
 
 
-def _bridge_openings(poly, max_width):
+def _bridge_openings(poly, max_width, ceiling_reach=None):
     """A Manhattan-frame outline with its narrow bumps and notches bridged: a wall
     along an axis narrower than ``max_width`` whose neighbours leave it on the same
     side (out to a doorway's view of the room behind it, at least
@@ -1309,15 +1325,46 @@ def _bridge_openings(poly, max_width):
             if min(abs(c_face - c_a), abs(c_face - c_b)) < OPENING_DEPTH_RATIO * length[i] \
                     or seen > OPENING_SEEN_DEG:
                 return None
+            line = (np.array([0.0, 1.0]) if k == 0 else np.array([1.0, 0.0]), -c)
+            if _ceiling_goes_on(u, v, line, ceiling_reach):
+                return None  # an alcove or an arm of the room
         return _replace_walls(poly, e[0], e[3], k, c)  # the face, its sides, the outer walls
     return _shortest_first(poly, max_width, 8, propose)
 
 
 OPENING_CHAIN = 5  # a doorway's view bridged across at most this many walls (0: none)
+ALCOVE_REACH = 1.5  # a view whose ceiling runs this far beyond the bridge is the room's
+ALCOVE_SHARE = 0.5  # (over this share of its columns): not bridged (inf: as before)
+
+
+def _ceiling_goes_on(u, v, line, ceiling_reach):
+    """Whether the ceiling, seen from above, runs on beyond ``line`` (n, d) between
+    the opening's ends u and v: an alcove or another arm of the room (its ceiling
+    continues into it), not a view through a doorway (its lintel stops the room's
+    ceiling at the wall)."""
+    if ceiling_reach is None or not np.isfinite(ALCOVE_REACH):
+        return False
+    w = len(ceiling_reach)
+    lon = _column_lon(w)
+    la, lb = (math.atan2(p[0], -p[1]) for p in (u, v))
+    span = (lb - la + math.pi) % (2 * math.pi) - math.pi  # the shorter arc, signed
+    off = (lon - la) % (2 * math.pi) if span >= 0 else (la - lon) % (2 * math.pi)
+    cols = off < abs(span)
+    if cols.sum() < 2:
+        return False
+    dirs = np.stack([np.sin(lon[cols]), -np.cos(lon[cols])], 1)
+    n, d = line
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = -d / (dirs @ n)  # the bridge's distance along each column's ray
+    r = ceiling_reach[cols]
+    seen = np.isfinite(r) & (s > 0)
+    if seen.sum() < ALCOVE_SHARE * cols.sum():
+        return False
+    return bool(np.mean(r[seen] > ALCOVE_REACH * s[seen]) >= ALCOVE_SHARE)
 OPENING_PARALLEL_DEG = 5.0  # the walls on either side of it parallel within this
 
 
-def _bridge_views(poly, max_width):
+def _bridge_views(poly, max_width, ceiling_reach=None):
     """An outline with its narrow views out bridged whatever their shape: two walls
     on one line (parallel within OPENING_PARALLEL_DEG, offsets within a quarter of the
     view's depth) with up to OPENING_CHAIN walls between them that all lie beyond that
@@ -1358,6 +1405,8 @@ def _bridge_views(poly, max_width):
                 seen = abs(math.degrees(math.atan2(u[0] * v[1] - u[1] * v[0], u @ v)))
                 if seen > OPENING_SEEN_DEG:
                     continue
+                if _ceiling_goes_on(u, v, (nrm, -c), ceiling_reach):
+                    continue  # an alcove or an arm of the room
                 found.append((width, a, b, (nrm, -c)))
         for _, a, b, line in sorted(found, key=lambda f: f[:3]):
             cand = _replace_with_line(poly, a, b, line)

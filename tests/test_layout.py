@@ -824,3 +824,22 @@ def test_column_distance_reaches_where_the_ceiling_meets_a_wall_behind_a_wardrob
     monkeypatch.setattr(lay, "CEILING_REACH", False)
     dist = lay._column_wall_distance(depth, labels, is_w, lat, is_c, is_f)
     assert np.all(dist[behind] < 0.6 * wall_r)
+
+
+def test_a_narrow_view_whose_ceiling_runs_on_is_part_of_the_room():
+    """A narrow deep view out of a wall is bridged as a doorway, unless the ceiling,
+    seen from above, runs on into it: then it is an alcove or the stem of a T-shaped
+    room (a doorway's lintel stops the room's ceiling at the wall)."""
+    from popup_cli.layout import _bridge_openings, _bridge_views, _column_lon, _reach
+    rect = np.array([[-3.0, -1.0], [3.0, -1.0], [3.0, 1.5], [-3.0, 1.5]])
+    stem = np.array([[-3.0, -1.0], [-0.6, -1.0], [-0.6, -4.0], [0.6, -4.0], [0.6, -1.0],
+                     [3.0, -1.0], [3.0, 1.5], [-3.0, 1.5]])
+    w = 512
+    at_wall = _reach(rect, w)  # a lintel: the ceiling stops at the wall line
+    runs_on = _reach(stem, w)  # an alcove: the ceiling runs on to its end
+    for bridge in (_bridge_openings, _bridge_views):
+        assert len(bridge(stem, 1.44)) == 4
+        assert len(bridge(stem, 1.44, at_wall)) == 4
+        assert len(bridge(stem, 1.44, runs_on)) == 8
+        partly = np.where(np.abs(np.degrees(_column_lon(w))) < 4, runs_on, at_wall)
+        assert len(bridge(stem, 1.44, partly)) == 4  # a few columns are not enough
