@@ -832,6 +832,7 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
 EDGE_DIR_DEG = 2.0  # an image line's direction in the plan within this of the wall's
 EDGE_WINDOW = 1.35  # a wall moves to the image's edges at most this factor nearer or farther
 EDGE_TOL = 0.02  # lines within this relative distance of each other count as one edge
+EDGE_KEEP = 0.02  # a wall this near its edges' distance stays (LSD's scatter; 0: moves)
 EDGE_FLOOR_RISE = 1.12  # floor-side lines up to this factor beyond the ceiling edge confirm it
 EDGE_CEILING_SHARE = 0.25  # the ceiling edge's lines span at least this share of the view
 EDGE_MIN_DEG = 2.0  # the floor-side and the ceiling lines each span at least this
@@ -1072,8 +1073,8 @@ def _fit_edges(poly, edges, fy, cy):
                abs(nxt[0][0] * u[1] - nxt[0][1] * u[0])) < sin_min:
             continue
         d_new = _edge_offset(edges, _wall_lines(edges, *f, fy, cy), fy, cy, views[i])
-        if d_new is None:
-            continue
+        if d_new is None or abs(d_new - f[1]) <= EDGE_KEEP * f[1]:
+            continue  # (within the lines' own scatter the wall stays where it is)
         line = (u, -d_new)
         pa, pb = _intersect(prev, line), _intersect(line, nxt)
         if pa is None or pb is None:

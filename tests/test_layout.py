@@ -610,7 +610,9 @@ def test_fit_edges_moves_a_wall_only_where_its_floor_and_ceiling_edges_agree():
                   [(front, 1.65, True, 5, 20), (front, 1.65, False, 0, 5)],  # ceiling too short
                   [(front, 2.2, True, 5, 20), (front, 2.2, False, 0, 20)],  # too far off
                   [(front, 1.65, True, 175, 20), (front, 1.65, False, 180, 20)],  # behind
-                  [((0.2, -1.0), 1.65, True, 5, 20), ((0.2, -1.0), 1.65, False, 0, 20)]):
+                  [((0.2, -1.0), 1.65, True, 5, 20), ((0.2, -1.0), 1.65, False, 0, 20)],
+                  # within the lines' own scatter (EDGE_KEEP, 2 %) the wall stays
+                  [(front, 1.52, True, 5, 20), (front, 1.52, False, -5, 30)]):
         np.testing.assert_array_equal(_fit_edges(room, _edges(lines), 1.0, 1.5), room)
 
 
