@@ -10,7 +10,9 @@ Two inputs per room: the exact maps (depth, derived normals and boundary) throug
 error, boundary gaps). Prints per room the 2D IoU, the metric area ratio, the corner
 count and whether the fitted walls or the per-column fallback made the polygon; for the
 exact maps also the 3D IoU (rooms with flat ceilings: the plan's prism between the floor
-and the ceiling) and the distance from the true corner farthest from any layout corner.
+and the ceiling) and the distance from the true corner farthest from any layout corner;
+and over all rooms, each true corner the camera sees (no wall of the true plan between;
+furniture ignored) to its nearest layout corner.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ def one(bundle, camera_height, true, align=False, outline="lines", edges=True):
     from popup_cli.errors import PopupError
     from popup_cli.fit import fit_bundle
     from popup_cli.layout import layout_bundle, polygon_iou
-    from popup_cli.polygon import polygon_area
+    from popup_cli.polygon import polygon_area, ray_distance
     from popup_cli.segment import segment_bundle
 
     bundle.arrays.pop("planes", None)
@@ -40,7 +42,7 @@ def one(bundle, camera_height, true, align=False, outline="lines", edges=True):
     try:
         lay = layout_bundle(bundle, camera_height=camera_height, outline=outline, edges=edges)
     except PopupError as exc:
-        return 0.0, 0.0, 0, str(exc), None, None
+        return 0.0, 0.0, 0, str(exc), None, None, None
     poly = np.array(lay["polygon"])
     iou = polygon_iou(poly, true)
     s = bundle.meta["synth"]
@@ -52,10 +54,13 @@ def one(bundle, camera_height, true, align=False, outline="lines", edges=True):
         common = max(0.0, min(s["ceiling_y"], lay["ceiling_y"]) -
                      max(-camera_height, lay["floor_y"]))
         iou3d = inter2 * common / (a_t * h_t + a_l * h_l - inter2 * common)
-    # the farthest true corner from its nearest layout corner (metres)
-    corner = float(np.linalg.norm(true[:, None] - poly[None], axis=-1).min(1).max())
+    # the farthest true corner from its nearest layout corner (metres), of all and of
+    # those the camera sees (no wall of the true plan between; furniture ignored)
+    near = np.linalg.norm(true[:, None] - poly[None], axis=-1).min(1)
+    dist = np.linalg.norm(true, axis=1)
+    seen = ray_distance(true, true / dist[:, None]) >= dist - 1e-3
     return iou, lay["area"] / polygon_area(true), len(poly), lay.get("evidence", "walls"), \
-        iou3d, corner
+        iou3d, float(near.max()), near[seen]
 
 
 def main(argv=None):
@@ -81,7 +86,7 @@ def main(argv=None):
           "from |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     res = {"exact": [], "network-like": []}
-    iou3d, corners = [], []
+    iou3d, corners, seen = [], [], []
     for i in range(args.count):
         b = synth_scene(args.seed, i, size=size, rooms=args.rooms)
         s = b.meta["synth"]
@@ -95,6 +100,7 @@ def main(argv=None):
             iou3d.append(ex[4])
         if ex[5] is not None:
             corners.append(ex[5])
+            seen.extend(ex[6])
         i3 = "—" if ex[4] is None else f"{ex[4]:.3f}"
         ce = "—" if ex[5] is None else f"{ex[5]:.3f}"
         print(f"| {i} | {s['plan']} | {s['walls']} | {'yes' if s['doorway'] else ''} | "
@@ -114,6 +120,10 @@ def main(argv=None):
         v = np.array(corners)
         print(f"\nexact: farthest true corner from a layout corner median {np.median(v):.3f} m; "
               f"within 5 cm: {(v <= 0.05).sum()} of {len(v)}")
+        s = np.array(seen)
+        print(f"\nexact: the corners the camera sees (no wall between), each to its nearest "
+              f"layout corner: median {np.median(s):.3f} m; within 5 cm: {(s <= 0.05).sum()} "
+              f"of {len(s)}")
 
 
 if __name__ == "__main__":
