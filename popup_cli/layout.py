@@ -1628,6 +1628,19 @@ def shell_planes(layout):
     return np.array(rows, np.float64)
 
 
+def unit_scale(layout):
+    """The layout's output units per depth unit (``"unit_scale"``; 1 when absent)."""
+    return float(layout.get("unit_scale") or 1.0)
+
+
+def check_shell_tolerance(tol, name="the shell tolerance"):
+    """``tol`` if it lies strictly between 0 and 1, else an InputError naming the
+    option (``name``)."""
+    if not 0 < tol < 1:
+        raise InputError(f"{name} must lie between 0 and 1, got {tol}")
+    return tol
+
+
 def onto_shell(bundle, tol):
     """The bundle's popped-up depth with every pixel within ``tol`` (relative) of the
     room shell moved onto it: ``(depth, labels, planes)`` for :func:`build_mesh`,
@@ -1635,8 +1648,7 @@ def onto_shell(bundle, tol):
     units) appended to the planes as K+1, K+2, ... Pixels nearer than the shell by more
     (furniture) or farther (a view through a doorway or window) keep their own depth
     and plane. Needs ``layout_depth`` and ``meta["layout"]`` (``popup layout``)."""
-    if not 0 < tol < 1:
-        raise InputError(f"the shell tolerance must lie between 0 and 1, got {tol}")
+    check_shell_tolerance(tol)
     lay = bundle.meta.get("layout")
     if lay is None or "layout_depth" not in bundle:
         raise InputError("bundle has no layout (needed to snap onto the shell): run "
@@ -1651,7 +1663,7 @@ def onto_shell(bundle, tol):
     if planes is None:  # (labels without planes name nothing)
         planes, labels = np.zeros((0, 4), np.float32), np.zeros((h, w), np.int32)
     sp = shell_planes(lay)
-    sp[:, 3] /= float(lay.get("unit_scale") or 1.0)  # into the depth's units
+    sp[:, 3] /= unit_scale(lay)  # into the depth's units
     with np.errstate(divide="ignore", invalid="ignore"):
         near = (shell > 0) & (pd > 0) & (np.abs(pd / shell - 1) < tol)
     # each snapped pixel's surface: the shell plane its shell point lies on

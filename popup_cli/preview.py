@@ -170,11 +170,11 @@ def _renders(mesh, w, h, threads=0, layout=None):
                       threads=threads, below=0.0)
     top_label = "from above, cut at eye level"
     if layout:
-        from popup_cli.layout import check_layout
+        from popup_cli.layout import check_layout, unit_scale
         from popup_cli.render import project_points
         check_layout(layout)
         cv2 = _cv2()
-        poly = np.asarray(layout["polygon"], float) / float(layout.get("unit_scale") or 1.0)
+        poly = np.asarray(layout["polygon"], float) / unit_scale(layout)
         px = project_points(np.c_[poly[:, 0], np.zeros(len(poly)), poly[:, 1]], top_eye,
                             top_at, **top_cam)
         if np.isfinite(px).all():

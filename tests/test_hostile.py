@@ -391,6 +391,8 @@ CASES = [
      r"Invalid value for '--level'"),
     ("preview --width 0", ["preview", "{d}/fitted.npz", "--width", "0", "-o", "{out}"], 2,
      r"--width"),
+    ("run --onto-shell 2", ["run", "{d}/square.png", "--onto-shell", "2", "-o",
+                            "{d}/run_out"], 2, r"--onto-shell must lie between 0 and 1"),
     ("run --jobs 0", ["run", "{d}/square.png", "--jobs", "0", "-o", "{d}/run_out"], 2,
      r"--jobs"),
     ("synth --count 0", ["synth", "{d}/synth_out", "--count", "0"], 2, r"--count"),

@@ -127,9 +127,9 @@ def run(
         from popup_cli.predict import check_views
 
         check_views(views, "--views")
-        if onto_shell is not None and not 0 < onto_shell < 1:
-            from popup_cli.errors import InputError
-            raise InputError(f"--onto-shell must lie between 0 and 1, got {onto_shell}")
+        if onto_shell is not None:
+            from popup_cli.layout import check_shell_tolerance
+            check_shell_tolerance(onto_shell, "--onto-shell")
         opts = RunOptions(model=model, size=parse_size(size) if size else None,
                           run_size=parse_size(run_size) if run_size else None,
                           normals=normals, views=views,
