@@ -280,3 +280,26 @@ def test_output_folders_have_normal_permissions(first_run):
     os.umask(mask)
     for rel in GOOD:
         assert ((out / rel).stat().st_mode & 0o777) == (0o777 & ~mask), rel
+
+
+def test_a_stopped_pools_sentinels_fail_quietly(capsys):
+    """The feeder thread of a pool stopped mid-run can fail to send a worker's stop
+    sentinel (None) into a closed pipe; that is silent (it printed a traceback after
+    'popup run: interrupted'), and any other feeder error still reports as before."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    from popup_cli.batch.engines import _quiet_stop_sentinels
+    pool = ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"))
+    try:
+        _quiet_stop_sentinels(pool)
+        hook = pool._call_queue._on_queue_feeder_error
+        hook(OSError(9, "Bad file descriptor"), None)
+        assert capsys.readouterr().err == ""
+        try:
+            raise ValueError("not a sentinel")
+        except ValueError as exc:
+            hook(exc, "other")
+        assert "not a sentinel" in capsys.readouterr().err
+    finally:
+        pool.shutdown()

@@ -236,7 +236,9 @@ def test_predict_errors(case, tmp_path, tiny_run):
         graph = helper.make_graph([node], "g", [helper.make_tensor_value_info(
             "image", TensorProto.FLOAT, [1, 5, 8, 16])], [helper.make_tensor_value_info(
                 "depth", TensorProto.FLOAT, [1, 5, 8, 16])])
-        onnx.save(helper.make_model(graph), str(tmp_path / "plain.onnx"))
+        # (at the opset popup exports: onnx's newest can be ahead of onnxruntime's)
+        onnx.save(helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)]),
+                  str(tmp_path / "plain.onnx"))
         args, msg = [good, "--model", tmp_path / "plain.onnx"], "states no popup contract"
     root, _ = tiny_run
     model = tmp_path / "ok.onnx"

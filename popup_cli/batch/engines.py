@@ -120,6 +120,25 @@ def _run_serial(tasks, opts, records, on_result):
         on_result(rec)
 
 
+def _quiet_stop_sentinels(pool):
+    """Keep a stopped pool's stop sentinels quiet. When the run is interrupted the
+    workers are terminated, and the executor's manager thread may still feed its
+    None sentinels into the call queue's closed pipe: CPython 3.11's feeder thread then
+    prints a traceback (OSError: Bad file descriptor) after popup's last line
+    (cpython gh-132969's family of shutdown(wait=False) races). Must run before the
+    first submit: the feeder thread binds the hook when it starts."""
+    queue = getattr(pool, "_call_queue", None)
+    hook = getattr(queue, "_on_queue_feeder_error", None)
+    if hook is None:  # pragma: no cover - another Python's executor
+        return
+
+    def on_error(e, obj):
+        if obj is None and isinstance(e, OSError):
+            return  # a sentinel for a worker that is already gone
+        hook(e, obj)
+    queue._on_queue_feeder_error = on_error
+
+
 def _stop_workers(pool):
     procs = list(getattr(pool, "_processes", {}).values())
     pool.shutdown(wait=False, cancel_futures=True)
@@ -151,6 +170,7 @@ def _run_local(tasks, opts, records, on_result, jobs):
             if pool is None:
                 pool = ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"),
                                            initializer=_init_worker, initargs=(threads,))
+                _quiet_stop_sentinels(pool)
             pending[pool.submit(process_item, path, folder, opts)] = index
             while len(pending) >= WINDOW * jobs:
                 _collect(pending, records, on_result)
