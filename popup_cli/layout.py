@@ -93,7 +93,7 @@ def _soffits(labels, depth, lat, is_ceiling, is_wall, fy):
     bulkhead): wholly above the camera, with ceiling pixels just below their lower
     edge (the lower part of the ceiling runs on beyond them towards the walls). A
     wall above tall furniture has the furniture below it, not the ceiling."""
-    h, w = labels.shape
+    h = labels.shape[0]
     k = len(is_wall)
     lab = labels - 1
     ceil_px = is_ceiling[np.maximum(lab, 0)] & (labels > 0)
@@ -365,7 +365,7 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
     # the measured wall distance per column: the fallback's polygon and the check
     # of the fitted walls' polygon both use it
     reach = _ceiling_reach(depth, labels, is_w, lat, is_c, is_f)
-    measured = _column_wall_distance(depth, labels, is_w, lat, is_c, is_f, reach)
+    measured = _column_wall_distance(depth, labels, is_w, lat, reach)
     if boundary is not None:  # fuse: both estimates of the walls' distances
         measured = np.sqrt(measured * _boundary_distance(boundary, fy, w)[0])
 
@@ -685,13 +685,7 @@ def _line_polygon(dist, penalty=None, directions=None, free_penalty=math.inf):
             return None
         runs = [(cuts[k], cuts[(k + 1) % len(cuts)] + (n if k == len(cuts) - 1 else 0))
                 for k in range(len(cuts))]
-        return corners_of(runs)
-
-    def corners_of(runs):
-        lines = []
-        for i, j in runs:
-            lines.append(run_line(i, j))
-        return join(runs, lines)
+        return join(runs, [run_line(i, j) for i, j in runs])
 
     def run_line(i, j):
         idx = np.arange(i, j) % n
@@ -1124,7 +1118,7 @@ def _ceiling_reach(depth, labels, is_w, lat, is_c, is_f):
     room reaches at least."""
     h, w = depth.shape
     out = np.full(w, np.nan)
-    if is_c is None or not is_c.any():
+    if not is_c.any():
         return out
     lab = np.maximum(labels - 1, 0)
     wall = is_w[lab] & (labels > 0) & (depth > 0)
@@ -1142,10 +1136,10 @@ def _ceiling_reach(depth, labels, is_w, lat, is_c, is_f):
     return out
 
 
-def _column_wall_distance(depth, labels, is_w, lat, is_c=None, is_f=None, reach=None):
+def _column_wall_distance(depth, labels, is_w, lat, reach=None):
     """Per column the horizontal distance of its wall pixels and of its pixels
     near the horizon (their upper quartile: furniture in front counts little), and
-    no nearer than the ceiling's reach (:func:`_ceiling_reach`; tall furniture hides
+    no nearer than ``reach``, the ceiling's (:func:`_ceiling_reach`; tall furniture hides
     a wall from the floor up to near the ceiling, never the ceiling's own edge on
     it), gaps interpolated, median-smoothed over ~1/64 of the circle."""
     h, w = depth.shape
@@ -1153,9 +1147,7 @@ def _column_wall_distance(depth, labels, is_w, lat, is_c=None, is_f=None, reach=
     band = (np.abs(lat) < np.radians(35)) & (depth > 0)
     r = np.where(wall | band, depth * np.cos(lat), np.nan)
     dist = _nanpercentile_columns(r, 75)
-    if CEILING_REACH and is_c is not None:
-        if reach is None:
-            reach = _ceiling_reach(depth, labels, is_w, lat, is_c, is_f)
+    if CEILING_REACH and reach is not None:
         dist = np.where(np.isnan(dist), reach, np.fmax(dist, reach))
     if np.isnan(dist).all():
         raise ProcessingError("no walls in sight: cannot make a layout")
@@ -1322,7 +1314,7 @@ def _bridge_openings(poly, max_width, ceiling_reach=None):
         c = (c_a * la + c_b * lb) / max(la + lb, 1e-12)
         if abs(c_face) > abs(c):  # a bump out: a view through a door, or part of the room
             u, v = poly[(i - 1) % n], poly[(i + 2) % n]  # the opening's two ends
-            seen = abs(math.degrees(math.atan2(u[0] * v[1] - u[1] * v[0], u @ v)))
+            seen = _seen_deg(u, v)
             if min(abs(c_face - c_a), abs(c_face - c_b)) < OPENING_DEPTH_RATIO * length[i] \
                     or seen > OPENING_SEEN_DEG:
                 return None
@@ -1334,6 +1326,7 @@ def _bridge_openings(poly, max_width, ceiling_reach=None):
 
 
 OPENING_CHAIN = 5  # a doorway's view bridged across at most this many walls (0: none)
+OPENING_PARALLEL_DEG = 5.0  # the walls on either side of it parallel within this
 ALCOVE_REACH = 1.5  # a view whose ceiling runs this far beyond the bridge is the room's
 ALCOVE_SHARE = 0.5  # (over this share of its columns): not bridged (inf: as before)
 
@@ -1347,10 +1340,8 @@ def _ceiling_goes_on(u, v, line, ceiling_reach):
         return False
     w = len(ceiling_reach)
     lon = _column_lon(w)
-    la, lb = (math.atan2(p[0], -p[1]) for p in (u, v))
-    span = (lb - la + math.pi) % (2 * math.pi) - math.pi  # the shorter arc, signed
-    off = (lon - la) % (2 * math.pi) if span >= 0 else (la - lon) % (2 * math.pi)
-    cols = off < abs(span)
+    start, view = _arc(*(math.atan2(p[0], -p[1]) for p in (u, v)))
+    cols = (lon - start) % (2 * math.pi) < view
     if cols.sum() < 2:
         return False
     dirs = np.stack([np.sin(lon[cols]), -np.cos(lon[cols])], 1)
@@ -1362,7 +1353,6 @@ def _ceiling_goes_on(u, v, line, ceiling_reach):
     if seen.sum() < ALCOVE_SHARE * cols.sum():
         return False
     return bool(np.mean(r[seen] > ALCOVE_REACH * s[seen]) >= ALCOVE_SHARE)
-OPENING_PARALLEL_DEG = 5.0  # the walls on either side of it parallel within this
 
 
 def _bridge_views(poly, max_width, ceiling_reach=None):
@@ -1403,8 +1393,7 @@ def _bridge_views(poly, max_width, ceiling_reach=None):
                 if depth <= 0 or abs(c_a - c_b) > 0.25 * reach or width >= max_width or \
                         reach < OPENING_DEPTH_RATIO * width:
                     continue
-                seen = abs(math.degrees(math.atan2(u[0] * v[1] - u[1] * v[0], u @ v)))
-                if seen > OPENING_SEEN_DEG:
+                if _seen_deg(u, v) > OPENING_SEEN_DEG:
                     continue
                 if _ceiling_goes_on(u, v, (nrm, -c), ceiling_reach):
                     continue  # an alcove or an arm of the room
@@ -1413,14 +1402,29 @@ def _bridge_views(poly, max_width, ceiling_reach=None):
             cand = _replace_with_line(poly, a, b, line)
             if cand is None:
                 continue
-            cand = _drop_duplicates(cand, tol)
-            if len(cand) >= 4 and is_simple(cand) and polygon_area(cand) > 0 and \
-                    point_in_polygon(cand, 0.0, 0.0):
+            cand = _accept(cand, tol)
+            if cand is not None:
                 poly = cand
                 break
         else:
             return poly
     return poly
+
+
+def _accept(cand, tol):
+    """A simplified outline without duplicate corners (within ``tol``) if it keeps at
+    least 4 walls, is simple, of positive area and has the camera (the origin)
+    inside; else None."""
+    cand = _drop_duplicates(cand, tol)
+    if len(cand) >= 4 and is_simple(cand) and polygon_area(cand) > 0 and \
+            point_in_polygon(cand, 0.0, 0.0):
+        return cand
+    return None
+
+
+def _seen_deg(u, v):
+    """The angle (degrees) between two plan points as seen from the camera."""
+    return abs(math.degrees(math.atan2(u[0] * v[1] - u[1] * v[0], u @ v)))
 
 
 def _shortest_first(poly, limit, min_corners, propose):
@@ -1438,9 +1442,8 @@ def _shortest_first(poly, limit, min_corners, propose):
             cand = propose(poly, int(i), t, length, kind)
             if cand is None:
                 continue
-            cand = _drop_duplicates(cand, tol)
-            if len(cand) >= 4 and is_simple(cand) and polygon_area(cand) > 0 and \
-                    point_in_polygon(cand, 0.0, 0.0):
+            cand = _accept(cand, tol)
+            if cand is not None:
                 poly = cand
                 break
         else:

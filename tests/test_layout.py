@@ -821,10 +821,11 @@ def test_column_distance_reaches_where_the_ceiling_meets_a_wall_behind_a_wardrob
     is_c, is_w, is_f = (np.array(v) for v in ([1, 0, 0, 0], [0, 1, 1, 0], [0, 0, 0, 1]))
     is_c, is_w, is_f = is_c.astype(bool), is_w.astype(bool), is_f.astype(bool)
     behind = np.abs(np.degrees(lon[0])) < 20
-    dist = lay._column_wall_distance(depth, labels, is_w, lat, is_c, is_f)
+    reach = lay._ceiling_reach(depth, labels, is_w, lat, is_c, is_f)
+    dist = lay._column_wall_distance(depth, labels, is_w, lat, reach)
     assert np.allclose(dist[behind], wall_r, rtol=0.02)
     monkeypatch.setattr(lay, "CEILING_REACH", False)
-    dist = lay._column_wall_distance(depth, labels, is_w, lat, is_c, is_f)
+    dist = lay._column_wall_distance(depth, labels, is_w, lat, reach)
     assert np.all(dist[behind] < 0.6 * wall_r)
 
 
