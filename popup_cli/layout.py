@@ -832,6 +832,10 @@ EDGE_CEILING_SHARE = 0.25  # the ceiling edge's lines span at least this share o
 EDGE_MIN_DEG = 2.0  # the floor-side and the ceiling lines each span at least this
 EDGE_MIN_LAT_DEG = 3.0  # floor lines below, ceiling lines above this latitude
 EDGE_NEIGHBOUR_DEG = 20.0  # a wall moves only between neighbours at least this far off
+EDGE_FOOT_SHARE = 0.5  # no ceiling edge: a floor line this share of the view, with a line up to
+# EDGE_FLOOR_RISE beyond it (the top of its baseboard), is the wall's foot (inf: no foot alone) ...
+EDGE_FOOT_KEEP = 0.06  # ... where the wall is farther than this from it (a baseboard's own depth
+# and its shadow put the foot's line 1-3 % in front of the wall)
 
 
 def image_edges(rgb):
@@ -893,7 +897,8 @@ def _edge_offset(edges, idx, fy, cy, view):
     floor-side lines (taken at −fy) confirm at that distance or up to EDGE_FLOOR_RISE
     beyond, as a wall's foot and the top of its baseboard lie; the pair with the most
     span of both, each at least EDGE_MIN_DEG. None when no ceiling edge has them (a
-    floor edge hidden by furniture, no ceiling line): the depth's distance stays."""
+    floor edge hidden by furniture, no ceiling line, a soffit in front of the wall):
+    :func:`_foot_offset`, else the depth's distance stays."""
     if not len(idx):
         return None
     flo = edges["floor"][idx]
@@ -913,6 +918,27 @@ def _edge_offset(edges, idx, fy, cy, view):
         return None
     m = agree[best]
     return float(np.exp(np.average(logd[m], weights=span[m])))
+
+
+def _foot_offset(edges, idx, fy, view):
+    """A wall's distance from its foot alone, where :func:`_edge_offset` finds no
+    ceiling edge, or None: the nearest floor line among ``idx`` (taken at −fy, with
+    those within EDGE_TOL of it) spanning EDGE_FOOT_SHARE of ``view`` radians whose
+    baseboard top (floor lines EDGE_TOL to EDGE_FLOOR_RISE beyond) spans EDGE_MIN_DEG.
+    A floor edge alone is a bench's foot as often as a wall's; a long one with the
+    line of a baseboard above it is a wall's."""
+    idx = idx[edges["floor"][idx]]
+    if not len(idx):
+        return None
+    logd, span = np.log(edges["k"][idx] * fy), edges["span"][idx]
+    diff = logd[None, :] - logd[:, None]
+    agree = np.abs(diff) < EDGE_TOL
+    top = (diff >= EDGE_TOL) & (diff < math.log(EDGE_FLOOR_RISE))
+    ok = (agree @ span >= EDGE_FOOT_SHARE * view) & (top @ span >= math.radians(EDGE_MIN_DEG))
+    if not ok.any():
+        return None
+    i = np.flatnonzero(ok)[np.argmin(logd[ok])]
+    return float(np.exp(np.average(logd[agree[i]], weights=span[agree[i]])))
 
 
 def _arc(lon_a, lon_b):
@@ -1043,7 +1069,8 @@ def _fill_notches(poly, edges, fy, cy):
 
 def _fit_edges(poly, edges, fy, cy):
     """The outline with each wall moved onto the image's floor and ceiling edges along
-    it (:func:`_edge_offset`), the widest walls in view first. A wall moves only when
+    it (:func:`_edge_offset`), or without a ceiling edge onto its foot when that is
+    more than EDGE_FOOT_KEEP off (:func:`_foot_offset`), the widest walls in view first. A wall moves only when
     its neighbours meet it at EDGE_NEIGHBOUR_DEG or more and the outline stays simple,
     around the camera, with every edge its own way round. The ceiling's height stays
     the planes' (voted from the walls' floor/ceiling line pairs it settled on a wrong
@@ -1066,8 +1093,11 @@ def _fit_edges(poly, edges, fy, cy):
         if min(abs(prev[0][0] * u[1] - prev[0][1] * u[0]),
                abs(nxt[0][0] * u[1] - nxt[0][1] * u[0])) < sin_min:
             continue
-        d_new = _edge_offset(edges, _wall_lines(edges, *f, fy, cy), fy, cy, views[i])
-        if d_new is None or abs(d_new - f[1]) <= EDGE_KEEP * f[1]:
+        idx = _wall_lines(edges, *f, fy, cy)
+        d_new, keep = _edge_offset(edges, idx, fy, cy, views[i]), EDGE_KEEP
+        if d_new is None:
+            d_new, keep = _foot_offset(edges, idx, fy, views[i]), EDGE_FOOT_KEEP
+        if d_new is None or abs(d_new - f[1]) <= keep * f[1]:
             continue  # (within the lines' own scatter the wall stays where it is)
         line = (u, -d_new)
         pa, pb = _intersect(prev, line), _intersect(line, nxt)

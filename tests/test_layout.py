@@ -616,6 +616,29 @@ def test_fit_edges_moves_a_wall_only_where_its_floor_and_ceiling_edges_agree():
         np.testing.assert_array_equal(_fit_edges(room, _edges(lines), 1.0, 1.5), room)
 
 
+def test_fit_edges_moves_a_wall_onto_its_foot_when_no_ceiling_edge_is_seen():
+    """No ceiling edge along a wall (a soffit in front of it, EVL B's TV wall): a long
+    floor line with its baseboard's top just beyond is the wall's foot, the nearest such
+    (the baseboard's top has its own line above it too); a floor line alone, a short
+    one, one with nothing just above it, or one within EDGE_FOOT_KEEP (6 %) of the wall
+    leaves it; a ceiling edge that its floor lines confirm wins."""
+    from popup_cli.layout import EDGE_FOOT_KEEP, _fit_edges
+    room = np.array([[-2.0, -1.5], [2.0, -1.5], [2.0, 1.5], [-2.0, 1.5]])
+    front = (0.0, -1.0)  # the wall at z = -1.5, seen from longitude -53° to 53°
+    foot = [(front, 1.25, True, 0, 60), (front, 1.35, True, 5, 60), (front, 1.45, True, 0, 30)]
+    np.testing.assert_allclose(_fit_edges(room, _edges(foot), 1.0, 1.5)[:2],
+                               [[-2, -1.25], [2, -1.25]], atol=1e-9)
+    both = foot + [(front, 1.35, False, 0, 40)]  # the ceiling edge over the baseboard's top
+    np.testing.assert_allclose(_fit_edges(room, _edges(both), 1.0, 1.5)[:2],
+                               [[-2, -1.35], [2, -1.35]], atol=1e-9)
+    near = 1.5 * (1 - EDGE_FOOT_KEEP) + 0.01
+    for lines in ([(front, 1.25, True, 0, 60)],  # no baseboard's top
+                  [(front, 1.25, True, 0, 40), (front, 1.35, True, 0, 40)],  # under half the view
+                  [(front, 1.25, True, 0, 60), (front, 1.45, True, 0, 60)],  # top too far above
+                  [(front, near, True, 0, 60), (front, near * 1.08, True, 0, 60)]):
+        np.testing.assert_array_equal(_fit_edges(room, _edges(lines), 1.0, 1.5), room)
+
+
 def test_layout_edges_put_the_wall_behind_a_wardrobe_onto_its_image_edges(tmp_path,
                                                                           monkeypatch):
     """popup synth room 12 of seed 31 (home sizes, as benchmarks/bench_layout_synth.py
