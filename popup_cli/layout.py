@@ -70,6 +70,50 @@ def _planes_by_kind(planes, areas):
     return floor, ceiling, walls, up, down
 
 
+PLANE_AXES_SHARE = 0.9  # unaligned (align refused): walls along two perpendicular directions
+# when this share of the walls' area lies within PLANE_AXES_DEG of them (inf: off; Manhattan
+# synth rooms give 0.99-1.0, rooms with free walls 0.48-0.76)
+PLANE_AXES_DEG = 8.0
+PLANE_OTHER_SHARE = 0.03  # (and each other direction of walls with this share of their area,
+# as align's wall_directions_deg holds each direction the image's lines vanish at)
+
+
+def _plane_directions(planes, walls, areas):
+    """The walls' two perpendicular directions from the fitted vertical planes, for a
+    bundle that :func:`popup_cli.align.align_bundle` left as it was (too few lines in a
+    dark or bare room): degrees in the plan from +x towards +z, [θ, θ + 90], where
+    PLANE_AXES_SHARE of the walls' area runs within PLANE_AXES_DEG of them, then the
+    direction of each other group of walls (5° apart) with PLANE_OTHER_SHARE of their
+    area (a chamfered corner); None when no such pair (a room of free angles)."""
+    if not len(walls) or not PLANE_AXES_SHARE <= 1:
+        return None
+    n = planes[walls]
+    t = np.degrees(np.arctan2(n[:, 2], n[:, 0])) % 90.0  # a wall's normal, modulo 90°
+    wts = np.asarray(areas, float)[walls]
+    if not wts.sum() > 0:
+        return None
+    grid = np.arange(0.0, 90.0, 0.5)
+    dev = (t[None, :] - grid[:, None] + 45.0) % 90.0 - 45.0
+    near = np.abs(dev) <= PLANE_AXES_DEG
+    share = (near * wts).sum(1) / wts.sum()
+    k = int(np.argmax(share))
+    if share[k] < PLANE_AXES_SHARE:
+        return None
+    theta = (grid[k] + np.average(dev[k][near[k]], weights=wts[near[k]])) % 90.0
+    out = [float(theta), float(theta + 90.0)]
+    along = (np.degrees(np.arctan2(n[:, 2], n[:, 0])) + 90.0) % 180.0  # each wall's run
+    for i in np.argsort(-wts):
+        if near[k][i]:
+            continue
+        apart = [abs((along[i] - d + 90.0) % 180.0 - 90.0) for d in out]
+        if min(apart) < 5.0:
+            continue
+        group = np.abs((along - along[i] + 90.0) % 180.0 - 90.0) <= 5.0
+        if wts[group & ~near[k]].sum() >= PLANE_OTHER_SHARE * wts.sum():
+            out.append(float(along[i]))
+    return out
+
+
 def _height_from_pixels(depth, lat, sign):
     """Median |y| of the pixels looking more than 50° down (sign −1) or up (+1)."""
     m = (depth > 0) & (sign * lat > math.radians(50))
@@ -1788,9 +1832,14 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", c
     areas = np.array([s.get("area", 0.0) for s in stats], float) \
         if len(stats) == len(planes) else None
     align = bundle.meta.get("align") or {}
-    floor, *_ = _planes_by_kind(np.asarray(planes, float),
-                                areas if areas is not None else
-                                np.bincount(labels.ravel(), minlength=len(planes) + 1)[1:])
+    weights = areas if areas is not None else \
+        np.bincount(labels.ravel(), minlength=len(planes) + 1)[1:].astype(float)
+    floor, _, walls, _, _ = _planes_by_kind(np.asarray(planes, float), weights)
+    if mode == "auto" and not align.get("manhattan"):
+        dirs = _plane_directions(np.asarray(planes, float), walls, weights)
+        if dirs is not None and len(dirs) == 2:  # (a chamfer's direction: walls stay free)
+            return _layout_in_walls_frame(bundle, dirs, camera_height=camera_height,
+                                          outline=outline, columns=columns, edges=edges)
     if camera_height is not None:
         if not camera_height > 0:
             raise InputError(f"camera height must be > 0 metres, got {camera_height}")
@@ -1820,6 +1869,57 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", c
                                 "outline": outline, "columns": used,
                                 "edges": bool(edges and "rgb" in bundle.arrays),
                                 "evidence": lay.get("evidence", "planes")})
+    return lay
+
+
+def _layout_in_walls_frame(bundle, dirs, **kw):
+    """:func:`layout_bundle` (auto) of a bundle that was not aligned to a Manhattan
+    frame (popup align refused it: too few lines in a dark or bare room) but whose
+    fitted walls run along two perpendicular directions (:func:`_plane_directions`):
+    on a copy turned about the vertical so that they are x and z, as an aligned one
+    (the other directions as its wall directions), the result turned back. The
+    bundle's own frame is kept (``rotation`` as before)."""
+    import copy
+
+    from popup_cli.align import rotate_bundle
+    from popup_cli.bundle import Bundle
+    from popup_cli.predict import resample_columns
+
+    theta = math.radians(dirs[0])
+    c, s = math.cos(theta), math.sin(theta)
+    rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # φ → φ − θ in the plan
+    turned = Bundle(dict(bundle.arrays), copy.deepcopy(bundle.meta))
+    boundary = turned.meta.get("layout_boundary")
+    rotate_bundle(turned, rot)
+    h, w = bundle.shape
+    if boundary:  # per column: the turned column at longitude λ − θ is the old λ's
+        rows = [np.asarray(boundary[k], float) for k in ("floor_lat", "ceiling_lat")
+                if boundary.get(k) is not None]
+        cols = resample_columns(np.stack(rows), w) if len(rows[0]) != w else np.stack(rows)
+        shift = (np.arange(w) + dirs[0] / 360.0 * w) % w  # old column of each new one
+        moved = [np.interp(shift, np.arange(w), r, period=w) for r in cols]
+        turned.meta["layout_boundary"] = {**boundary, "floor_lat": moved[0].tolist(),
+                                          **({"ceiling_lat": moved[1].tolist()}
+                                             if len(moved) > 1 else {})}
+    others = sorted({0.0, 90.0} | {round((d - dirs[0]) % 180.0, 6) for d in dirs[2:]})
+    turned.meta["align"] = {"rotation": rot.tolist(), "manhattan": True,
+                            "wall_directions_deg": others}
+    lay = layout_bundle(turned, mode="auto", **kw)
+
+    def back(x, z):
+        return [round(c * x - s * z, 6), round(s * x + c * z, 6)]
+
+    lay["polygon"] = [back(*p) for p in lay["polygon"]]
+    for wall in lay["walls"]:
+        nx, _, nz = wall["normal"]
+        wall["normal"] = [back(nx, nz)[0], 0.0, back(nx, nz)[1]]
+        wall["from"], wall["to"] = back(*wall["from"]), back(*wall["to"])
+    lay["frame"] = bundle.meta.get("frame")
+    lay["rotation"] = (bundle.meta.get("align") or {}).get("rotation") or np.eye(3).tolist()
+    bundle["layout_depth"] = layout_depth(lay, h, w) / np.float32(lay["unit_scale"])
+    bundle.meta["layout"] = lay
+    params = dict(turned.meta["stages"][-1]["params"], walls_frame_deg=round(dirs[0], 3))
+    bundle.add_stage("layout", params)
     return lay
 
 

@@ -869,3 +869,55 @@ def test_a_narrow_view_whose_ceiling_runs_on_is_part_of_the_room():
         assert len(bridge(stem, 1.44, runs_on)) == 8
         partly = np.where(np.abs(np.degrees(_column_lon(w))) < 4, runs_on, at_wall)
         assert len(bridge(stem, 1.44, partly)) == 4  # a few columns are not enough
+
+
+def test_plane_directions_are_the_walls_two_perpendicular_directions():
+    from popup_cli.layout import _plane_directions
+    walls = np.arange(6)
+    t = np.radians([20.0, 110.0, 200.0, 290.0, 20.5, 63.0])  # four walls, a chair, a box
+    planes = np.c_[np.cos(t), np.zeros(6), np.sin(t), np.ones(6)]
+    areas = np.array([3.0, 2.0, 3.0, 2.0, 0.2, 0.3])
+    got = _plane_directions(planes, walls, areas)
+    # the wall normals at 20° (mod 90°) and the chair at 20.5°, by area
+    np.testing.assert_allclose(got, [20.0 + 0.5 * 0.2 / 10.2, 110.0 + 0.5 * 0.2 / 10.2])
+    free = np.radians([0.0, 30.0, 60.0, 100.0, 135.0, 170.0])  # a room of free angles
+    planes = np.c_[np.cos(free), np.zeros(6), np.sin(free), np.ones(6)]
+    assert _plane_directions(planes, walls, np.ones(6)) is None
+
+
+def test_an_unaligned_room_gets_its_walls_along_its_planes_directions():
+    """A rectangular popup synth room turned 22° about the vertical and not aligned
+    (as when popup align refuses a dark room), network-like maps: the layout is made in
+    the frame of the fitted walls' two directions, as an aligned one, and turned back:
+    every wall along them (free without it: 11 corners, walls up to 25° off)."""
+    import math
+
+    import popup_cli.layout as L
+    from popup_cli.align import rotate_bundle
+    from popup_cli.analytic import add_network_errors
+    from popup_cli.synth import synth_scene
+
+    yaw = math.radians(22.0)
+    rot = np.array([[math.cos(yaw), 0, math.sin(yaw)], [0, 1, 0],
+                    [-math.sin(yaw), 0, math.cos(yaw)]])
+
+    def chain():
+        b = synth_scene(31, 4, size=(256, 512), rooms="home")
+        rotate_bundle(b, rot)
+        b = add_network_errors(b, seed=4)
+        segment_bundle(b)
+        fit_bundle(b, rng=0)
+        lay = layout_bundle(b, camera_height=b.meta["synth"]["camera_height"])
+        assert lay["rotation"] == np.eye(3).tolist()  # the bundle's own frame
+        p = np.asarray(lay["polygon"])
+        e = np.roll(p, -1, 0) - p
+        ang = np.degrees(np.arctan2(e[:, 1], e[:, 0])) % 90.0
+        return np.abs((ang - ang[np.argmax(np.hypot(*e.T))] + 45.0) % 90.0 - 45.0)
+
+    assert chain().max() < 0.01  # every wall along one of the two directions
+    saved = L.PLANE_AXES_SHARE
+    try:
+        L.PLANE_AXES_SHARE = math.inf
+        assert chain().max() > 1.0
+    finally:
+        L.PLANE_AXES_SHARE = saved

@@ -211,6 +211,11 @@ def test_dask_gives_byte_identical_outputs(first_run, panos, tmp_path):
         again = run_batch([panos], out, RunOptions(threads=1), engine="dask",
                           scheduler=cluster.scheduler_address)
         assert (again["skipped"], again["failed"]) == (10, 2)
+        # the machine's cores shared by both workers' threads, not each worker's own
+        from popup_cli.batch.task import _worker_threads
+        with distributed.Client(cluster) as client:
+            assert client.submit(_worker_threads, pure=False).result() == \
+                max(1, (os.cpu_count() or 1) // 2)
     on_disk = json.loads((out / "summary.json").read_text())
     assert on_disk["engine"] == "dask" and on_disk["skipped"] == 10
 

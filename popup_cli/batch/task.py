@@ -99,16 +99,42 @@ def skipped_record(path, folder):
             "seconds": 0.0, "n_planes": prev.get("n_planes")}
 
 
+_DASK_THREADS = {}  # Dask worker address -> its thread budget (asked once per process)
+
+
 def _worker_threads():
     """ONNX Runtime threads for this worker: cores / workers on this machine."""
     env = os.environ.get("POPUP_WORKER_THREADS")
     if env:
         return int(env)
-    try:  # on a Dask worker: its cores shared by its task threads
+    try:
         from distributed import get_worker
-        return max(1, (os.cpu_count() or 1) // get_worker().state.nthreads)
+        worker = get_worker()
     except (ImportError, ValueError, AttributeError):
         return os.cpu_count() or 1
+    if worker.address not in _DASK_THREADS:
+        _DASK_THREADS[worker.address] = _dask_threads(worker)
+    return _DASK_THREADS[worker.address]
+
+
+def _dask_threads(worker):
+    """On a Dask worker: this machine's cores shared by the task threads of every
+    worker on it (a LocalCluster's or a node's workers share its cores; before, each
+    worker took cores / its own threads, and two single-thread workers on two cores
+    ran four compute threads: 0.68x of one local job), OpenCV held to the same."""
+    cores = os.cpu_count() or 1
+    try:
+        from distributed import get_client
+        from distributed.comm import get_address_host
+        host = get_address_host(worker.address)
+        slots = sum(v["nthreads"] for v in get_client().scheduler_info()["workers"].values()
+                    if v.get("host") == host)
+    except (OSError, KeyError, ValueError, RuntimeError, TimeoutError):
+        slots = worker.state.nthreads  # the scheduler out of reach: this worker alone
+    threads = max(1, cores // max(1, slots))
+    import cv2
+    cv2.setNumThreads(threads)
+    return threads
 
 
 def abort_cleanup():
