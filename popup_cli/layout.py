@@ -1365,7 +1365,8 @@ def _bridge_openings(poly, max_width, ceiling_reach=None):
     along an axis narrower than ``max_width`` whose neighbours leave it on the same
     side (out to a doorway's view of the room behind it, at least
     OPENING_DEPTH_RATIO of its width deep, its opening seen within OPENING_SEEN_DEG;
-    in around furniture or a pillar),
+    in around furniture or a pillar, unless the ceiling's reach stops at its face
+    within NOTCH_REACH: then it holds the ceiling, the room's own notch),
     between two walls parallel to it and nearer each other than to it, goes with
     its two sides, and those two walls merge at their length-weighted
     coordinate; narrowest first. A
@@ -1395,6 +1396,11 @@ def _bridge_openings(poly, max_width, ceiling_reach=None):
             line = (np.array([0.0, 1.0]) if k == 0 else np.array([1.0, 0.0]), -c)
             if _ceiling_goes_on(u, v, line, ceiling_reach):
                 return None  # an alcove or an arm of the room
+        elif np.isfinite(NOTCH_REACH):  # a notch in: furniture, unless it holds the ceiling
+            face = (np.array([0.0, 1.0]) if k == 0 else np.array([1.0, 0.0]), -c_face)
+            if _ceiling_beyond(poly[i], poly[(i + 1) % n], face, ceiling_reach,
+                               NOTCH_REACH) is False:
+                return None  # the ceiling stops at its face: the room's own notch
         return _replace_walls(poly, e[0], e[3], k, c)  # the face, its sides, the outer walls
     return _shortest_first(poly, max_width, 8, propose)
 
@@ -1410,23 +1416,35 @@ def _ceiling_goes_on(u, v, line, ceiling_reach):
     the opening's ends u and v: an alcove or another arm of the room (its ceiling
     continues into it), not a view through a doorway (its lintel stops the room's
     ceiling at the wall)."""
-    if ceiling_reach is None or not np.isfinite(ALCOVE_REACH):
+    if not np.isfinite(ALCOVE_REACH):
         return False
+    return bool(_ceiling_beyond(u, v, line, ceiling_reach, ALCOVE_REACH))
+
+
+NOTCH_REACH = 1.1  # a notch whose ceiling stops within this of its face is the room's (inf: off)
+
+
+def _ceiling_beyond(u, v, line, ceiling_reach, factor):
+    """Whether the ceiling's reach (:func:`_ceiling_reach`) over the columns between
+    u and v lies beyond ``factor`` times ``line``'s distance along them, over
+    ALCOVE_SHARE of them; None when the ceiling is seen over fewer."""
+    if ceiling_reach is None:
+        return None
     w = len(ceiling_reach)
     lon = _column_lon(w)
     start, view = _arc(*(math.atan2(p[0], -p[1]) for p in (u, v)))
     cols = (lon - start) % (2 * math.pi) < view
     if cols.sum() < 2:
-        return False
+        return None
     dirs = np.stack([np.sin(lon[cols]), -np.cos(lon[cols])], 1)
     n, d = line
     with np.errstate(divide="ignore", invalid="ignore"):
-        s = -d / (dirs @ n)  # the bridge's distance along each column's ray
+        s = -d / (dirs @ n)  # the line's distance along each column's ray
     r = ceiling_reach[cols]
     seen = np.isfinite(r) & (s > 0)
     if seen.sum() < ALCOVE_SHARE * cols.sum():
-        return False
-    return bool(np.mean(r[seen] > ALCOVE_REACH * s[seen]) >= ALCOVE_SHARE)
+        return None
+    return bool(np.mean(r[seen] > factor * s[seen]) >= ALCOVE_SHARE)
 
 
 def _bridge_views(poly, max_width, ceiling_reach=None):

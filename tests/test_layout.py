@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import cv2
 import numpy as np
@@ -921,3 +922,26 @@ def test_an_unaligned_room_gets_its_walls_along_its_planes_directions():
         assert chain().max() > 1.0
     finally:
         L.PLANE_AXES_SHARE = saved
+
+
+def test_a_notch_that_holds_the_ceiling_is_not_bridged_as_furniture():
+    """A narrow notch in (a wardrobe, a pillar) is bridged: the wall runs on behind
+    it. Where the ceiling's reach stops at the notch's face, it holds the ceiling: the
+    room's own notch (a U room seen from just in front of it) stays; the ceiling seen
+    beyond the face, or not seen at all, bridges it as before."""
+    import popup_cli.layout as L
+    from popup_cli.layout import _bridge_openings, _reach
+    room = np.array([[-2, -1.5], [2, -1.5], [2, 1.5], [-2, 1.5]], float)
+    notch = np.array([[-2, -1.5], [2, -1.5], [2, 1.5], [0.4, 1.5], [0.4, 0.8], [-0.4, 0.8],
+                      [-0.4, 1.5], [-2, 1.5]], float)
+    w = 512
+    stops = _reach(notch, w)  # the ceiling ends on the notch's face
+    np.testing.assert_array_equal(_bridge_openings(notch, 1.2, stops), notch)
+    for reach in (_reach(room, w), np.full(w, np.nan), None):  # on behind it; unseen
+        got = _bridge_openings(notch, 1.2, reach)
+        assert len(got) == 4 and _corner_error(got, room) < 1e-9
+    saved, L.NOTCH_REACH = L.NOTCH_REACH, math.inf  # switched off: bridged whatever
+    try:
+        assert len(_bridge_openings(notch, 1.2, stops)) == 4
+    finally:
+        L.NOTCH_REACH = saved
