@@ -1893,10 +1893,10 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", c
 def _layout_in_walls_frame(bundle, dirs, **kw):
     """:func:`layout_bundle` (auto) of a bundle that was not aligned to a Manhattan
     frame (popup align refused it: too few lines in a dark or bare room) but whose
-    fitted walls run along two perpendicular directions (:func:`_plane_directions`):
-    on a copy turned about the vertical so that they are x and z, as an aligned one
-    (the other directions as its wall directions), the result turned back. The
-    bundle's own frame is kept (``rotation`` as before)."""
+    fitted walls run along those two perpendicular directions only (``dirs``, from
+    :func:`_plane_directions`): on a copy turned about the vertical so that they are x
+    and z, as an aligned one, the result turned back. The bundle's own frame is kept
+    (``rotation`` as before)."""
     import copy
 
     from popup_cli.align import rotate_bundle
@@ -1913,15 +1913,14 @@ def _layout_in_walls_frame(bundle, dirs, **kw):
     if boundary:  # per column: the turned column at longitude λ − θ is the old λ's
         rows = [np.asarray(boundary[k], float) for k in ("floor_lat", "ceiling_lat")
                 if boundary.get(k) is not None]
-        cols = resample_columns(np.stack(rows), w) if len(rows[0]) != w else np.stack(rows)
+        cols = resample_columns(np.stack(rows), w)
         shift = (np.arange(w) + dirs[0] / 360.0 * w) % w  # old column of each new one
         moved = [np.interp(shift, np.arange(w), r, period=w) for r in cols]
         turned.meta["layout_boundary"] = {**boundary, "floor_lat": moved[0].tolist(),
                                           **({"ceiling_lat": moved[1].tolist()}
                                              if len(moved) > 1 else {})}
-    others = sorted({0.0, 90.0} | {round((d - dirs[0]) % 180.0, 6) for d in dirs[2:]})
     turned.meta["align"] = {"rotation": rot.tolist(), "manhattan": True,
-                            "wall_directions_deg": others}
+                            "wall_directions_deg": [0.0, 90.0]}
     lay = layout_bundle(turned, mode="auto", **kw)
 
     def back(x, z):
@@ -1929,8 +1928,8 @@ def _layout_in_walls_frame(bundle, dirs, **kw):
 
     lay["polygon"] = [back(*p) for p in lay["polygon"]]
     for wall in lay["walls"]:
-        nx, _, nz = wall["normal"]
-        wall["normal"] = [back(nx, nz)[0], 0.0, back(nx, nz)[1]]
+        nx, nz = back(wall["normal"][0], wall["normal"][2])
+        wall["normal"] = [nx, 0.0, nz]
         wall["from"], wall["to"] = back(*wall["from"]), back(*wall["to"])
     lay["frame"] = bundle.meta.get("frame")
     lay["rotation"] = (bundle.meta.get("align") or {}).get("rotation") or np.eye(3).tolist()
