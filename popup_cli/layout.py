@@ -408,15 +408,19 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
 
     # the measured wall distance per column: the fallback's polygon and the check
     # of the fitted walls' polygon both use it
-    reach = _ceiling_reach(depth, labels, is_w, lat, is_c, is_f)
-    measured = _column_wall_distance(depth, labels, is_w, lat, reach)
+    reach, met = _ceiling_reach(depth, labels, is_w, lat, is_c, is_f)
+    quartile = _column_wall_quartile(depth, labels, is_w, lat)
+    measured = _column_wall_distance(depth, labels, is_w, lat, reach, quartile)
+    hidden = _hidden_columns(measured, _column_wall_distance(depth, labels, is_w, lat,
+                                                             quartile=quartile), reach, met)
     if boundary is not None:  # fuse: both estimates of the walls' distances
         measured = np.sqrt(measured * _boundary_distance(boundary, fy, w)[0])
 
     def fallback():  # the polygon of the columns' wall distances
         out = _column_polygon(measured, fy, cy, scale, metric, mode, manhattan_frame,
                               ceiling is not None, outline, wall_directions, rgb,
-                              ceiling_reach=reach)
+                              ceiling_reach=reach, hidden=hidden,
+                              ceiling_met=np.where(met, reach, np.nan))
         if boundary is not None:
             out["evidence"] = "columns+boundary"
         return out
@@ -617,7 +621,7 @@ FREE_SPACE_RUN = 4
 FREE_SPACE_WEIGHT = 10.0
 
 
-def _line_polygon(dist, penalty=None, directions=None, free_penalty=math.inf):
+def _line_polygon(dist, penalty=None, directions=None, free_penalty=math.inf, weights=None):
     """The columns' outline as the fewest straight walls that explain it: the
     circular sequence of wall points (one per column, or the median of a few) cut
     by dynamic programming into runs, each a weighted total-least-squares line
@@ -634,14 +638,23 @@ def _line_polygon(dist, penalty=None, directions=None, free_penalty=math.inf):
     n = w // g
     s = np.sort(dist[:n * g].reshape(n, g), axis=1)
     d = (s[:, (g - 1) // 2] + s[:, g // 2]) / 2  # the median of each group
+    col_wt = np.ones(n) if weights is None else \
+        np.asarray(weights, float)[:n * g].reshape(n, g).min(1)
     lon = _column_lon(n)
     x, y = d * np.sin(lon), -d * np.cos(lon)
     keep = _opening_free(x, y, d)
-    x, y, d, lon = x[keep], y[keep], d[keep], lon[keep]
+    x, y, d, lon, col_wt = x[keep], y[keep], d[keep], lon[keep], col_wt[keep]
     n = len(d)
     if n < 12:
         return None
-    wt = base = 1.0 / np.maximum(d, 1e-9) ** 2
+    wt = base = col_wt / np.maximum(d, 1e-9) ** 2
+    hid = col_wt < 0.5  # points whose walls are hidden: their distances are lower bounds
+
+    def behind_hidden(p):
+        """Whether corner p lies behind a hidden point: on the ray of one, no nearer."""
+        k = int(np.argmin(np.abs((lon - math.atan2(p[0], -p[1]) + np.pi) % (2 * np.pi)
+                                 - np.pi)))
+        return bool(hid[k]) and float(np.hypot(*p)) >= (1 - ENVELOPE_TOL) * d[k]
     cols = None
 
     def residuals(i, j):
@@ -754,6 +767,9 @@ def _line_polygon(dist, penalty=None, directions=None, free_penalty=math.inf):
             la, lb = lon[(j - 1) % n], lon[j % n]  # the ray between the runs
             ray_lon = la + ((lb - la) % (2 * np.pi)) / 2
             seen = np.array([x[(j - 1) % n] + x[j % n], y[(j - 1) % n] + y[j % n]]) / 2
+            if p is not None and hid[(j - 1) % n] and hid[j % n] and behind_hidden(p):
+                corners.append(p)  # a corner hidden behind tall furniture
+                continue
             # a corner is where the points pass from one wall to the next: lines that
             # meet far from there (two walls of a smooth bulge) are joined along the
             # ray instead
@@ -798,7 +814,8 @@ def _line_polygon(dist, penalty=None, directions=None, free_penalty=math.inf):
     out = _long_runs(d > (1 + FREE_SPACE_TOL) * reach, FREE_SPACE_RUN)
     if not out.any():
         return poly
-    again = outline(np.where(out, FREE_SPACE_WEIGHT, 1.0) * base)
+    # (a hidden column's point is a lower bound: beyond the polygon it counts in full)
+    again = outline(np.where(out, FREE_SPACE_WEIGHT / np.maximum(d, 1e-9) ** 2, base))
     return poly if again is None else again
 
 
@@ -820,17 +837,30 @@ def _long_runs(mask, min_len):
     return out
 
 
+FRAME_AXES = True  # one listed axis of a Manhattan frame brings the other (False: both listed)
+
+
 def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen,
-                    outline="lines", wall_directions=None, rgb=None, ceiling_reach=None):
+                    outline="lines", wall_directions=None, rgb=None, ceiling_reach=None,
+                    hidden=None, ceiling_met=None):
     """Fallback: per column the horizontal distance of its wall pixels between the
     floor and ceiling edges (their upper quartile, so furniture in front counts
     little), smoothed, and its outline as straight walls (``outline="lines"``,
-    :func:`_line_polygon`; ``"trace"``: Douglas-Peucker, as before)."""
+    :func:`_line_polygon`; ``"trace"``: Douglas-Peucker, as before). ``hidden``: the
+    columns whose walls tall furniture hides (:func:`_hidden_columns`), which weigh
+    HIDDEN_WEIGHT in the outline (their distances are lower bounds: the walls on either
+    side run on to meet behind them); ``ceiling_met``: the ceiling's reach where a wall
+    is seen meeting it (NaN elsewhere), for the rules on notches (NOTCH_MET)."""
     if mode == "manhattan":
         directions, free = [0.0, 90.0], math.inf
     elif mode == "auto" and manhattan_frame and wall_directions is not None and \
-            {0.0, 90.0} <= set(wall_directions):
-        directions, free = list(wall_directions), FREE_WALL_PENALTY
+            ({0.0, 90.0} <= set(wall_directions) or
+             FRAME_AXES and {0.0, 90.0} & set(wall_directions)):
+        # an axis of align's Manhattan frame that the lines confirm brings the other one,
+        # also where that had too few lines to be listed
+        directions = list(wall_directions) + [a for a in (0.0, 90.0)
+                                              if FRAME_AXES and a not in wall_directions]
+        free = FREE_WALL_PENALTY
     else:
         directions, free = None, math.inf
     axes = directions is not None
@@ -838,7 +868,9 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
     # residuals are lengths², so the same room in metres and in the network's own
     # units (fit --camera-height or not) would otherwise get different walls
     unit = LINE_UNIT / fy
-    poly = _line_polygon(dist * unit, directions=directions, free_penalty=free) \
+    weights = None if hidden is None else np.where(hidden, HIDDEN_WEIGHT, 1.0)
+    poly = _line_polygon(dist * unit, directions=directions, free_penalty=free,
+                         weights=weights) \
         if outline == "lines" else None
     poly = poly / unit if poly is not None else None
     if poly is None:
@@ -850,13 +882,15 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
         poly = _snap_near_axes(poly, SNAP_DEG, min_free=0.5 * float(np.median(dist)),
                                grazing_deg=GRAZING_EDGE_DEG)
     if axes:
-        poly = _bridge_openings(poly, max(OPENING_WIDTH, MIN_WALL) * fy, ceiling_reach)
+        poly = _bridge_openings(poly, max(OPENING_WIDTH, MIN_WALL) * fy, ceiling_reach,
+                                ceiling_met if NOTCH_MET else None)
     poly = _bridge_views(poly, max(OPENING_WIDTH, MIN_WALL) * fy, ceiling_reach)
     if axes:
-        poly = _drop_short_walls(poly, MIN_WALL * fy)
+        poly = _drop_short_walls(poly, MIN_WALL * fy, ceiling_met if NOTCH_MET else None)
     if rgb is not None and len(poly) >= 3 and point_in_polygon(poly, 0.0, 0.0):
         edges = image_edges(rgb)
-        poly = _merge_jogs(_fill_notches(poly, edges, fy, cy), edges, fy, cy)
+        poly = _merge_jogs(_fill_notches(poly, edges, fy, cy,
+                                         ceiling_met if NOTCH_MET else None), edges, fy, cy)
         poly = _fit_edges(poly, edges, fy, cy)
     if len(poly) < 3 or not point_in_polygon(poly, 0.0, 0.0):
         raise ProcessingError("the walls do not close a polygon around the camera")
@@ -871,6 +905,7 @@ EDGE_DIR_DEG = 2.0  # an image line's direction in the plan within this of the w
 EDGE_WINDOW = 1.35  # a wall moves to the image's edges at most this factor nearer or farther
 EDGE_TOL = 0.02  # lines within this relative distance of each other count as one edge
 EDGE_KEEP = 0.02  # a wall this near its edges' distance stays (LSD's scatter; 0: moves)
+EDGE_BRACKET = 0.05  # a wall between its ceiling edge and a foot line this near beyond it stays
 EDGE_FLOOR_RISE = 1.12  # floor-side lines up to this factor beyond the ceiling edge confirm it
 EDGE_CEILING_SHARE = 0.25  # the ceiling edge's lines span at least this share of the view
 EDGE_MIN_DEG = 2.0  # the floor-side and the ceiling lines each span at least this
@@ -934,7 +969,7 @@ def _wall_lines(edges, u, d0, lon_a, lon_b, fy, cy):
     return np.flatnonzero(inside & along & near)
 
 
-def _edge_offset(edges, idx, fy, cy, view):
+def _edge_offset(edges, idx, fy, cy, view, foot=False):
     """The distance of a wall from its image edges (lines ``idx`` along it, seen over
     ``view`` radians), or None: the distance of its ceiling lines (taken at cy; those
     within EDGE_TOL of each other, spanning EDGE_CEILING_SHARE of the view) that its
@@ -942,9 +977,10 @@ def _edge_offset(edges, idx, fy, cy, view):
     beyond, as a wall's foot and the top of its baseboard lie; the pair with the most
     span of both, each at least EDGE_MIN_DEG. None when no ceiling edge has them (a
     floor edge hidden by furniture, no ceiling line, a soffit in front of the wall):
-    :func:`_foot_offset`, else the depth's distance stays."""
+    :func:`_foot_offset`, else the depth's distance stays. With ``foot``, also the
+    nearest of the confirming floor-side lines' distances."""
     if not len(idx):
-        return None
+        return (None, None) if foot else None
     flo = edges["floor"][idx]
     logd = np.log(edges["k"][idx] * np.where(flo, fy, cy))
     span = edges["span"][idx]
@@ -959,9 +995,12 @@ def _edge_offset(edges, idx, fy, cy, view):
                      np.minimum(s_floor, s_ceil))
     best = int(np.argmax(score))
     if score[best] < math.radians(EDGE_MIN_DEG):
-        return None
+        return (None, None) if foot else None
     m = agree[best]
-    return float(np.exp(np.average(logd[m], weights=span[m])))
+    d = float(np.exp(np.average(logd[m], weights=span[m])))
+    if not foot:
+        return d
+    return d, float(np.exp(logd[above[best] & flo].min()))
 
 
 def _foot_offset(edges, idx, fy, view):
@@ -1068,13 +1107,17 @@ def _ceiling_cover(edges, u, d0, lon_a, lon_b, arcs, fy, cy, beyond=None):
     return None
 
 
-def _fill_notches(poly, edges, fy, cy):
+def _fill_notches(poly, edges, fy, cy, ceiling_met=None):
     """The outline with its notches at corners filled where the image's ceiling edges
     run on behind them: walls A, B, C, D in turn, A parallel to C and B to D, B and C
     nearer than D and A (furniture standing in the corner: a wardrobe, shelves), the
     ceiling edge along A continuing across B's view or the one along D across C's,
     beyond the notch: B and C go and A meets D at their corner. A room's own
-    inner corner (an L) has walls up to its ceiling and so no edge behind them."""
+    inner corner (an L) has walls up to its ceiling and so no edge behind them; and
+    with ``ceiling_met`` (the ceiling's reach where a wall is seen meeting it, NaN
+    elsewhere) a notch whose B or C is seen meeting the ceiling (within NOTCH_REACH,
+    :func:`_ceiling_beyond`) is the room's, whatever lines (a cabinet's top, taken
+    for a ceiling edge) run across it."""
     poly = np.asarray(poly, float)
     if not EDGE_JOG_MAX or edges is None or not len(edges["k"]):
         return poly
@@ -1093,6 +1136,11 @@ def _fill_notches(poly, edges, fy, cy):
             p = _intersect(a_line, d_line)
             if p is None or np.linalg.norm(p) <= np.linalg.norm(poly[(i + 2) % n]):
                 continue
+            if ceiling_met is not None and np.isfinite(NOTCH_REACH) and any(
+                    _ceiling_beyond(poly[(i + t) % n], poly[(i + t + 1) % n],
+                                    _edge_line(poly[(i + t) % n], poly[(i + t + 1) % n]),
+                                    ceiling_met, NOTCH_REACH) is False for t in (1, 2)):
+                continue  # B or C holds the ceiling: the room's own corner
             # A's ceiling edge across B's view, or D's across C's (the furniture's top
             # may hide the one nearer the camera's eye line)
             if _ceiling_cover(edges, f[0][0], f[0][1], f[0][2], f[1][3],
@@ -1118,7 +1166,11 @@ def _fit_edges(poly, edges, fy, cy):
     its neighbours meet it at EDGE_NEIGHBOUR_DEG or more and the outline stays simple,
     around the camera, with every edge its own way round. The ceiling's height stays
     the planes' (voted from the walls' floor/ceiling line pairs it settled on a wrong
-    pairing, 3 % low on a popup synth room, and moved the walls with it)."""
+    pairing, 3 % low on a popup synth room, and moved the walls with it; so did each
+    wall's ceiling lines taken at the height of the ceiling plane over it, on a
+    network's ceiling fitted as several planes). A wall that lies between its ceiling
+    edge and a foot line at most EDGE_BRACKET beyond it stays: both bound it, and LSD
+    places a soft ceiling edge a row off (4 % at 256x512)."""
     poly = np.asarray(poly, float)
     n = len(poly)
     if edges is None or not len(edges["k"]) or n < 3:
@@ -1138,7 +1190,10 @@ def _fit_edges(poly, edges, fy, cy):
                abs(nxt[0][0] * u[1] - nxt[0][1] * u[0])) < sin_min:
             continue
         idx = _wall_lines(edges, *f, fy, cy)
-        d_new, keep = _edge_offset(edges, idx, fy, cy, views[i]), EDGE_KEEP
+        (d_new, d_foot), keep = _edge_offset(edges, idx, fy, cy, views[i], True), EDGE_KEEP
+        if d_new is not None and d_foot <= (1 + EDGE_BRACKET) * d_new and \
+                d_new * (1 - keep) <= f[1] <= d_foot * (1 + keep):
+            continue  # between its ceiling edge and its foot, both near: it stays
         if d_new is None:
             d_new, keep = _foot_offset(edges, idx, fy, views[i]), EDGE_FOOT_KEEP
         if d_new is None or abs(d_new - f[1]) <= keep * f[1]:
@@ -1189,11 +1244,12 @@ def _ceiling_reach(depth, labels, is_w, lat, is_c, is_f):
     is seen meeting it (just below, at the same distance), the wall's own distance
     there (the ceiling's last pixel lies up to a row short of the edge); elsewhere
     (its edge hidden behind the top of furniture) its seen extent, a distance the
-    room reaches at least."""
+    room reaches at least. Returns the reach and, per column, whether a wall was
+    seen meeting the ceiling there (False: the seen extent, a lower bound)."""
     h, w = depth.shape
-    out = np.full(w, np.nan)
+    out, met = np.full(w, np.nan), np.zeros(w, bool)
     if not is_c.any():
-        return out
+        return out, met
     lab = np.maximum(labels - 1, 0)
     wall = is_w[lab] & (labels > 0) & (depth > 0)
     ceil_px = is_c[lab] & (labels > 0) & (depth > 0)
@@ -1206,26 +1262,52 @@ def _ceiling_reach(depth, labels, is_w, lat, is_c, is_f):
         wd = depth[row, cols] * np.cos(lat[row, cols])
         ok = wall[row, cols] & (np.abs(wd - reach) <= CEILING_MEET_TOL * reach)
         reach[ok] = wd[ok]
+        met[cols[ok]] = True
     out[cols] = reach
-    return out
+    return out, met
 
 
-def _column_wall_distance(depth, labels, is_w, lat, reach=None):
+def _column_wall_distance(depth, labels, is_w, lat, reach=None, quartile=None):
     """Per column the horizontal distance of its wall pixels and of its pixels
     near the horizon (their upper quartile: furniture in front counts little), and
     no nearer than ``reach``, the ceiling's (:func:`_ceiling_reach`; tall furniture hides
     a wall from the floor up to near the ceiling, never the ceiling's own edge on
-    it), gaps interpolated, median-smoothed over ~1/64 of the circle."""
-    h, w = depth.shape
-    wall = is_w[np.maximum(labels - 1, 0)] & (labels > 0) & (depth > 0)
-    band = (np.abs(lat) < np.radians(35)) & (depth > 0)
-    r = np.where(wall | band, depth * np.cos(lat), np.nan)
-    dist = _nanpercentile_columns(r, 75)
+    it), gaps interpolated, median-smoothed over ~1/64 of the circle. ``quartile``:
+    :func:`_column_wall_quartile`'s, when already computed."""
+    dist = _column_wall_quartile(depth, labels, is_w, lat) if quartile is None else quartile
     if CEILING_REACH and reach is not None:
         dist = np.where(np.isnan(dist), reach, np.fmax(dist, reach))
     if np.isnan(dist).all():
         raise ProcessingError("no walls in sight: cannot make a layout")
     return _fill_and_smooth(dist)
+
+
+HIDDEN_TOL = 0.1  # a column whose walls are this much nearer than the ceiling's seen extent,
+HIDDEN_RUN = 4  # over this many columns in a row, ...
+HIDDEN_WEIGHT = 1e-4  # ... weighs this much in the outline: its wall is hidden (1: as before)
+
+
+def _hidden_columns(measured, walls_only, reach, met):
+    """Per column whether its wall is hidden behind tall furniture: no wall is seen
+    meeting the ceiling (``met`` False), and the wall pixels (``walls_only``, the
+    distance without the ceiling's reach) lie HIDDEN_TOL nearer than the ceiling's
+    seen extent, which alone set ``measured`` there: a lower bound, not a wall. Runs
+    shorter than HIDDEN_RUN columns are not; each run is widened by the smoothing's
+    half-width (:func:`_fill_and_smooth`: the columns at its ends mix both sides)."""
+    with np.errstate(invalid="ignore"):
+        hidden = np.isfinite(reach) & ~met & (walls_only < (1 - HIDDEN_TOL) * measured)
+    hidden = _long_runs(hidden, HIDDEN_RUN)
+    half = (max(3, len(hidden) // 64) | 1) // 2
+    return np.any([np.roll(hidden, s) for s in range(-half, half + 1)], axis=0)
+
+
+def _column_wall_quartile(depth, labels, is_w, lat):
+    """Per column the upper quartile of the horizontal distances of its wall pixels and
+    of its pixels near the horizon (NaN where none): :func:`_column_wall_distance`'s
+    raw evidence."""
+    wall = is_w[np.maximum(labels - 1, 0)] & (labels > 0) & (depth > 0)
+    band = (np.abs(lat) < np.radians(35)) & (depth > 0)
+    return _nanpercentile_columns(np.where(wall | band, depth * np.cos(lat), np.nan), 75)
 
 
 def _fill_and_smooth(dist):
@@ -1337,17 +1419,33 @@ def _snap_near_axes(poly, snap_deg, min_free=0.0, grazing_deg=0.0):
     return out if is_simple(out) else poly
 
 
-def _drop_short_walls(poly, min_len):
+def _drop_short_walls(poly, min_len, ceiling_met=None):
     """A Manhattan-frame outline without walls shorter than ``min_len``, shortest
     first: a short wall along an axis between two parallel ones turning the same way
     (a jog; bumps are :func:`_bridge_openings`') goes and its neighbours merge at
     their length-weighted coordinate; a short off-axis wall between two walls that meet
     goes and they meet at their intersection. A removal that would leave fewer than 4
-    walls, fold the outline or lose the camera (the origin) is not made."""
+    walls, fold the outline or lose the camera (the origin) is not made. With
+    ``ceiling_met`` (:func:`_fill_notches`'), a side of a notch or bump whose face is
+    seen holding the ceiling (the room's own, which :func:`_bridge_openings` kept),
+    at least half ``min_len`` long and NOTCH_SIDE_SHARE of the face's distance (a
+    network's depth wobbles by less), is not a jog."""
+    def holds_ceiling(poly, i, f, t, length, kind):  # wall f: the face of a bump or notch
+        if _bump(poly, f, kind) is None:
+            return False
+        u, v = poly[f], poly[(f + 1) % len(poly)]
+        if length[i] < NOTCH_SIDE_SHARE * abs(_edge_line(u, v)[1]):
+            return False  # shallow for its distance: a wobble of the depth
+        return _ceiling_beyond(u, v, _edge_line(u, v), ceiling_met, NOTCH_REACH) is False
+
     def propose(poly, i, t, length, kind):
         n = len(poly)
         p, q = (i - 1) % n, (i + 1) % n
         if kind[i] < 2 and kind[p] == kind[q] == 1 - kind[i] and t[p] @ t[q] > 0:
+            if ceiling_met is not None and np.isfinite(NOTCH_REACH) and \
+                    length[i] >= min_len / 2 and (holds_ceiling(poly, i, p, t, length, kind) or
+                                                  holds_ceiling(poly, i, q, t, length, kind)):
+                return None  # the side of the room's own notch
             ax = kind[p]  # the neighbours' axis: 0 along x (z = c), 1 along z (x = c)
             c = (poly[p, 1 - ax] * length[p] + poly[q, 1 - ax] * length[q]) / \
                 max(length[p] + length[q], 1e-12)
@@ -1360,13 +1458,15 @@ def _drop_short_walls(poly, min_len):
     return _shortest_first(poly, min_len, 5, propose)
 
 
-def _bridge_openings(poly, max_width, ceiling_reach=None):
+def _bridge_openings(poly, max_width, ceiling_reach=None, ceiling_met=None):
     """A Manhattan-frame outline with its narrow bumps and notches bridged: a wall
     along an axis narrower than ``max_width`` whose neighbours leave it on the same
     side (out to a doorway's view of the room behind it, at least
     OPENING_DEPTH_RATIO of its width deep, its opening seen within OPENING_SEEN_DEG;
     in around furniture or a pillar, unless the ceiling's reach stops at its face
-    within NOTCH_REACH: then it holds the ceiling, the room's own notch),
+    within NOTCH_REACH: then it holds the ceiling, the room's own notch; with
+    ``ceiling_met``, the reach only where a wall is seen meeting the ceiling: a
+    seen extent that ends at tall furniture's top is not),
     between two walls parallel to it and nearer each other than to it, goes with
     its two sides, and those two walls merge at their length-weighted
     coordinate; narrowest first. A
@@ -1375,16 +1475,11 @@ def _bridge_openings(poly, max_width, ceiling_reach=None):
     def propose(poly, i, t, length, kind):
         n = len(poly)
         k = kind[i]
-        e = [(i + s) % n for s in (-2, -1, 1, 2)]  # outer, side, side, outer
-        if k == 2 or kind[e[1]] != 1 - k or kind[e[2]] != 1 - k or \
-                kind[e[0]] != k or kind[e[3]] != k:
+        e = _bump(poly, i, kind)
+        if e is None:
             return None
-        # the coordinate across the face: z (index 1) for a face along x (k = 0)
         c_face = poly[i, 1 - k]
         c_a, c_b = poly[e[0], 1 - k], poly[e[3], 1 - k]
-        if (c_face - c_a) * (c_face - c_b) <= 0 or \
-                abs(c_a - c_b) >= min(abs(c_face - c_a), abs(c_face - c_b)):
-            return None  # a staircase, or walls at two depths: not a bump or a notch
         la, lb = length[e[0]], length[e[3]]
         c = (c_a * la + c_b * lb) / max(la + lb, 1e-12)
         if abs(c_face) > abs(c):  # a bump out: a view through a door, or part of the room
@@ -1398,11 +1493,33 @@ def _bridge_openings(poly, max_width, ceiling_reach=None):
                 return None  # an alcove or an arm of the room
         elif np.isfinite(NOTCH_REACH):  # a notch in: furniture, unless it holds the ceiling
             face = (np.array([0.0, 1.0]) if k == 0 else np.array([1.0, 0.0]), -c_face)
-            if _ceiling_beyond(poly[i], poly[(i + 1) % n], face, ceiling_reach,
+            if _ceiling_beyond(poly[i], poly[(i + 1) % n], face,
+                               ceiling_reach if ceiling_met is None else ceiling_met,
                                NOTCH_REACH) is False:
                 return None  # the ceiling stops at its face: the room's own notch
         return _replace_walls(poly, e[0], e[3], k, c)  # the face, its sides, the outer walls
     return _shortest_first(poly, max_width, 8, propose)
+
+
+def _bump(poly, i, kind):
+    """Whether wall i of a Manhattan-frame outline (:func:`_edge_kinds`' ``kind``) is
+    the face of a bump or a notch: its two sides along the other axis, the outer walls
+    beyond them along its own, both on one side of it and nearer each other than to it
+    (not a staircase, nor walls at two depths). The edge indices (outer, side, side,
+    outer), or None."""
+    n = len(poly)
+    k = kind[i]
+    e = [(i + s) % n for s in (-2, -1, 1, 2)]  # outer, side, side, outer
+    if k == 2 or kind[e[1]] != 1 - k or kind[e[2]] != 1 - k or \
+            kind[e[0]] != k or kind[e[3]] != k:
+        return None
+    # the coordinate across the face: z (index 1) for a face along x (k = 0)
+    c_face = poly[i, 1 - k]
+    c_a, c_b = poly[e[0], 1 - k], poly[e[3], 1 - k]
+    if (c_face - c_a) * (c_face - c_b) <= 0 or \
+            abs(c_a - c_b) >= min(abs(c_face - c_a), abs(c_face - c_b)):
+        return None
+    return e
 
 
 OPENING_CHAIN = 5  # a doorway's view bridged across at most this many walls (0: none)
@@ -1422,6 +1539,8 @@ def _ceiling_goes_on(u, v, line, ceiling_reach):
 
 
 NOTCH_REACH = 1.1  # a notch whose ceiling stops within this of its face is the room's (inf: off)
+NOTCH_MET = True  # ... where a wall is seen meeting the ceiling (False: also its seen extent)
+NOTCH_SIDE_SHARE = 0.25  # and a notch's side this share of its face's distance is no jog
 
 
 def _ceiling_beyond(u, v, line, ceiling_reach, factor):

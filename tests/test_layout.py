@@ -296,6 +296,44 @@ def test_outline_lines_continue_a_wall_behind_a_wardrobe():
     assert len(poly) == 4 and _corner_error(poly, RECT) < 0.02, poly
 
 
+def _corner_cabinet(w=512):
+    """RECT's column distances with a cabinet standing in its (-2, 1.5) corner, its
+    top hiding the corner: 0.55 of the true distance over 40° around it."""
+    dist = _column_distances(RECT, w)
+    lon = (np.arange(w) + 0.5) / w * 2 * np.pi - np.pi
+    hid = np.abs(np.degrees(lon) - np.degrees(np.arctan2(-2.0, -1.5))) < 20
+    dist[hid] *= 0.55
+    return dist, hid
+
+
+def test_outline_lines_continue_walls_into_a_corner_hidden_behind_a_cabinet():
+    from popup_cli.layout import HIDDEN_WEIGHT, _line_polygon
+    dist, hid = _corner_cabinet()
+    axes = {"directions": [0.0, 90.0], "free_penalty": 5.0}
+    poly = _line_polygon(dist, weights=np.where(hid, HIDDEN_WEIGHT, 1.0), **axes)
+    assert len(poly) == 4 and _corner_error(poly, RECT) < 0.02, poly
+    # every column counted as a wall: the outline follows the cabinet (a notch)
+    assert len(_line_polygon(dist, **axes)) > 4
+
+
+def test_hidden_columns_are_lower_bounds_where_no_wall_meets_the_ceiling():
+    from popup_cli.layout import HIDDEN_RUN, _hidden_columns
+    w = 64
+    measured = np.full(w, 3.0)
+    walls = np.full(w, 3.0)
+    walls[10:20] = 1.0  # a tall cabinet's face, the ceiling seen beyond its top
+    reach = np.full(w, 3.0)
+    met = np.ones(w, bool)
+    met[10:20] = False
+    walls[40:40 + HIDDEN_RUN - 1] = 1.0  # too short a run
+    met[40:40 + HIDDEN_RUN - 1] = False
+    hidden = _hidden_columns(measured, walls, reach, met)
+    half = (max(3, w // 64) | 1) // 2  # widened by the smoothing's half-width
+    assert np.flatnonzero(hidden).tolist() == list(range(10 - half, 20 + half))
+    met[10:20] = True  # a wall seen meeting the ceiling: its distance, not a bound
+    assert not _hidden_columns(measured, walls, reach, met).any()
+
+
 def test_outline_lines_smooth_a_wavy_network_depth():
     # (distances in LINE_UNIT = 1.5 units per camera height: RECT seen from 1.5 m)
     from popup_cli.layout import _line_polygon, _trace_polygon
@@ -481,11 +519,19 @@ def test_manhattan_frame_outline_has_right_angles_and_few_walls(seed):
         assert polygon_iou(poly, room) > 0.90  # the issue's bar for network-like maps
         free = L._line_polygon(dist)
         assert not _is_rectilinear(free)
-    # without the image's evidence for both axes: the outline as before
-    a = L._column_polygon(_wavy(RECT, seed=seed), 1.5, 1.2, 1.0, True, "auto", True, True,
-                          wall_directions=[0.0])
-    b = L._column_polygon(_wavy(RECT, seed=seed), 1.5, 1.2, 1.0, True, "auto", True, True)
-    assert a["polygon"] == b["polygon"]
+    # one axis confirmed by the lines brings the frame's other one (FRAME_AXES)
+    wavy = _wavy(RECT, seed=seed)
+
+    def outline(dirs):
+        return L._column_polygon(wavy, 1.5, 1.2, 1.0, True, "auto", True, True,
+                                 wall_directions=dirs)["polygon"]
+    assert outline([0.0]) == outline([0.0, 90.0])
+    # without the image's evidence for either axis: free walls, as without directions
+    b = L._column_polygon(wavy, 1.5, 1.2, 1.0, True, "auto", True, True)["polygon"]
+    assert outline([]) == b
+    with pytest.MonkeyPatch.context() as mp:  # the switch back: both axes listed
+        mp.setattr(L, "FRAME_AXES", False)
+        assert outline([0.0]) == b
 
 
 def test_a_slanted_wall_with_its_own_vanishing_direction_stays_slanted():
@@ -570,6 +616,40 @@ def test_fill_notches_fills_a_corner_behind_furniture_under_the_ceiling_edge():
         np.testing.assert_array_equal(_fill_notches(notch, _edges(lines), 1.0, 1.5), notch)
 
 
+def test_fill_notches_keeps_a_corner_whose_walls_hold_the_ceiling():
+    """A line across the notch (a cabinet's top, taken for the front wall's ceiling
+    edge) fills it only where no wall of the notch is seen meeting the ceiling: an
+    arm of a T room, its walls meeting the ceiling, stays."""
+    from popup_cli.layout import _fill_notches
+    notch = np.array([[-1.4, -0.3], [-1.4, -0.9], [3.5, -0.9], [3.5, 1.5], [-3.2, 1.5],
+                      [-3.2, -0.3]], float)
+    lines = _edges([((0.0, -1.0), 0.9, False, 0, 147)])
+    met = _column_distances(notch)  # every wall of the outline seen meeting the ceiling
+    np.testing.assert_array_equal(_fill_notches(notch, lines, 1.0, 1.5, met), notch)
+    lon = (np.arange(512) + 0.5) / 512 * 2 * np.pi - np.pi
+    behind = np.degrees(lon) < -60  # the notch's two walls: only the seen extent there
+    got = _fill_notches(notch, lines, 1.0, 1.5, np.where(behind, np.nan, met))
+    assert len(got) == 4
+
+
+def test_drop_short_walls_keeps_the_sides_of_a_notch_that_holds_the_ceiling():
+    """A short side of a notch is no jog when the notch's face is seen meeting the
+    ceiling (a U room's base seen blurred, its notch 0.35 camera heights deep); without
+    that evidence, or for a side under half the limit, the side merges as before."""
+    from popup_cli.layout import _drop_short_walls
+    u = np.array(U_ROOM, float)
+    u[4:6, 1] = 0.95  # the notch 0.32 deep: its sides shorter than 0.4 camera heights
+    limit = 0.4 * 1.5
+    met = _column_distances(u)
+    kept = _drop_short_walls(u, limit, met)
+    assert len(kept) == 8 and _corner_error(kept, u) < 1e-9
+    assert len(_drop_short_walls(u, limit)) < 8  # no ceiling evidence: jogs, merged
+    lon = (np.arange(512) + 0.5) / 512 * 2 * np.pi - np.pi
+    face = np.abs(np.degrees(lon)) > 150  # the face's columns: ceiling seen beyond it
+    assert len(_drop_short_walls(u, limit, np.where(face, 2.0 * met, met))) < 8
+    assert len(_drop_short_walls(u, 2.0 * 1.5, met)) < 8  # sides under half the limit
+
+
 def test_merge_jogs_joins_walls_under_one_straight_ceiling_edge():
     """A jog of the column outline (a bed along part of a wall) under one straight
     ceiling edge is no step of the wall: both walls become one at the edge's distance;
@@ -615,6 +695,31 @@ def test_fit_edges_moves_a_wall_only_where_its_floor_and_ceiling_edges_agree():
                   # within the lines' own scatter (EDGE_KEEP, 2 %) the wall stays
                   [(front, 1.52, True, 5, 20), (front, 1.52, False, -5, 30)]):
         np.testing.assert_array_equal(_fit_edges(room, _edges(lines), 1.0, 1.5), room)
+
+
+def test_fit_edges_keeps_a_wall_between_its_ceiling_edge_and_its_foot():
+    """A ceiling line 4 % nearer than the wall (LSD a row off on a soft ceiling edge at
+    256x512) with the wall's foot line at the wall itself: the wall lies between the
+    two and stays (EDGE_BRACKET); a foot line farther off (a baseboard's top, 10 %)
+    brackets nothing and the wall moves to the ceiling line as before, and so it does
+    when the wall lies outside the bracket."""
+    from popup_cli import layout as L
+    room = np.array([[-2.0, -1.5], [2.0, -1.5], [2.0, 1.5], [-2.0, 1.5]])
+    front = (0.0, -1.0)
+    pair = [(front, 1.5, True, 5, 20), (front, 1.44, False, -5, 30)]
+    np.testing.assert_array_equal(L._fit_edges(room, _edges(pair), 1.0, 1.5), room)
+    moved = [[-2, -1.44], [2, -1.44]]
+    for lines in ([(front, 1.59, True, 5, 20), (front, 1.44, False, -5, 30)],
+                  [(front, 1.41, True, 5, 20), (front, 1.38, False, -5, 30)]):
+        got = L._fit_edges(room, _edges(lines), 1.0, 1.5)[:2]
+        assert not np.allclose(got, room[:2])
+    np.testing.assert_allclose(
+        L._fit_edges(room, _edges([(front, 1.59, True, 5, 20), (front, 1.44, False, -5, 30)]),
+                     1.0, 1.5)[:2], moved, atol=1e-9)
+    with pytest.MonkeyPatch.context() as mp:  # the switch back
+        mp.setattr(L, "EDGE_BRACKET", -1.0)
+        np.testing.assert_allclose(L._fit_edges(room, _edges(pair), 1.0, 1.5)[:2], moved,
+                                   atol=1e-9)
 
 
 def test_fit_edges_moves_a_wall_onto_its_foot_when_no_ceiling_edge_is_seen():
@@ -845,7 +950,7 @@ def test_column_distance_reaches_where_the_ceiling_meets_a_wall_behind_a_wardrob
     is_c, is_w, is_f = (np.array(v) for v in ([1, 0, 0, 0], [0, 1, 1, 0], [0, 0, 0, 1]))
     is_c, is_w, is_f = is_c.astype(bool), is_w.astype(bool), is_f.astype(bool)
     behind = np.abs(np.degrees(lon[0])) < 20
-    reach = lay._ceiling_reach(depth, labels, is_w, lat, is_c, is_f)
+    reach, _ = lay._ceiling_reach(depth, labels, is_w, lat, is_c, is_f)
     dist = lay._column_wall_distance(depth, labels, is_w, lat, reach)
     assert np.allclose(dist[behind], wall_r, rtol=0.02)
     monkeypatch.setattr(lay, "CEILING_REACH", False)
