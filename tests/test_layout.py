@@ -699,27 +699,23 @@ def test_fit_edges_moves_a_wall_only_where_its_floor_and_ceiling_edges_agree():
 
 def test_fit_edges_keeps_a_wall_between_its_ceiling_edge_and_its_foot():
     """A ceiling line 4 % nearer than the wall (LSD a row off on a soft ceiling edge at
-    256x512) with the wall's foot line at the wall itself: the wall lies between the
-    two and stays (EDGE_BRACKET); a foot line farther off (a baseboard's top, 10 %)
-    brackets nothing and the wall moves to the ceiling line as before, and so it does
-    when the wall lies outside the bracket."""
+    256x512) with a floor-side line at the wall's foot or its baseboard's top beyond:
+    the wall lies between the two and stays (EDGE_BRACKET); a wall outside them moves
+    to the ceiling line as before, and so it does with the switch off."""
     from popup_cli import layout as L
     room = np.array([[-2.0, -1.5], [2.0, -1.5], [2.0, 1.5], [-2.0, 1.5]])
     front = (0.0, -1.0)
-    pair = [(front, 1.5, True, 5, 20), (front, 1.44, False, -5, 30)]
-    np.testing.assert_array_equal(L._fit_edges(room, _edges(pair), 1.0, 1.5), room)
-    moved = [[-2, -1.44], [2, -1.44]]
-    for lines in ([(front, 1.59, True, 5, 20), (front, 1.44, False, -5, 30)],
-                  [(front, 1.41, True, 5, 20), (front, 1.38, False, -5, 30)]):
-        got = L._fit_edges(room, _edges(lines), 1.0, 1.5)[:2]
-        assert not np.allclose(got, room[:2])
-    np.testing.assert_allclose(
-        L._fit_edges(room, _edges([(front, 1.59, True, 5, 20), (front, 1.44, False, -5, 30)]),
-                     1.0, 1.5)[:2], moved, atol=1e-9)
+    for foot in (1.5, 1.59):
+        pair = _edges([(front, foot, True, 5, 20), (front, 1.44, False, -5, 30)])
+        np.testing.assert_array_equal(L._fit_edges(room, pair, 1.0, 1.5), room)
+    outside = _edges([(front, 1.41, True, 5, 20), (front, 1.38, False, -5, 30)])
+    np.testing.assert_allclose(L._fit_edges(room, outside, 1.0, 1.5)[:2],
+                               [[-2, -1.38], [2, -1.38]], atol=1e-9)
     with pytest.MonkeyPatch.context() as mp:  # the switch back
         mp.setattr(L, "EDGE_BRACKET", -1.0)
-        np.testing.assert_allclose(L._fit_edges(room, _edges(pair), 1.0, 1.5)[:2], moved,
-                                   atol=1e-9)
+        pair = _edges([(front, 1.5, True, 5, 20), (front, 1.44, False, -5, 30)])
+        np.testing.assert_allclose(L._fit_edges(room, pair, 1.0, 1.5)[:2],
+                                   [[-2, -1.44], [2, -1.44]], atol=1e-9)
 
 
 def test_fit_edges_moves_a_wall_onto_its_foot_when_no_ceiling_edge_is_seen():
