@@ -247,6 +247,45 @@ def _clean_runs(runs, w, lines, same_tol):
     return runs
 
 
+PILLAR_SHARE = 0.04  # two wall runs this narrow together (of the columns) in front of a corner
+
+
+def _drop_pillars(runs, lines, w):
+    """The fitted walls' runs without a pillar or tall furniture standing in front of
+    a room's corner: two consecutive runs, together under PILLAR_SHARE of the columns,
+    whose neighbours' lines meet on a ray through their columns, behind both faces'
+    lines along it: the two go and the neighbours take their columns, split at that
+    ray (0: none dropped). One narrow run (a chamfer, a short wall) is the room's."""
+    lon = _column_lon(w)
+    changed = True
+    while changed and len(runs) >= 5 and PILLAR_SHARE > 0:
+        changed = False
+        n = len(runs)
+        for i in range(n):
+            a, p1, p2, b = (runs[(i + s) % n] for s in (-1, 0, 1, 2))
+            if a[0] < 0 or b[0] < 0 or p1[2] + p2[2] > PILLAR_SHARE * w:
+                continue
+            c = _intersect(lines[a[0]], lines[b[0]])
+            if c is None:
+                continue
+            cols = (p1[1] + np.arange(p1[2] + p2[2])) % w
+            lc = math.atan2(c[0], -c[1])
+            off = np.abs((lon[cols] - lc + np.pi) % (2 * np.pi) - np.pi)
+            k = int(np.argmin(off))
+            if off[k] > 2 * math.pi / w:
+                continue  # the corner's ray passes outside the two runs
+            rc = float(np.hypot(*c))
+            faces = [_ray_point(lines[p[0]], lc) for p in (p1, p2)]
+            if any(f is None or np.hypot(*f) >= rc for f in faces):
+                continue  # a face at or behind the corner: the room's own walls
+            a[2] += k
+            b[1], b[2] = int(cols[k]), b[2] + len(cols) - k
+            runs = [r for r in runs if r is not p1 and r is not p2]
+            changed = True
+            break
+    return runs
+
+
 def _intersect(l1, l2):
     (n1, d1), (n2, d2) = l1, l2
     m = np.array([n1, n2])
@@ -426,6 +465,7 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         return out
 
     runs = _clean_runs(_runs(cols), w, lines, same)
+    runs = _drop_pillars(runs, lines, w)
     runs = [r for r in runs if r[0] >= 0]
     if len(runs) < 2:
         return fallback()

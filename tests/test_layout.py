@@ -334,6 +334,55 @@ def test_hidden_columns_are_lower_bounds_where_no_wall_meets_the_ceiling():
     assert not _hidden_columns(measured, walls, reach, met).any()
 
 
+def _column_ids(segments, w=512):
+    """Per column the id of the nearest of ``segments`` ((id, (x0, z0), (x1, z1)) in
+    the plan) along its ray: the fitted walls' columns of a plan seen from the origin."""
+    lon = (np.arange(w) + 0.5) / w * 2 * np.pi - np.pi
+    ids = np.full(w, -1)
+    for c, t in enumerate(lon):
+        u = np.array([np.sin(t), -np.cos(t)])
+        best = np.inf
+        for k, p, q in segments:
+            p, q = np.array(p, float), np.array(q, float)
+            m = np.array([u, p - q]).T
+            if abs(np.linalg.det(m)) < 1e-12:
+                continue
+            s, r = np.linalg.solve(m, p)  # s·u = p + r·(q − p)
+            if s > 0 and -1e-9 <= r <= 1 + 1e-9 and s < best:
+                best, ids[c] = s, k
+    return ids
+
+
+def test_pillar_in_front_of_a_corner_is_not_the_rooms():
+    """A pillar standing in front of RECT's (2.5, -3) corner shows two narrow faces
+    (11° together) that hide the corner: the fitted walls' runs drop them and the two
+    walls meet at the corner behind (_drop_pillars); a single narrow wall (a chamfer)
+    stays, and so does the pillar with PILLAR_SHARE = 0."""
+    from popup_cli import layout as L
+    walls = [(0, (-2, -3), (2.5, -3)), (1, (2.5, -3), (2.5, 1.5)), (2, (2.5, 1.5), (-2, 1.5)),
+             (3, (-2, 1.5), (-2, -3))]
+    lines = {0: (np.array([0.0, 1.0]), 3.0), 1: (np.array([-1.0, 0.0]), 2.5),
+             2: (np.array([0.0, -1.0]), 1.5), 3: (np.array([1.0, 0.0]), 2.0),
+             4: (np.array([-1.0, 0.0]), 2.0), 5: (np.array([0.0, 1.0]), 2.5)}
+    pillar = [(4, (2.0, -3.0), (2.0, -2.5)), (5, (2.0, -2.5), (2.5, -2.5))]
+    runs = L._runs(_column_ids(walls + pillar))
+    assert sorted(r[0] for r in runs) == [0, 1, 2, 3, 4, 5]
+    got = L._drop_pillars([list(r) for r in runs], lines, 512)
+    assert sorted(r[0] for r in got) == [0, 1, 2, 3]
+    assert sum(r[2] for r in got) == 512
+    # wall 1 (x = 2.5) starts at the corner's ray, atan2(2.5, 3) = 39.8°
+    start = next(r[1] for r in got if r[0] == 1)
+    assert abs((start + 0.5) / 512 * 360 - 180 - np.degrees(np.arctan2(2.5, 3.0))) < 0.71
+    chamfer = [(0, (-2, -3), (2.0, -3)), (6, (2.0, -3), (2.5, -2.5)), (1, (2.5, -2.5), (2.5, 1.5)),
+               walls[2], walls[3]]
+    lines[6] = (np.array([-1.0, 1.0]) / np.sqrt(2), 5.0 / np.sqrt(2))
+    one = [list(r) for r in L._runs(_column_ids(chamfer))]
+    assert L._drop_pillars([list(r) for r in one], lines, 512) == one
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(L, "PILLAR_SHARE", 0.0)
+        assert len(L._drop_pillars([list(r) for r in runs], lines, 512)) == 6
+
+
 def test_outline_lines_smooth_a_wavy_network_depth():
     # (distances in LINE_UNIT = 1.5 units per camera height: RECT seen from 1.5 m)
     from popup_cli.layout import _line_polygon, _trace_polygon
