@@ -931,7 +931,7 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
         edges = image_edges(rgb)
         poly = _merge_jogs(_fill_notches(poly, edges, fy, cy,
                                          ceiling_met if NOTCH_MET else None), edges, fy, cy)
-        poly = _fit_edges(poly, edges, fy, cy)
+        poly = _fit_edges(poly, edges, fy, cy, dist)
     if len(poly) < 3 or not point_in_polygon(poly, 0.0, 0.0):
         raise ProcessingError("the walls do not close a polygon around the camera")
     out = _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen)
@@ -1199,7 +1199,71 @@ def _fill_notches(poly, edges, fy, cy, ceiling_met=None):
     return poly
 
 
-def _fit_edges(poly, edges, fy, cy):
+EDGE_TURN_DEG = 10.0  # a free wall turns onto its edges' direction within this (0: never)
+
+
+def _turned_frame(edges, f, mid, fy, cy, view):
+    """A free wall's frame (:func:`_wall_frame`'s ``f``, ``mid`` its middle) turned
+    onto the direction of the image's ceiling lines along it, or None: lines in its
+    view within EDGE_TURN_DEG of its direction and EDGE_WINDOW of its distance,
+    spanning EDGE_CEILING_SHARE of the view; their span-weighted median direction,
+    when more than EDGE_DIR_DEG off (a network's wall a few degrees astray), about the
+    wall's middle. A wall along an axis (a vanishing direction) is not turned."""
+    u, d0, lon_a, lon_b = f
+    if EDGE_TURN_DEG <= 0 or max(abs(u[0]), abs(u[1])) > math.cos(math.radians(EDGE_DIR_DEG)):
+        return None
+    start, arc = _arc(lon_a, lon_b)
+    inside = (edges["lon"] - start) % (2 * math.pi) < arc
+    turn = edges["normal"] @ u > math.cos(math.radians(EDGE_TURN_DEG))
+    dist = edges["k"] * np.where(edges["floor"], fy, cy)
+    near = np.abs(np.log(np.maximum(dist, 1e-12) / d0)) < math.log(EDGE_WINDOW)
+    c = np.flatnonzero(inside & turn & near & ~edges["floor"])
+    span = edges["span"][c]
+    if not len(c) or span.sum() < EDGE_CEILING_SHARE * view:
+        return None
+    a0 = math.atan2(u[1], u[0])
+    rel = (np.arctan2(edges["normal"][c, 1], edges["normal"][c, 0]) - a0 + np.pi) \
+        % (2 * np.pi) - np.pi
+    order = np.argsort(rel)
+    cum = np.cumsum(span[order])
+    t = float(rel[order][np.searchsorted(cum, cum[-1] / 2)])
+    if abs(t) <= math.radians(EDGE_DIR_DEG):
+        return None  # already along them
+    u2 = np.array([math.cos(a0 + t), math.sin(a0 + t)])
+    return u2, float(u2 @ mid), lon_a, lon_b
+
+
+EDGE_TURN_RMS = 0.02  # ... when it explains the columns' distances this nearly as well
+
+
+def _explains(measured, f, line):
+    """Whether a turned wall ``line`` (u, d: u·p = d) explains the per-column wall
+    distances ``measured`` over the wall's view (frame ``f``) within EDGE_TURN_RMS
+    (relative RMS) of the wall as it was: exact distances keep their wall's direction;
+    a network's, a few percent off anyway, let the image's lines turn it. True
+    without ``measured``."""
+    if measured is None:
+        return True
+    u, d0, lon_a, lon_b = f
+    w = len(measured)
+    lon = _column_lon(w)
+    start, arc = _arc(lon_a, lon_b)
+    cols = (lon - start) % (2 * math.pi) < arc
+    if cols.sum() < 3:
+        return True
+    rays = np.stack([np.sin(lon[cols]), -np.cos(lon[cols])], 1)
+
+    def rms(n, d):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = d / (rays @ n)
+        ok = r > 0
+        if not ok.all():
+            return math.inf
+        return float(np.sqrt(np.mean(np.log(r / measured[cols]) ** 2)))
+    return rms(*line) <= rms(u, d0) + EDGE_TURN_RMS
+
+
+def _fit_edges(poly, edges, fy, cy, measured=None):
     """The outline with each wall moved onto the image's floor and ceiling edges along
     it (:func:`_edge_offset`), or without a ceiling edge onto its foot when that is
     more than EDGE_FOOT_KEEP off (:func:`_foot_offset`), the widest walls in view first. A wall moves only when
@@ -1231,7 +1295,17 @@ def _fit_edges(poly, edges, fy, cy):
             continue
         idx = _wall_lines(edges, *f, fy, cy)
         (d_new, d_foot), keep = _edge_offset(edges, idx, fy, cy, views[i], True), EDGE_KEEP
-        if d_new is not None and d_foot <= (1 + EDGE_BRACKET) * d_new and \
+        turned = _turned_frame(edges, f, (a + b) / 2, fy, cy, views[i]) if d_new is None \
+            else None
+        if turned is not None:  # a free wall a few degrees off its edges' direction
+            idx2 = _wall_lines(edges, *turned, fy, cy)
+            d2, foot2 = _edge_offset(edges, idx2, fy, cy, views[i], True)
+            u2 = turned[0]
+            if d2 is not None and min(abs(prev[0][0] * u2[1] - prev[0][1] * u2[0]),
+                                      abs(nxt[0][0] * u2[1] - nxt[0][1] * u2[0])) >= sin_min \
+                    and _explains(measured, f, (u2, d2)):
+                f, u, d_new, d_foot, keep = turned, u2, d2, foot2, -1.0
+        if d_new is not None and d_foot <= (1 + EDGE_BRACKET) * d_new and keep >= 0 and \
                 d_new * (1 - keep) <= f[1] <= d_foot * (1 + keep):
             continue  # between its ceiling edge and its foot, both near: it stays
         if d_new is None:

@@ -767,6 +767,25 @@ def test_fit_edges_keeps_a_wall_between_its_ceiling_edge_and_its_foot():
                                    [[-2, -1.44], [2, -1.44]], atol=1e-9)
 
 
+def test_fit_edges_turns_a_free_wall_onto_its_edges_direction():
+    """A free wall 2.9° off its image edges (a network's depth tilted it): it turns onto
+    their direction and distance (EDGE_TURN_DEG); not where the columns' distances, exact
+    along the wall as it is, would fit the turned wall worse by EDGE_TURN_RMS, nor with
+    the switch off."""
+    from popup_cli import layout as L
+    poly = np.array([[-2.0, -1.5], [2.0, -1.7], [2.0, 1.5], [-2.0, 1.5]])
+    lines = _edges([((0.0, -1.0), 1.6, True, 5, 20), ((0.0, -1.0), 1.6, False, -5, 30)])
+    got = L._fit_edges(poly, lines, 1.0, 1.5)
+    np.testing.assert_allclose(got, [[-2, -1.6], [2, -1.6], [2, 1.5], [-2, 1.5]], atol=1e-9)
+    wavy = _column_distances(poly) * (1 + 0.04 * np.sin(np.linspace(0, 12 * np.pi, 512)))
+    np.testing.assert_allclose(L._fit_edges(poly, lines, 1.0, 1.5, wavy), got, atol=1e-9)
+    exact = _column_distances(poly)
+    np.testing.assert_array_equal(L._fit_edges(poly, lines, 1.0, 1.5, exact), poly)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(L, "EDGE_TURN_DEG", 0.0)
+        np.testing.assert_array_equal(L._fit_edges(poly, lines, 1.0, 1.5), poly)
+
+
 def test_fit_edges_moves_a_wall_onto_its_foot_when_no_ceiling_edge_is_seen():
     """No ceiling edge along a wall (a soffit in front of it, EVL B's TV wall): a long
     floor line with its baseboard's top just beyond is the wall's foot, the nearest such
