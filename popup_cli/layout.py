@@ -1043,6 +1043,31 @@ def _edge_offset(edges, idx, fy, cy, view, foot=False):
     return d, float(np.exp(logd[above[best] & flo].min()))
 
 
+EDGE_CEILING_ALONE = 0.5  # a ceiling edge alone over this share of the view moves a wall (inf: no)
+EDGE_CEILING_ALONE_WINDOW = 1.08  # ... within this factor of the wall's distance
+
+
+def _ceiling_alone(edges, idx, d0, cy, view):
+    """A wall's distance from one long ceiling edge alone (its lines among ``idx``
+    within EDGE_TOL of each other, spanning EDGE_CEILING_ALONE of the view, within
+    EDGE_CEILING_ALONE_WINDOW of ``d0``), or None: where furniture hides the wall's foot
+    all along, a ceiling edge across most of its view is still the wall's. The caller
+    moves the wall only where that explains the columns' distances nearly as well
+    (:func:`_explains`): a network's depth, not exact distances, which a door head or a
+    soffit's line would mislead."""
+    idx = idx[~edges["floor"][idx]]
+    if not len(idx) or not np.isfinite(EDGE_CEILING_ALONE):
+        return None
+    logd, span = np.log(edges["k"][idx] * cy), edges["span"][idx]
+    agree = np.abs(logd[None, :] - logd[:, None]) < EDGE_TOL
+    ok = (agree @ span >= EDGE_CEILING_ALONE * view) & \
+        (np.abs(logd - math.log(d0)) < math.log(EDGE_CEILING_ALONE_WINDOW))
+    if not ok.any():
+        return None
+    j = np.flatnonzero(ok)[np.argmax((agree @ span)[ok])]
+    return float(np.exp(np.average(logd[agree[j]], weights=span[agree[j]])))
+
+
 def _foot_offset(edges, idx, fy, view):
     """A wall's distance from its foot alone, where :func:`_edge_offset` finds no
     ceiling edge, or None: the nearest floor line among ``idx`` (taken at −fy, with
@@ -1274,7 +1299,10 @@ def _fit_edges(poly, edges, fy, cy, measured=None):
     wall's ceiling lines taken at the height of the ceiling plane over it, on a
     network's ceiling fitted as several planes). A wall that lies between its ceiling
     edge and a foot line at most EDGE_BRACKET beyond it stays: both bound it, and LSD
-    places a soft ceiling edge a row off (4 % at 256x512)."""
+    places a soft ceiling edge a row off (4 % at 256x512). A free wall whose own
+    direction finds no edge may turn onto its lines (:func:`_turned_frame`); a wall with
+    neither pair nor foot moves onto a long ceiling edge alone (:func:`_ceiling_alone`);
+    both only where the columns' distances ``measured`` allow (:func:`_explains`)."""
     poly = np.asarray(poly, float)
     n = len(poly)
     if edges is None or not len(edges["k"]) or n < 3:
@@ -1300,16 +1328,23 @@ def _fit_edges(poly, edges, fy, cy, measured=None):
         if turned is not None:  # a free wall a few degrees off its edges' direction
             idx2 = _wall_lines(edges, *turned, fy, cy)
             d2, foot2 = _edge_offset(edges, idx2, fy, cy, views[i], True)
+            if d2 is None:  # (_explains below judges the ceiling edge alone too)
+                d2 = _ceiling_alone(edges, idx2, turned[1], cy, views[i])
             u2 = turned[0]
             if d2 is not None and min(abs(prev[0][0] * u2[1] - prev[0][1] * u2[0]),
                                       abs(nxt[0][0] * u2[1] - nxt[0][1] * u2[0])) >= sin_min \
                     and _explains(measured, f, (u2, d2)):
                 f, u, d_new, d_foot, keep = turned, u2, d2, foot2, -1.0
-        if d_new is not None and d_foot <= (1 + EDGE_BRACKET) * d_new and keep >= 0 and \
+        if keep >= 0 and d_new is not None and d_foot <= (1 + EDGE_BRACKET) * d_new and \
                 d_new * (1 - keep) <= f[1] <= d_foot * (1 + keep):
             continue  # between its ceiling edge and its foot, both near: it stays
         if d_new is None:
             d_new, keep = _foot_offset(edges, idx, fy, views[i]), EDGE_FOOT_KEEP
+        if d_new is None and keep >= 0:
+            d_new = _ceiling_alone(edges, idx, f[1], cy, views[i])
+            keep = EDGE_KEEP
+            if d_new is not None and not _explains(measured, f, (u, d_new)):
+                d_new = None  # the columns' distances, exact here, say otherwise
         if d_new is None or abs(d_new - f[1]) <= keep * f[1]:
             continue  # (within the lines' own scatter the wall stays where it is)
         line = (u, -d_new)

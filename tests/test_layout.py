@@ -786,6 +786,28 @@ def test_fit_edges_turns_a_free_wall_onto_its_edges_direction():
         np.testing.assert_array_equal(L._fit_edges(poly, lines, 1.0, 1.5), poly)
 
 
+def test_fit_edges_moves_a_wall_onto_a_long_ceiling_edge_alone_where_the_depth_is_rough():
+    """No floor line along the wall (furniture all along its foot): a ceiling edge over
+    half its view, within 8 % of it, moves it (EDGE_CEILING_ALONE) where the columns'
+    distances scatter that much anyway (a network's: the move must explain them within
+    EDGE_TURN_RMS of the wall as it was); exact distances keep it; so does a short edge,
+    one too far off, or the switch off."""
+    from popup_cli import layout as L
+    room = np.array([[-2.0, -1.5], [2.0, -1.5], [2.0, 1.5], [-2.0, 1.5]])
+    front = (0.0, -1.0)  # seen over 106°
+    edge = _edges([(front, 1.56, False, 0, 60)])
+    rough = _column_distances(room) * (1 + 0.08 * np.sin(np.linspace(0, 14 * np.pi, 512)))
+    np.testing.assert_allclose(L._fit_edges(room, edge, 1.0, 1.5, rough)[:2],
+                               [[-2, -1.56], [2, -1.56]], atol=1e-9)
+    np.testing.assert_array_equal(L._fit_edges(room, edge, 1.0, 1.5, _column_distances(room)),
+                                  room)
+    for lines in ([(front, 1.6, False, 0, 40)], [(front, 1.7, False, 0, 60)]):
+        np.testing.assert_array_equal(L._fit_edges(room, _edges(lines), 1.0, 1.5, rough), room)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(L, "EDGE_CEILING_ALONE", np.inf)
+        np.testing.assert_array_equal(L._fit_edges(room, edge, 1.0, 1.5, rough), room)
+
+
 def test_fit_edges_moves_a_wall_onto_its_foot_when_no_ceiling_edge_is_seen():
     """No ceiling edge along a wall (a soffit in front of it, EVL B's TV wall): a long
     floor line with its baseboard's top just beyond is the wall's foot, the nearest such
