@@ -515,6 +515,15 @@ def _star_shaped(poly):
     return bool((steps > 0).all() or (steps < 0).all())
 
 
+def _arc_columns(w, lon_a, lon_b):
+    """The columns (of W) seen between longitudes lon_a and lon_b, the shorter way
+    round: their mask and their rays' unit plan directions (n, 2)."""
+    lon = _column_lon(w)
+    start, view = _arc(lon_a, lon_b)
+    cols = (lon - start) % (2 * math.pi) < view
+    return cols, np.stack([np.sin(lon[cols]), -np.cos(lon[cols])], 1)
+
+
 def _column_lon(w):
     """Longitude of each of W columns' centres (radians, −π..π)."""
     return pixel2lonlat(0, np.arange(w), 1, w)[0]
@@ -921,16 +930,16 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
     elif mode == "auto" and manhattan_frame:  # only the edges near x or z snap
         poly = _snap_near_axes(poly, SNAP_DEG, min_free=0.5 * float(np.median(dist)),
                                grazing_deg=GRAZING_EDGE_DEG)
+    notch_met = ceiling_met if NOTCH_MET else None
     if axes:
         poly = _bridge_openings(poly, max(OPENING_WIDTH, MIN_WALL) * fy, ceiling_reach,
-                                ceiling_met if NOTCH_MET else None)
+                                notch_met)
     poly = _bridge_views(poly, max(OPENING_WIDTH, MIN_WALL) * fy, ceiling_reach)
     if axes:
-        poly = _drop_short_walls(poly, MIN_WALL * fy, ceiling_met if NOTCH_MET else None)
+        poly = _drop_short_walls(poly, MIN_WALL * fy, notch_met)
     if rgb is not None and len(poly) >= 3 and point_in_polygon(poly, 0.0, 0.0):
         edges = image_edges(rgb)
-        poly = _merge_jogs(_fill_notches(poly, edges, fy, cy,
-                                         ceiling_met if NOTCH_MET else None), edges, fy, cy)
+        poly = _merge_jogs(_fill_notches(poly, edges, fy, cy, notch_met), edges, fy, cy)
         poly = _fit_edges(poly, edges, fy, cy, dist)
     if len(poly) < 3 or not point_in_polygon(poly, 0.0, 0.0):
         raise ProcessingError("the walls do not close a polygon around the camera")
@@ -997,13 +1006,14 @@ def _wall_frame(poly, i):
     return u, d0, math.atan2(a[0], -a[1]), math.atan2(b[0], -b[1])
 
 
-def _wall_lines(edges, u, d0, lon_a, lon_b, fy, cy):
+def _wall_lines(edges, u, d0, lon_a, lon_b, fy, cy, dir_deg=EDGE_DIR_DEG):
     """The indices of the image's lines along a wall (plan normal u, d0 away, seen
-    between longitudes lon_a and lon_b) whose middles lie in its view and whose
-    distances (floor lines at −fy, ceiling lines at cy) are within EDGE_WINDOW of d0."""
+    between longitudes lon_a and lon_b; along it: within ``dir_deg`` of its direction)
+    whose middles lie in its view and whose distances (floor lines at −fy, ceiling lines
+    at cy) are within EDGE_WINDOW of d0."""
     lon_a, view = _arc(lon_a, lon_b)  # the shorter arc: the camera sees the wall's face
     inside = (edges["lon"] - lon_a) % (2 * math.pi) < view
-    along = edges["normal"] @ u > math.cos(math.radians(EDGE_DIR_DEG))
+    along = edges["normal"] @ u > math.cos(math.radians(dir_deg))
     dist = edges["k"] * np.where(edges["floor"], fy, cy)
     near = np.abs(np.log(np.maximum(dist, 1e-12) / d0)) < math.log(EDGE_WINDOW)
     return np.flatnonzero(inside & along & near)
@@ -1237,12 +1247,8 @@ def _turned_frame(edges, f, mid, fy, cy, view):
     u, d0, lon_a, lon_b = f
     if EDGE_TURN_DEG <= 0 or max(abs(u[0]), abs(u[1])) > math.cos(math.radians(EDGE_DIR_DEG)):
         return None
-    start, arc = _arc(lon_a, lon_b)
-    inside = (edges["lon"] - start) % (2 * math.pi) < arc
-    turn = edges["normal"] @ u > math.cos(math.radians(EDGE_TURN_DEG))
-    dist = edges["k"] * np.where(edges["floor"], fy, cy)
-    near = np.abs(np.log(np.maximum(dist, 1e-12) / d0)) < math.log(EDGE_WINDOW)
-    c = np.flatnonzero(inside & turn & near & ~edges["floor"])
+    c = _wall_lines(edges, u, d0, lon_a, lon_b, fy, cy, dir_deg=EDGE_TURN_DEG)
+    c = c[~edges["floor"][c]]
     span = edges["span"][c]
     if not len(c) or span.sum() < EDGE_CEILING_SHARE * view:
         return None
@@ -1270,13 +1276,9 @@ def _explains(measured, f, line):
     if measured is None:
         return True
     u, d0, lon_a, lon_b = f
-    w = len(measured)
-    lon = _column_lon(w)
-    start, arc = _arc(lon_a, lon_b)
-    cols = (lon - start) % (2 * math.pi) < arc
+    cols, rays = _arc_columns(len(measured), lon_a, lon_b)
     if cols.sum() < 3:
         return True
-    rays = np.stack([np.sin(lon[cols]), -np.cos(lon[cols])], 1)
 
     def rms(n, d):
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -1318,8 +1320,11 @@ def _fit_edges(poly, edges, fy, cy, measured=None):
         a, b = poly[i], poly[(i + 1) % n]
         prev = _edge_line(poly[(i - 1) % n], a)
         nxt = _edge_line(b, poly[(i + 2) % n])
-        if min(abs(prev[0][0] * u[1] - prev[0][1] * u[0]),
-               abs(nxt[0][0] * u[1] - nxt[0][1] * u[0])) < sin_min:
+
+        def meets(u):  # the neighbours meet a wall of normal u at EDGE_NEIGHBOUR_DEG or more
+            return min(abs(prev[0][0] * u[1] - prev[0][1] * u[0]),
+                       abs(nxt[0][0] * u[1] - nxt[0][1] * u[0])) >= sin_min
+        if not meets(u):
             continue
         idx = _wall_lines(edges, *f, fy, cy)
         (d_new, d_foot), keep = _edge_offset(edges, idx, fy, cy, views[i], True), EDGE_KEEP
@@ -1330,11 +1335,8 @@ def _fit_edges(poly, edges, fy, cy, measured=None):
             d2, foot2 = _edge_offset(edges, idx2, fy, cy, views[i], True)
             if d2 is None:  # (_explains below judges the ceiling edge alone too)
                 d2 = _ceiling_alone(edges, idx2, turned[1], cy, views[i])
-            u2 = turned[0]
-            if d2 is not None and min(abs(prev[0][0] * u2[1] - prev[0][1] * u2[0]),
-                                      abs(nxt[0][0] * u2[1] - nxt[0][1] * u2[0])) >= sin_min \
-                    and _explains(measured, f, (u2, d2)):
-                f, u, d_new, d_foot, keep = turned, u2, d2, foot2, -1.0
+            if d2 is not None and meets(turned[0]) and _explains(measured, f, (turned[0], d2)):
+                f, u, d_new, d_foot, keep = turned, turned[0], d2, foot2, -1.0
         if keep >= 0 and d_new is not None and d_foot <= (1 + EDGE_BRACKET) * d_new and \
                 d_new * (1 - keep) <= f[1] <= d_foot * (1 + keep):
             continue  # between its ceiling edge and its foot, both near: it stays
@@ -1583,9 +1585,10 @@ def _drop_short_walls(poly, min_len, ceiling_met=None):
         if _bump(poly, f, kind) is None:
             return False
         u, v = poly[f], poly[(f + 1) % len(poly)]
-        if length[i] < NOTCH_SIDE_SHARE * abs(_edge_line(u, v)[1]):
+        face = _edge_line(u, v)
+        if length[i] < NOTCH_SIDE_SHARE * abs(face[1]):
             return False  # shallow for its distance: a wobble of the depth
-        return _ceiling_beyond(u, v, _edge_line(u, v), ceiling_met, NOTCH_REACH) is False
+        return _ceiling_beyond(u, v, face, ceiling_met, NOTCH_REACH) is False
 
     def propose(poly, i, t, length, kind):
         n = len(poly)
@@ -1698,13 +1701,9 @@ def _ceiling_beyond(u, v, line, ceiling_reach, factor):
     ALCOVE_SHARE of them; None when the ceiling is seen over fewer."""
     if ceiling_reach is None:
         return None
-    w = len(ceiling_reach)
-    lon = _column_lon(w)
-    start, view = _arc(*(math.atan2(p[0], -p[1]) for p in (u, v)))
-    cols = (lon - start) % (2 * math.pi) < view
+    cols, dirs = _arc_columns(len(ceiling_reach), *(math.atan2(p[0], -p[1]) for p in (u, v)))
     if cols.sum() < 2:
         return None
-    dirs = np.stack([np.sin(lon[cols]), -np.cos(lon[cols])], 1)
     n, d = line
     with np.errstate(divide="ignore", invalid="ignore"):
         s = -d / (dirs @ n)  # the line's distance along each column's ray
