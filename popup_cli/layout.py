@@ -211,9 +211,14 @@ def _runs(ids):
     return runs
 
 
+MERGE_FARTHER = True  # neighbouring runs on one line keep the farther plane (False: the longer run's)
+
+
 def _clean_runs(runs, w, lines, same_tol):
     """Drop unknown and narrow runs (their columns go to the neighbours) and merge
-    neighbours on one line."""
+    neighbours on one line: the merged run keeps the farther plane (MERGE_FARTHER),
+    the wall behind what stands flush against it (a door leaf or a frame a few
+    centimetres proud of it), else the longer run's."""
     min_len = max(2, int(MIN_RUN * w))
     changed = True
     while changed and len(runs) > 1:
@@ -237,8 +242,8 @@ def _clean_runs(runs, w, lines, same_tol):
             if a is b:
                 break
             if a[0] == b[0] or same_tol(lines[a[0]], lines[b[0]]):
-                # keep the longer run's line
-                if b[2] > a[2]:
+                if a[0] != b[0] and (lines[b[0]][1] > lines[a[0]][1] if MERGE_FARTHER
+                                     else b[2] > a[2]):
                     a[0] = b[0]
                 a[2] += b[2]
                 runs.remove(b)

@@ -383,6 +383,31 @@ def test_pillar_in_front_of_a_corner_is_not_the_rooms():
         assert len(L._drop_pillars([list(r) for r in runs], lines, 512)) == 6
 
 
+def test_runs_on_one_line_keep_the_wall_behind_a_door_leaf():
+    """A door leaf 5 cm proud of RECT's x = 2.5 wall, wider in view than the wall
+    beside it: the two runs merge into one wall on the farther plane, the wall's own
+    (MERGE_FARTHER); the longer run's, the leaf's, with MERGE_FARTHER = False."""
+    from popup_cli import layout as L
+    walls = [(0, (-2, -3), (2.5, -3)), (1, (2.5, -3), (2.5, -1.0)), (2, (2.5, 1.5), (-2, 1.5)),
+             (3, (-2, 1.5), (-2, -3))]
+    leaf = [(4, (2.45, -1.0), (2.45, 1.5))]
+    lines = {0: (np.array([0.0, 1.0]), 3.0), 1: (np.array([-1.0, 0.0]), 2.5),
+             2: (np.array([0.0, -1.0]), 1.5), 3: (np.array([1.0, 0.0]), 2.0),
+             4: (np.array([-1.0, 0.0]), 2.45)}
+    runs = L._runs(_column_ids(walls + leaf))
+    wall, door = (next(r[2] for r in runs if r[0] == k) for k in (1, 4))
+    assert door > wall > 0
+
+    def same(l1, l2):
+        return l1[0] @ l2[0] > 0.99 and abs(l1[1] - l2[1]) < 0.05 * max(l1[1], l2[1])
+    got = L._clean_runs([list(r) for r in runs], 512, lines, same)
+    assert sorted(r[0] for r in got) == [0, 1, 2, 3] and sum(r[2] for r in got) == 512
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(L, "MERGE_FARTHER", False)
+        got = L._clean_runs([list(r) for r in runs], 512, lines, same)
+        assert sorted(r[0] for r in got) == [0, 2, 3, 4]
+
+
 def test_outline_lines_smooth_a_wavy_network_depth():
     # (distances in LINE_UNIT = 1.5 units per camera height: RECT seen from 1.5 m)
     from popup_cli.layout import _line_polygon, _trace_polygon
