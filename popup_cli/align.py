@@ -20,6 +20,7 @@ left as it is and :class:`AlignInfo` says why: never a confident wrong rotation.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -515,13 +516,30 @@ def align_panorama(image, *, width=ALIGN_WIDTH):
     return rotate_equirect(image, info.rotation), info.rotation, info
 
 
+def turn_columns(boundary, yaw_deg, w):
+    """The network's per-column room boundaries (``meta["layout_boundary"]``: its
+    ``floor_lat`` and ``ceiling_lat`` lists) after a turn of ``yaw_deg`` about the
+    vertical (the rotation ``[[c, 0, s], [0, 1, 0], [-s, 0, c]]``, θ = yaw: longitude
+    λ becomes λ − θ), at ``w`` columns (linear, wrapping). Other keys are kept."""
+    from popup_cli.predict import resample_columns
+
+    keys = [k for k in ("floor_lat", "ceiling_lat") if boundary.get(k) is not None]
+    if not keys:
+        return dict(boundary)
+    cols = resample_columns(np.stack([np.asarray(boundary[k], float) for k in keys]), w)
+    shift = (np.arange(w) + yaw_deg / 360.0 * w) % w  # the old column of each new one
+    return {**boundary, **{k: np.interp(shift, np.arange(w), r, period=w).tolist()
+                           for k, r in zip(keys, cols)}}
+
+
 def rotate_bundle(bundle, rotation):
     """Resample every map of a bundle by ``rotation`` (in place): labels by nearest,
     the rest linearly with wrap (depth only from known pixels), normals and planes
-    rotated, plane depth recomputed on the rotated planes. What holds only in the old
-    frame is dropped: the network's per-column room boundaries
-    (``meta["layout_boundary"]``) and a room layout (``layout_depth``,
-    ``meta["layout"]``: run popup layout again)."""
+    rotated, plane depth recomputed on the rotated planes. The network's per-column
+    room boundaries (``meta["layout_boundary"]``) follow a turn about the vertical
+    (their columns shift, :func:`turn_columns`) and are dropped for any other
+    rotation; a room layout (``layout_depth``, ``meta["layout"]``) is dropped: run
+    popup layout again."""
     from popup_cli.sphere import sample_equirect
 
     rot = np.asarray(rotation, np.float64)
@@ -530,9 +548,13 @@ def rotate_bundle(bundle, rotation):
     lon = np.arctan2(rays[..., 0], -rays[..., 2])
     lat = np.arcsin(np.clip(rays[..., 1], -1, 1))
     a = bundle.arrays
-    for key in ("layout_boundary", "layout"):
-        bundle.meta.pop(key, None)
+    boundary = bundle.meta.pop("layout_boundary", None)
+    bundle.meta.pop("layout", None)
     a.pop("layout_depth", None)
+    if boundary and np.allclose(rot[1], [0.0, 1.0, 0.0], atol=1e-9) and \
+            np.allclose(rot[:, 1], [0.0, 1.0, 0.0], atol=1e-9):
+        bundle.meta["layout_boundary"] = turn_columns(
+            boundary, math.degrees(math.atan2(rot[0, 2], rot[0, 0])), w)
     if "rgb" in a:
         a["rgb"] = np.clip(rotate_equirect(a["rgb"], rot) + 0.0, 0, 255).astype(np.uint8)
     for key in ("depth", "plane_depth"):

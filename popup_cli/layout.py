@@ -132,6 +132,19 @@ SOFFIT_SHARE = 0.5  # a vertical plane with ceiling below it along this share of
 SOFFIT_RISE = 0.25  # ... and wholly this many camera heights above the camera is a soffit
 
 
+def _kind_pixels(labels, *kinds):
+    """Per kind of plane (a (K,) bool array over the planes: walls, ceiling, floor),
+    the (H, W) bool map of its planes' pixels (label 0, no plane: none)."""
+    lab, known = np.maximum(labels - 1, 0), labels > 0
+    return [np.asarray(kind)[lab] & known for kind in kinds]
+
+
+def _lon_offset(lon, ref):
+    """The absolute angle between longitudes ``lon`` and ``ref`` (radians, in [0, π],
+    wrapping around the circle)."""
+    return np.abs((np.asarray(lon) - ref + np.pi) % (2 * np.pi) - np.pi)
+
+
 def _soffits(labels, depth, lat, is_ceiling, is_wall, fy):
     """The vertical planes that are the faces of a stepped ceiling (a soffit or
     bulkhead): wholly above the camera, with ceiling pixels just below their lower
@@ -140,7 +153,7 @@ def _soffits(labels, depth, lat, is_ceiling, is_wall, fy):
     h = labels.shape[0]
     k = len(is_wall)
     lab = labels - 1
-    ceil_px = is_ceiling[np.maximum(lab, 0)] & (labels > 0)
+    (ceil_px,) = _kind_pixels(labels, is_ceiling)
     y = depth * np.sin(lat)
     out = np.zeros(k, bool)
     for i in np.flatnonzero(is_wall):
@@ -169,9 +182,7 @@ def _column_walls(labels, is_ceiling, is_floor, is_wall, depth, lat):
     h, w = labels.shape
     lab = labels - 1
     out = np.full(w, -1, np.int64)
-    ceil_px = is_ceiling[np.maximum(lab, 0)] & (labels > 0)
-    floor_px = is_floor[np.maximum(lab, 0)] & (labels > 0)
-    wall_px = is_wall[np.maximum(lab, 0)] & (labels > 0)
+    ceil_px, floor_px, wall_px = _kind_pixels(labels, is_ceiling, is_floor, is_wall)
     rows = np.arange(h)[:, None]
     below_c = _ceiling_run_end(ceil_px, wall_px, floor_px)
     rev = (floor_px[::-1] | ((rows < 1) & ~wall_px[::-1] & ~ceil_px[::-1]))
@@ -275,7 +286,7 @@ def _drop_pillars(runs, lines, w):
                 continue
             cols = (p1[1] + np.arange(p1[2] + p2[2])) % w
             lc = math.atan2(c[0], -c[1])
-            off = np.abs((lon[cols] - lc + np.pi) % (2 * np.pi) - np.pi)
+            off = _lon_offset(lon[cols], lc)
             k = int(np.argmin(off))
             if off[k] > 2 * math.pi / w:
                 continue  # the corner's ray passes outside the two runs
@@ -455,8 +466,11 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
     reach, met = _ceiling_reach(depth, labels, is_w, lat, is_c, is_f)
     quartile = _column_wall_quartile(depth, labels, is_w, lat)
     measured = _column_wall_distance(depth, labels, is_w, lat, reach, quartile)
-    hidden = _hidden_columns(measured, _column_wall_distance(depth, labels, is_w, lat,
-                                                             quartile=quartile), reach, met)
+    # (the walls' own distances, without the ceiling's reach: none where no wall or
+    # horizon pixel has a depth, and then no column is hidden)
+    walls_only = _fill_and_smooth(quartile) if np.isfinite(quartile).any() else \
+        np.full(w, np.nan)
+    hidden = _hidden_columns(measured, walls_only, reach, met)
     if boundary is not None:  # fuse: both estimates of the walls' distances
         measured = np.sqrt(measured * _boundary_distance(boundary, fy, w)[0])
 
@@ -706,8 +720,7 @@ def _line_polygon(dist, penalty=None, directions=None, free_penalty=math.inf, we
 
     def behind_hidden(p):
         """Whether corner p lies behind a hidden point: on the ray of one, no nearer."""
-        k = int(np.argmin(np.abs((lon - math.atan2(p[0], -p[1]) + np.pi) % (2 * np.pi)
-                                 - np.pi)))
+        k = int(np.argmin(_lon_offset(lon, math.atan2(p[0], -p[1]))))
         return bool(hid[k]) and float(np.hypot(*p)) >= (1 - ENVELOPE_TOL) * d[k]
     cols = None
 
@@ -1406,10 +1419,10 @@ def _ceiling_reach(depth, labels, is_w, lat, is_c, is_f):
     out, met = np.full(w, np.nan), np.zeros(w, bool)
     if not is_c.any():
         return out, met
-    lab = np.maximum(labels - 1, 0)
-    wall = is_w[lab] & (labels > 0) & (depth > 0)
-    ceil_px = is_c[lab] & (labels > 0) & (depth > 0)
-    end = _ceiling_run_end(ceil_px, wall, is_f[lab] & (labels > 0))
+    wall, ceil_px, floor_px = _kind_pixels(labels, is_w, is_c, is_f)
+    wall &= depth > 0
+    ceil_px &= depth > 0
+    end = _ceiling_run_end(ceil_px, wall, floor_px)
     cols = np.flatnonzero((end > 0) & (end < h // 2 - 3))
     last = end[cols] - 1  # the ceiling's last row in the column, above the horizon
     reach = depth[last, cols] * np.cos(lat[last, cols])
@@ -1453,7 +1466,7 @@ def _hidden_columns(measured, walls_only, reach, met):
     with np.errstate(invalid="ignore"):
         hidden = np.isfinite(reach) & ~met & (walls_only < (1 - HIDDEN_TOL) * measured)
     hidden = _long_runs(hidden, HIDDEN_RUN)
-    half = (max(3, len(hidden) // 64) | 1) // 2
+    half = _smooth_kernel(len(hidden)) // 2
     return np.any([np.roll(hidden, s) for s in range(-half, half + 1)], axis=0)
 
 
@@ -1461,9 +1474,15 @@ def _column_wall_quartile(depth, labels, is_w, lat):
     """Per column the upper quartile of the horizontal distances of its wall pixels and
     of its pixels near the horizon (NaN where none): :func:`_column_wall_distance`'s
     raw evidence."""
-    wall = is_w[np.maximum(labels - 1, 0)] & (labels > 0) & (depth > 0)
+    wall = _kind_pixels(labels, is_w)[0] & (depth > 0)
     band = (np.abs(lat) < np.radians(35)) & (depth > 0)
     return _nanpercentile_columns(np.where(wall | band, depth * np.cos(lat), np.nan), 75)
+
+
+def _smooth_kernel(w):
+    """The (odd) width in columns of :func:`_fill_and_smooth`'s median: ~1/64 of the
+    circle of ``w`` columns, at least 3."""
+    return max(3, w // 64) | 1
 
 
 def _fill_and_smooth(dist):
@@ -1473,7 +1492,7 @@ def _fill_and_smooth(dist):
     good = ~np.isnan(dist)
     cols = np.arange(w)
     dist = np.interp(cols, cols[good], dist[good], period=w)
-    k = max(3, w // 64) | 1
+    k = _smooth_kernel(w)
     return np.median(np.stack([np.roll(dist, s) for s in range(-(k // 2), k // 2 + 1)]), 0)
 
 
@@ -2173,24 +2192,13 @@ def _layout_in_walls_frame(bundle, dirs, **kw):
 
     from popup_cli.align import rotate_bundle
     from popup_cli.bundle import Bundle
-    from popup_cli.predict import resample_columns
 
     theta = math.radians(dirs[0])
     c, s = math.cos(theta), math.sin(theta)
     rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # φ → φ − θ in the plan
     turned = Bundle(dict(bundle.arrays), copy.deepcopy(bundle.meta))
-    boundary = turned.meta.get("layout_boundary")
-    rotate_bundle(turned, rot)
+    rotate_bundle(turned, rot)  # (a turn about the vertical: the boundary's columns shift)
     h, w = bundle.shape
-    if boundary:  # per column: the turned column at longitude λ − θ is the old λ's
-        rows = [np.asarray(boundary[k], float) for k in ("floor_lat", "ceiling_lat")
-                if boundary.get(k) is not None]
-        cols = resample_columns(np.stack(rows), w)
-        shift = (np.arange(w) + dirs[0] / 360.0 * w) % w  # old column of each new one
-        moved = [np.interp(shift, np.arange(w), r, period=w) for r in cols]
-        turned.meta["layout_boundary"] = {**boundary, "floor_lat": moved[0].tolist(),
-                                          **({"ceiling_lat": moved[1].tolist()}
-                                             if len(moved) > 1 else {})}
     turned.meta["align"] = {"rotation": rot.tolist(), "manhattan": True,
                             "wall_directions_deg": [0.0, 90.0]}
     lay = layout_bundle(turned, mode="auto", **kw)

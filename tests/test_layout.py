@@ -526,7 +526,7 @@ def test_columns_switch_back_to_the_depth_and_say_when_there_is_no_boundary(tmp_
     assert not (tmp_path / "o.npz").exists()
 
 
-def test_rotating_a_bundle_drops_what_held_in_its_old_frame():
+def test_rotating_a_bundle_drops_what_held_in_its_old_frame_or_turns_it():
     from popup_cli.align import rotate_bundle
     b = analytic_room(64, seed=0)
     layout_bundle(b)
@@ -535,6 +535,21 @@ def test_rotating_a_bundle_drops_what_held_in_its_old_frame():
     rotate_bundle(b, [[1, 0, 0], [0, c, -s], [0, s, c]])
     assert "layout_boundary" not in b.meta and "layout" not in b.meta
     assert "layout_depth" not in b
+    # a turn about the vertical keeps the network's boundaries, their columns shifted:
+    # the room from them alone is the true room turned (aligned = R · input)
+    truth = analytic_room(128, seed=1)
+    plan, h = np.array(truth.meta["analytic"]["floor_plan"]), \
+        truth.meta["analytic"]["camera_height"]
+    for deg in (90.0, -30.0):
+        b = analytic_room(128, seed=1)
+        b.meta["layout_boundary"] = _shell_boundary(truth, 256)
+        c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+        rotate_bundle(b, [[c, 0, s], [0, 1, 0], [-s, 0, c]])
+        assert len(b.meta["layout_boundary"]["floor_lat"]) == 256
+        turned = plan @ np.array([[c, s], [-s, c]]).T
+        lay = layout_bundle(b, camera_height=h, columns="boundary")
+        assert polygon_iou(lay["polygon"], turned) >= 0.97, deg
+        assert polygon_iou(lay["polygon"], plan) < 0.9
 
 
 def test_auto_snaps_outline_edges_seen_end_on_and_keeps_a_chamfer_seen_face_on():
