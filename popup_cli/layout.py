@@ -222,7 +222,8 @@ def _runs(ids):
     return runs
 
 
-MERGE_FARTHER = True  # neighbouring runs on one line keep the farther plane (False: the longer run's)
+MERGE_FARTHER = True  # neighbouring runs on one line keep the farther plane (False: the longer
+# run's)
 
 
 def _clean_runs(runs, w, lines, same_tol):
@@ -302,6 +303,44 @@ def _drop_pillars(runs, lines, w):
     return runs
 
 
+PILLAR_FRONT = True  # a narrow run in front of one wall seen on both sides of it goes (False:
+# stays)
+
+
+def _drop_fronts(runs, lines, w, same):
+    """The fitted walls' runs without a pillar, a column or a duct standing in front of
+    a wall, or a door leaf standing out of it: a run under PILLAR_SHARE of the columns
+    whose plane lies in front of its two neighbours', where those lie on one line
+    (``same``), along the ray through its middle: the wall runs on behind it, and the
+    three runs become one on the farther of the neighbours' planes (MERGE_FARTHER).
+    A protrusion seen from in front shows no sides either; at most PILLAR_SHARE of the
+    view wide it is taken as furniture, as :func:`_drop_pillars` takes two narrow faces
+    in front of a corner."""
+    lon = _column_lon(w)
+    changed = True
+    while changed and PILLAR_FRONT and PILLAR_SHARE > 0 and len(runs) >= 4:
+        changed = False
+        n = len(runs)
+        for i in range(n):
+            a, p, b = runs[(i - 1) % n], runs[i], runs[(i + 1) % n]
+            if a[0] < 0 or b[0] < 0 or p[0] < 0 or p[2] > PILLAR_SHARE * w or \
+                    not same(lines[a[0]], lines[b[0]]):
+                continue
+            mid = lon[(p[1] + p[2] // 2) % w]
+            wall, face = _ray_point(lines[a[0]], mid), _ray_point(lines[p[0]], mid)
+            if wall is None or face is None or \
+                    np.hypot(*face) >= (1 - 0.01) * np.hypot(*wall):
+                continue  # not in front: a wall of the room
+            da = lines[a[0]][1]
+            if MERGE_FARTHER and lines[b[0]][1] > da or not MERGE_FARTHER and b[2] > a[2]:
+                a[0] = b[0]
+            a[2] += p[2] + b[2]
+            runs = [r for r in runs if r is not p and r is not b]
+            changed = True
+            break
+    return runs
+
+
 def _intersect(l1, l2):
     (n1, d1), (n2, d2) = l1, l2
     m = np.array([n1, n2])
@@ -318,6 +357,12 @@ def _ray_point(line, lon):
     if nu > -1e-9:
         return None
     return u * (-d / nu)
+
+
+SNAPPED_MERGE = True  # neighbouring fitted walls snapped onto one line merge (False: they meet)
+CORNER_MERGE = 0.01  # fitted walls' corners this near (camera heights) are one (1e-6: as before)
+SNAP_FIT_TOL = 0.01  # a fitted wall snaps onto an axis only where its pixels lie within this
+# (relative to its distance, median) of the axis line beyond their own plane's (inf: always)
 
 
 def _snap(lines, mode, manhattan_frame):
@@ -484,7 +529,7 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         return out
 
     runs = _clean_runs(_runs(cols), w, lines, same)
-    runs = _drop_pillars(runs, lines, w)
+    runs = _drop_fronts(_drop_pillars(runs, lines, w), lines, w, same)
     runs = [r for r in runs if r[0] >= 0]
     if len(runs) < 2:
         return fallback()
@@ -500,7 +545,26 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
             d = float(-np.median(pts @ n)) if len(pts) else lines[r[0]][1]
             if d <= 0:
                 n, d = lines[r[0]]
+            elif mode == "auto" and len(pts) and np.isfinite(SNAP_FIT_TOL):
+                n0, d0 = lines[r[0]]  # a wall its own pixels say is off the axis stays so
+                if np.median(np.abs(pts @ n + d)) > \
+                        np.median(np.abs(pts @ n0 + d0)) + SNAP_FIT_TOL * d0:
+                    n, d = n0, d0
         final.append((n, d))
+    # neighbours that snapping put on one line (a door leaf turned a few degrees off
+    # its wall) are one wall, on the farther line (MERGE_FARTHER)
+    i = 0
+    while SNAPPED_MERGE and len(runs) > 3 and i < len(runs):
+        j = (i + 1) % len(runs)
+        if final[i][0] @ final[j][0] > math.cos(1e-3) and same(final[i], final[j]):
+            keep = j if (final[j][1] > final[i][1] if MERGE_FARTHER
+                         else runs[j][2] > runs[i][2]) else i
+            runs[i] = [runs[keep][0], runs[i][1], runs[i][2] + runs[j][2]]
+            final[i] = final[keep]
+            del runs[j], final[j]
+            i = 0 if j < i else i  # (the run before the start merged into the last)
+        else:
+            i += 1
     # corners: consecutive lines meet; parallel ones are joined along the ray
     corners = []
     col_lon = lon[0]
@@ -516,7 +580,12 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
             corners.extend([pa, pb])
         else:
             corners.append(p)
-    poly = _drop_duplicates(np.array(corners), 1e-6 * fy) if len(corners) >= 3 else None
+    # (two walls a few millimetres apart, as two near-parallel ones meeting, give two
+    # corners: one)
+    poly = _drop_duplicates(np.array(corners), CORNER_MERGE * fy) if len(corners) >= 3 \
+        else None
+    if poly is not None and len(poly) > 4:
+        poly = _drop_slivers(poly, SLIVER * fy)
     if poly is None or len(poly) < 3 or polygon_area(poly) <= 0 or \
             not point_in_polygon(poly, 0.0, 0.0) \
             or not _star_shaped(poly) or not _agrees(poly, measured):
@@ -525,6 +594,37 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         return fallback()
     return _result(poly, fy, cy, scale, metric, mode, manhattan_frame,
                    ceiling is not None)
+
+
+SLIVER = 0.1  # a fitted wall this short (camera heights) between two that meet is a corner's (0: kept)
+
+
+def _drop_slivers(poly, max_len):
+    """An outline without walls shorter than ``max_len`` between two neighbours that
+    meet at EDGE_NEIGHBOUR_DEG or more within ``max_len`` of it, shortest first: their
+    corner instead (a plane fitted across a room's corner cuts it by a few centimetres;
+    a chamfer that short is none). At least 4 walls stay."""
+    poly = np.asarray(poly, float)
+    sin_min = math.sin(math.radians(EDGE_NEIGHBOUR_DEG))
+    while len(poly) > 4:
+        n = len(poly)
+        length = np.hypot(*(np.roll(poly, -1, 0) - poly).T)
+        for i in np.argsort(length):
+            if length[i] >= max_len:
+                return poly
+            a, b = poly[i], poly[(i + 1) % n]
+            prev, nxt = _edge_line(poly[(i - 1) % n], a), _edge_line(b, poly[(i + 2) % n])
+            x = _intersect(prev, nxt)
+            if x is None or abs(prev[0][0] * nxt[0][1] - prev[0][1] * nxt[0][0]) < sin_min \
+                    or np.hypot(*(x - (a + b) / 2)) > max_len:
+                continue
+            cand = np.array([x if k == i else poly[k] for k in range(n) if k != (i + 1) % n])
+            if is_simple(cand) and point_in_polygon(cand, 0.0, 0.0):
+                poly = cand
+                break
+        else:
+            return poly
+    return poly
 
 
 def _star_shaped(poly):
@@ -1525,16 +1625,28 @@ def _reach(poly, w):
     return ray_distance(poly, np.stack([np.sin(col_lon), -np.cos(col_lon)], 1))
 
 
+AGREE_MEDIAN = 0.02  # the fitted walls' outline within this median relative distance of the
+# columns' (0.15: as before)
+AGREE_NEAR_SHARE = 0.15  # the fitted walls lie 1/1.25 nearer than the seen walls on at most
+# this share of the columns (1: no limit, as before)
+
+
 def _agrees(poly, measured):
     """Whether a polygon from the fitted walls agrees with the measured wall
-    distances: the walls' lines can meet far from anything seen (a network's
-    tilted planes), which a closed, star-shaped check does not catch."""
+    distances: within AGREE_MEDIAN of them in the median (exact maps' planes agree
+    within 1 %, a network's rough ones by 1.4-6 %: then the columns' outline, which
+    the image's edges refine, is better), and the walls' lines can meet far from
+    anything seen (a network's tilted planes), which a closed, star-shaped check does
+    not catch; nor may its walls stand well in front of the walls seen over more than
+    AGREE_NEAR_SHARE of the columns (a stepped ceiling's face taken for a wall; a
+    doorway's view beyond a wall is a few percent of them)."""
     ratio = _reach(poly, len(measured)) / np.maximum(measured, 1e-9)
     if not np.isfinite(ratio).all():
         return False
     lr = np.log(ratio)
-    return bool(np.median(np.abs(lr)) < 0.15 and np.percentile(lr, 95) < np.log(1.5)
-                and lr.max() < np.log(2.0))
+    return bool(np.median(np.abs(lr)) < AGREE_MEDIAN and np.percentile(lr, 95) < np.log(1.5)
+                and lr.max() < np.log(2.0)
+                and np.mean(lr < -math.log(1.25)) <= AGREE_NEAR_SHARE)
 
 
 def _snap_near_axes(poly, snap_deg, min_free=0.0, grazing_deg=0.0):

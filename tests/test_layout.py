@@ -408,6 +408,115 @@ def test_runs_on_one_line_keep_the_wall_behind_a_door_leaf():
         assert sorted(r[0] for r in got) == [0, 2, 3, 4]
 
 
+def test_a_pillar_in_front_of_a_wall_is_not_the_rooms():
+    """A pillar's face 0.4 m wide 0.5 m in front of RECT's x = 2.5 wall, seen on both
+    sides of it: the three runs become the wall's one (_drop_fronts); a protrusion
+    wider than PILLAR_SHARE of the view, and any with PILLAR_FRONT = False, stays."""
+    from popup_cli import layout as L
+    walls = [(0, (-2, -3), (2.5, -3)), (1, (2.5, -3), (2.5, -0.2)), (1, (2.5, 0.2), (2.5, 1.5)),
+             (2, (2.5, 1.5), (-2, 1.5)), (3, (-2, 1.5), (-2, -3))]
+    lines = {0: (np.array([0.0, 1.0]), 3.0), 1: (np.array([-1.0, 0.0]), 2.5),
+             2: (np.array([0.0, -1.0]), 1.5), 3: (np.array([1.0, 0.0]), 2.0),
+             4: (np.array([-1.0, 0.0]), 2.0)}
+
+    def same(l1, l2):
+        return l1[0] @ l2[0] > 0.99 and abs(l1[1] - l2[1]) < 0.05 * max(l1[1], l2[1])
+
+    def runs(half):
+        face = [(4, (2.0, -half), (2.0, half))]
+        return [list(r) for r in L._runs(_column_ids(walls[:2] + face + walls[2:]))]
+    pillar = runs(0.2)
+    assert [r[0] for r in pillar].count(1) == 2 and len(pillar) == 6
+    got = L._drop_fronts([list(r) for r in pillar], lines, 512, same)
+    assert sorted(r[0] for r in got) == [0, 1, 2, 3] and sum(r[2] for r in got) == 512
+    wide = runs(1.0)  # 2 m wide at 2 m: 53° of the view
+    assert len(L._drop_fronts([list(r) for r in wide], lines, 512, same)) == 6
+    # a door leaf standing out of the wall, seen nearly edge-on: the same
+    lines[5] = (np.array([0.0, -1.0]), 0.5)
+    leaf = [list(r) for r in L._runs(_column_ids(walls[:1] + [(1, (2.5, -3), (2.5, 1.5))]
+                                                 + [(5, (2.1, 0.5), (2.5, 0.5))] + walls[3:]))]
+    ids = [r[0] for r in leaf]
+    assert ids.count(5) == 1 and ids.count(1) == 2 and len(ids) == 6
+    got = L._drop_fronts([list(r) for r in leaf], lines, 512, same)
+    assert sorted(r[0] for r in got) == [0, 1, 2, 3]
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(L, "PILLAR_FRONT", False)
+        assert len(L._drop_fronts([list(r) for r in pillar], lines, 512, same)) == 6
+
+
+def test_a_sliver_across_a_corner_goes_and_a_chamfer_stays():
+    from popup_cli.layout import _drop_slivers
+    cut = np.array([[-2.0, -3.0], [2.45, -3.0], [2.5, -2.95], [2.5, 1.5], [-2.0, 1.5]])
+    assert np.allclose(_drop_slivers(cut, 0.1), RECT)
+    chamfer = np.array([[-2.0, -3.0], [2.0, -3.0], [2.5, -2.5], [2.5, 1.5], [-2.0, 1.5]])
+    assert np.array_equal(_drop_slivers(chamfer, 0.1), chamfer)
+    assert np.array_equal(_drop_slivers(cut, 0.0), cut)
+
+
+def test_fitted_walls_in_front_of_the_seen_walls_do_not_agree():
+    """The fitted walls' polygon agrees with the columns' distances where it is the
+    room; one wall 0.6 of the way to the seen one over a third of the columns (a
+    stepped ceiling's face taken for a wall) does not, unless AGREE_NEAR_SHARE = 1;
+    nor do walls all 3 % off."""
+    from popup_cli import layout as L
+    measured = _column_distances(RECT)
+    assert L._agrees(np.array(RECT, float), measured)
+    near = np.array([[-1.2, -3.0], [2.5, -3.0], [2.5, 1.5], [-1.2, 1.5]])
+    share = np.mean(_column_distances(near) < measured / 1.25)
+    assert 0.15 < share < 0.5
+    assert not L._agrees(near, measured)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(L, "AGREE_NEAR_SHARE", 1.0)
+        assert L._agrees(near, measured)
+    # walls 1 % off agree (an exact map's planes), 3 % off (a network's) do not, unless
+    # AGREE_MEDIAN = 0.15 (as before)
+    rect = np.array(RECT, float)
+    assert L._agrees(rect * 1.01, measured) and not L._agrees(rect * 1.03, measured)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(L, "AGREE_MEDIAN", 0.15)
+        assert L._agrees(rect * 1.03, measured)
+
+
+def _aligned_synth_layout(index, rooms, **flags):
+    """popup synth's room (seed 31) at 256x512 aligned, segmented, fitted and laid out
+    (exact maps, its camera height) with layout's module constants ``flags`` set:
+    the layout and the true plan in the aligned frame."""
+    from popup_cli import layout as L
+    from popup_cli.align import align_bundle
+    from popup_cli.synth import synth_scene
+    b = synth_scene(31, index, size=(256, 512), rooms=rooms)
+    s = b.meta["synth"]
+    plan = np.array(s["floor_plan"])
+    if align_bundle(b).aligned:
+        r = np.asarray(b.meta["align"]["rotation"])
+        plan = (np.c_[plan[:, 0], np.zeros(len(plan)), plan[:, 1]] @ r.T)[:, [0, 2]]
+    segment_bundle(b)
+    fit_bundle(b, rng=0)
+    with pytest.MonkeyPatch.context() as mp:
+        for k, v in flags.items():
+            mp.setattr(L, k, v)
+        return layout_bundle(b, camera_height=s["camera_height"]), plan
+
+
+def test_fitted_walls_off_the_axes_stay_so_and_snapped_neighbours_merge():
+    """Home room 13, a free 9-wall room in a Manhattan frame: two of its walls run 5°
+    and 14.5° off the axes, which the fitted walls' pixels say (SNAP_FIT_TOL: snapped,
+    IoU 0.977, corners 36 cm off), and two near-parallel walls meet in two corners
+    5 mm apart (CORNER_MERGE: one; without, the outline folds and the columns' route
+    gives 0.92). Large room 15, a rectangle: a wall's two planes snapped onto one line
+    are one wall (SNAPPED_MERGE: else 6 corners)."""
+    lay, plan = _aligned_synth_layout(13, "home")
+    assert lay.get("evidence", "planes") == "planes" and len(lay["polygon"]) == 9
+    assert polygon_iou(lay["polygon"], plan) > 0.99 and _corner_error(lay["polygon"], plan) < 0.05
+    for flags in ({"SNAP_FIT_TOL": math.inf}, {"CORNER_MERGE": 1e-6}):
+        lay, _ = _aligned_synth_layout(13, "home", **flags)
+        assert polygon_iou(lay["polygon"], plan) < 0.98, flags
+    lay, plan = _aligned_synth_layout(15, "large")
+    assert len(lay["polygon"]) == 4 and polygon_iou(lay["polygon"], plan) > 0.99
+    lay, _ = _aligned_synth_layout(15, "large", SNAPPED_MERGE=False)
+    assert len(lay["polygon"]) == 6
+
+
 def test_outline_lines_smooth_a_wavy_network_depth():
     # (distances in LINE_UNIT = 1.5 units per camera height: RECT seen from 1.5 m)
     from popup_cli.layout import _line_polygon, _trace_polygon
