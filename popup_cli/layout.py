@@ -265,6 +265,7 @@ def _clean_runs(runs, w, lines, same_tol):
 
 
 PILLAR_SHARE = 0.04  # two wall runs this narrow together (of the columns) in front of a corner
+PILLAR_BESIDE = True  # ... or beside it, in front of the wall whose columns they take (False: no)
 
 
 def _drop_pillars(runs, lines, w):
@@ -272,7 +273,9 @@ def _drop_pillars(runs, lines, w):
     a room's corner: two consecutive runs, together under PILLAR_SHARE of the columns,
     whose neighbours' lines meet on a ray through their columns, behind both faces'
     lines along it: the two go and the neighbours take their columns, split at that
-    ray (0: none dropped). One narrow run (a chamfer, a short wall) is the room's."""
+    ray (0: none dropped); or meet outside them, where both faces stand in front of the
+    wall on their side (a wardrobe beside the corner, PILLAR_BESIDE): that wall takes
+    their columns. One narrow run (a chamfer, a short wall) is the room's."""
     lon = _column_lon(w)
     changed = True
     while changed and len(runs) >= 5 and PILLAR_SHARE > 0:
@@ -290,13 +293,26 @@ def _drop_pillars(runs, lines, w):
             off = _lon_offset(lon[cols], lc)
             k = int(np.argmin(off))
             if off[k] > 2 * math.pi / w:
-                continue  # the corner's ray passes outside the two runs
-            rc = float(np.hypot(*c))
-            faces = [_ray_point(lines[p[0]], lc) for p in (p1, p2)]
-            if any(f is None or np.hypot(*f) >= rc for f in faces):
-                continue  # a face at or behind the corner: the room's own walls
+                # the corner's ray passes outside the two runs: furniture beside the
+                # corner, where each face stands in front of the wall behind it
+                if not PILLAR_BESIDE:
+                    continue
+                k = 0 if (lc - lon[cols[0]] + math.pi) % (2 * math.pi) < math.pi else len(cols)
+                side = (b if k == 0 else a)[0]
+                mids = [lon[(q[1] + q[2] // 2) % w] for q in (p1, p2)]
+                hits = [(_ray_point(lines[q[0]], m), _ray_point(lines[side], m))
+                        for q, m in zip((p1, p2), mids)]
+                if any(f is None or g is None or np.hypot(*f) >= np.hypot(*g)
+                       for f, g in hits):
+                    continue  # a face at or behind the wall: the room's own
+            else:
+                rc = float(np.hypot(*c))
+                faces = [_ray_point(lines[p[0]], lc) for p in (p1, p2)]
+                if any(f is None or np.hypot(*f) >= rc for f in faces):
+                    continue  # a face at or behind the corner: the room's own walls
             a[2] += k
-            b[1], b[2] = int(cols[k]), b[2] + len(cols) - k
+            if k < len(cols):
+                b[1], b[2] = int(cols[k]), b[2] + len(cols) - k
             runs = [r for r in runs if r is not p1 and r is not p2]
             changed = True
             break

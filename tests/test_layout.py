@@ -357,7 +357,8 @@ def test_pillar_in_front_of_a_corner_is_not_the_rooms():
     """A pillar standing in front of RECT's (2.5, -3) corner shows two narrow faces
     (11° together) that hide the corner: the fitted walls' runs drop them and the two
     walls meet at the corner behind (_drop_pillars); a single narrow wall (a chamfer)
-    stays, and so does the pillar with PILLAR_SHARE = 0."""
+    stays, and so does the pillar with PILLAR_SHARE = 0. A box's two faces beside the
+    corner go as well (PILLAR_BESIDE)."""
     from popup_cli import layout as L
     walls = [(0, (-2, -3), (2.5, -3)), (1, (2.5, -3), (2.5, 1.5)), (2, (2.5, 1.5), (-2, 1.5)),
              (3, (-2, 1.5), (-2, -3))]
@@ -381,6 +382,22 @@ def test_pillar_in_front_of_a_corner_is_not_the_rooms():
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(L, "PILLAR_SHARE", 0.0)
         assert len(L._drop_pillars([list(r) for r in runs], lines, 512)) == 6
+    # a box against the x = 2.5 wall beside the corner, which stays in sight (the wall's
+    # sliver between them is narrower than a run): the wall takes the faces' columns
+    # (PILLAR_BESIDE)
+    box = [(4, (2.1, -2.3), (2.1, -1.7)), (7, (2.1, -1.7), (2.5, -1.7))]
+    lines[4], lines[7] = (np.array([-1.0, 0.0]), 2.1), (np.array([0.0, 1.0]), 1.7)
+
+    def same(l1, l2):
+        return l1[0] @ l2[0] > 0.99 and abs(l1[1] - l2[1]) < 0.05 * max(l1[1], l2[1])
+    beside = L._clean_runs([list(r) for r in L._runs(_column_ids(walls + box))], 512, lines,
+                           same)
+    assert sorted(r[0] for r in beside) == [0, 1, 2, 3, 4, 7]
+    got = L._drop_pillars([list(r) for r in beside], lines, 512)
+    assert sorted(r[0] for r in got) == [0, 1, 2, 3] and sum(r[2] for r in got) == 512
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(L, "PILLAR_BESIDE", False)
+        assert len(L._drop_pillars([list(r) for r in beside], lines, 512)) == 6
 
 
 def test_runs_on_one_line_keep_the_wall_behind_a_door_leaf():
