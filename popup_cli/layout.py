@@ -130,6 +130,7 @@ def _wall_line(planes, k):
 
 SOFFIT_SHARE = 0.5  # a vertical plane with ceiling below it along this share of its foot ...
 SOFFIT_RISE = 0.25  # ... and wholly this many camera heights above the camera is a soffit
+SOFFIT_LOW_PCT = 1.0  # ("wholly": this percentile of its pixels' heights; 0: its lowest)
 
 
 def _kind_pixels(labels, *kinds):
@@ -158,7 +159,8 @@ def _soffits(labels, depth, lat, is_ceiling, is_wall, fy):
     out = np.zeros(k, bool)
     for i in np.flatnonzero(is_wall):
         m = (lab == i) & (labels > 0) & (depth > 0)
-        if not m.any() or y[m].min() < SOFFIT_RISE * fy:
+        # (its 1st percentile: a few pixels of the wall below it can carry its label)
+        if not m.any() or np.percentile(y[m], SOFFIT_LOW_PCT) < SOFFIT_RISE * fy:
             continue
         cols = np.flatnonzero(m.any(0))
         bottom = h - 1 - np.argmax(m[::-1, cols], axis=0)  # lowest row per column

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 
@@ -11,7 +12,7 @@ import pytest
 
 from conftest import run_popup
 from popup_cli.analytic import add_noise, analytic_room
-from popup_cli.bundle import bundle_to_bytes
+from popup_cli.bundle import Bundle, bundle_to_bytes
 from popup_cli.fit import fit_bundle
 from popup_cli.layout import layout_bundle, plan_png, plan_svg, polygon_iou, shell_mesh
 from popup_cli.segment import segment_bundle
@@ -1141,23 +1142,34 @@ def test_a_stepped_ceilings_face_is_not_a_wall():
     """A popup synth L-shaped room whose ceiling steps down 0.28 m above the camera
     at x = 1.86: the step's vertical face meets the upper ceiling as a wall would, but
     it has ceiling below it, so the wall behind (x = 2.59) bounds the room (before:
-    the face did, 2D IoU 0.86)."""
+    the face did, 2D IoU 0.86). At 512x1024 a few pixels of the wall below carry the
+    face's label: it is still above the camera as a whole (SOFFIT_LOW_PCT; with its
+    lowest pixel, 0, the face bounds the room again)."""
+    from popup_cli import layout as L
     from popup_cli.align import align_bundle
     from popup_cli.synth import synth_scene
-    b = synth_scene(31, 1, size=(256, 512), rooms="home")
-    s = b.meta["synth"]
-    assert s["ceiling"] == "stepped"
-    align_bundle(b)
-    r = np.asarray(b.meta["align"]["rotation"])
-    true = np.array(s["floor_plan"])
-    true = (np.c_[true[:, 0], np.zeros(len(true)), true[:, 1]] @ r.T)[:, [0, 2]]
-    b.arrays.pop("planes")
-    segment_bundle(b)
-    fit_bundle(b, rng=0)
-    lay = layout_bundle(b, camera_height=s["camera_height"])
-    assert polygon_iou(np.array(lay["polygon"]), true) > 0.98
-    # (the wall is at 2.59, a door frame on it 5 cm nearer: the walls' planes)
-    assert max(p[0] for p in lay["polygon"]) == pytest.approx(true[:, 0].max(), abs=0.06)
+    for size in ((256, 512), (512, 1024)):
+        b = synth_scene(31, 1, size=size, rooms="home")
+        s = b.meta["synth"]
+        assert s["ceiling"] == "stepped"
+        align_bundle(b)
+        r = np.asarray(b.meta["align"]["rotation"])
+        true = np.array(s["floor_plan"])
+        true = (np.c_[true[:, 0], np.zeros(len(true)), true[:, 1]] @ r.T)[:, [0, 2]]
+        b.arrays.pop("planes")
+        segment_bundle(b)
+        fit_bundle(b, rng=0)
+        lay = layout_bundle(Bundle(dict(b.arrays), copy.deepcopy(b.meta)),
+                            camera_height=s["camera_height"])
+        assert polygon_iou(np.array(lay["polygon"]), true) > 0.98, size
+        # (the wall is at 2.59, a door frame on it 5 cm nearer: at 256x512 the farther
+        # plane, MERGE_FARTHER; at 512x1024 the frame's plane is the wall's run alone)
+        assert max(p[0] for p in lay["polygon"]) == pytest.approx(
+            true[:, 0].max(), abs=0.02 if size[0] == 256 else 0.06), size
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(L, "SOFFIT_LOW_PCT", 0.0)
+        lay = layout_bundle(b, camera_height=s["camera_height"])
+        assert polygon_iou(np.array(lay["polygon"]), true) < 0.9
 
 
 def test_bridge_views_closes_a_blurred_doorway_view_and_keeps_an_arm():
