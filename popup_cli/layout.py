@@ -267,17 +267,23 @@ def _clean_runs(runs, w, lines, same_tol):
 
 
 PILLAR_SHARE = 0.04  # two wall runs this narrow together (of the columns) in front of a corner
+PILLAR_NEAR = 4.0  # ... or up to this many times wider in view, near the camera (1: no wider)
+PILLAR_WIDTH = 0.5  # ... and then at most this wide (camera heights)
 PILLAR_BESIDE = True  # ... or beside it, in front of the wall whose columns they take (False: no)
 
 
-def _drop_pillars(runs, lines, w):
+def _drop_pillars(runs, lines, w, fy=None, hidden=None):
     """The fitted walls' runs without a pillar or tall furniture standing in front of
     a room's corner: two consecutive runs, together under PILLAR_SHARE of the columns,
     whose neighbours' lines meet on a ray through their columns, behind both faces'
     lines along it: the two go and the neighbours take their columns, split at that
     ray (0: none dropped); or meet outside them, where both faces stand in front of the
     wall on their side (a wardrobe beside the corner, PILLAR_BESIDE): that wall takes
-    their columns. One narrow run (a chamfer, a short wall) is the room's."""
+    their columns. One narrow run (a chamfer, a short wall) is the room's. Two faces
+    up to PILLAR_NEAR times wider in view go where they stand at most half the corner's
+    distance away and PILLAR_WIDTH camera heights (``fy``, the camera height in the
+    lines' units) wide: a pillar near the camera. ``hidden`` (W,) bool, when given, gets
+    the dropped faces' columns (the room's walls there are hidden behind them)."""
     lon = _column_lon(w)
     changed = True
     while changed and len(runs) >= 5 and PILLAR_SHARE > 0:
@@ -285,7 +291,9 @@ def _drop_pillars(runs, lines, w):
         n = len(runs)
         for i in range(n):
             a, p1, p2, b = (runs[(i + s) % n] for s in (-1, 0, 1, 2))
-            if a[0] < 0 or b[0] < 0 or p1[2] + p2[2] > PILLAR_SHARE * w:
+            wide = p1[2] + p2[2] > PILLAR_SHARE * w
+            if a[0] < 0 or b[0] < 0 or p1[2] + p2[2] > PILLAR_SHARE * w * PILLAR_NEAR or \
+                    wide and fy is None:
                 continue
             c = _intersect(lines[a[0]], lines[b[0]])
             if c is None:
@@ -294,6 +302,14 @@ def _drop_pillars(runs, lines, w):
             lc = math.atan2(c[0], -c[1])
             off = _lon_offset(lon[cols], lc)
             k = int(np.argmin(off))
+            if wide:  # a pillar near the camera: half the corner's distance, PILLAR_WIDTH
+                near = [_ray_point(lines[q[0]], lon[(q[1] + q[2] // 2) % w]) for q in (p1, p2)]
+                if off[k] > 2 * math.pi / w or any(f is None for f in near):
+                    continue
+                dn = max(float(np.hypot(*f)) for f in near)
+                if dn > 0.5 * float(np.hypot(*c)) or \
+                        len(cols) * 2 * math.pi / w * dn > PILLAR_WIDTH * fy:
+                    continue
             if off[k] > 2 * math.pi / w:
                 # the corner's ray passes outside the two runs: furniture beside the
                 # corner, where each face stands in front of the wall behind it
@@ -315,6 +331,8 @@ def _drop_pillars(runs, lines, w):
             a[2] += k
             if k < len(cols):
                 b[1], b[2] = int(cols[k]), b[2] + len(cols) - k
+            if hidden is not None:
+                hidden[cols] = True
             runs = [r for r in runs if r is not p1 and r is not p2]
             changed = True
             break
@@ -325,7 +343,7 @@ PILLAR_FRONT = True  # a narrow run in front of one wall seen on both sides of i
 # stays)
 
 
-def _drop_fronts(runs, lines, w, same):
+def _drop_fronts(runs, lines, w, same, hidden=None):
     """The fitted walls' runs without a pillar, a column or a duct standing in front of
     a wall, or a door leaf standing out of it: a run under PILLAR_SHARE of the columns
     whose plane lies in front of its two neighbours', where those lie on one line
@@ -333,7 +351,8 @@ def _drop_fronts(runs, lines, w, same):
     three runs become one on the farther of the neighbours' planes (MERGE_FARTHER).
     A protrusion seen from in front shows no sides either; at most PILLAR_SHARE of the
     view wide it is taken as furniture, as :func:`_drop_pillars` takes two narrow faces
-    in front of a corner."""
+    in front of a corner. ``hidden`` (W,) bool, when given, gets the dropped run's
+    columns."""
     lon = _column_lon(w)
     changed = True
     while changed and PILLAR_FRONT and PILLAR_SHARE > 0 and len(runs) >= 4:
@@ -353,6 +372,8 @@ def _drop_fronts(runs, lines, w, same):
             if MERGE_FARTHER and lines[b[0]][1] > da or not MERGE_FARTHER and b[2] > a[2]:
                 a[0] = b[0]
             a[2] += p[2] + b[2]
+            if hidden is not None:
+                hidden[(p[1] + np.arange(p[2])) % w] = True
             runs = [r for r in runs if r is not p and r is not b]
             changed = True
             break
@@ -547,7 +568,8 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         return out
 
     runs = _clean_runs(_runs(cols), w, lines, same)
-    runs = _drop_fronts(_drop_pillars(runs, lines, w), lines, w, same)
+    behind = np.zeros(w, bool)  # columns whose walls dropped faces hide
+    runs = _drop_fronts(_drop_pillars(runs, lines, w, fy, behind), lines, w, same, behind)
     runs = [r for r in runs if r[0] >= 0]
     if len(runs) < 2:
         return fallback()
@@ -606,7 +628,7 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         poly = _drop_slivers(poly, SLIVER * fy)
     if poly is None or len(poly) < 3 or polygon_area(poly) <= 0 or \
             not point_in_polygon(poly, 0.0, 0.0) \
-            or not _star_shaped(poly) or not _agrees(poly, measured):
+            or not _star_shaped(poly) or not _agrees(poly, measured, behind):
         # the fitted walls do not close a room (typical of a network's rough planes):
         # the polygon of the columns' wall distances instead
         return fallback()
@@ -1649,7 +1671,7 @@ AGREE_NEAR_SHARE = 0.15  # the fitted walls lie 1/1.25 nearer than the seen wall
 # this share of the columns (1: no limit, as before)
 
 
-def _agrees(poly, measured):
+def _agrees(poly, measured, skip=None):
     """Whether a polygon from the fitted walls agrees with the measured wall
     distances: within AGREE_MEDIAN of them in the median (exact maps' planes agree
     within 1 %, a network's rough ones by 1.4-6 %: then the columns' outline, which
@@ -1657,8 +1679,11 @@ def _agrees(poly, measured):
     anything seen (a network's tilted planes), which a closed, star-shaped check does
     not catch; nor may its walls stand well in front of the walls seen over more than
     AGREE_NEAR_SHARE of the columns (a stepped ceiling's face taken for a wall; a
-    doorway's view beyond a wall is a few percent of them)."""
+    doorway's view beyond a wall is a few percent of them). ``skip`` (W,) bool: columns
+    left out (the faces of furniture dropped in front of the walls)."""
     ratio = _reach(poly, len(measured)) / np.maximum(measured, 1e-9)
+    if skip is not None and skip.any():
+        ratio = ratio[~skip]
     if not np.isfinite(ratio).all():
         return False
     lr = np.log(ratio)

@@ -359,7 +359,7 @@ def test_pillar_in_front_of_a_corner_is_not_the_rooms():
     (11° together) that hide the corner: the fitted walls' runs drop them and the two
     walls meet at the corner behind (_drop_pillars); a single narrow wall (a chamfer)
     stays, and so does the pillar with PILLAR_SHARE = 0. A box's two faces beside the
-    corner go as well (PILLAR_BESIDE)."""
+    corner go as well (PILLAR_BESIDE), and a wider pillar near the camera (PILLAR_NEAR)."""
     from popup_cli import layout as L
     walls = [(0, (-2, -3), (2.5, -3)), (1, (2.5, -3), (2.5, 1.5)), (2, (2.5, 1.5), (-2, 1.5)),
              (3, (-2, 1.5), (-2, -3))]
@@ -399,6 +399,21 @@ def test_pillar_in_front_of_a_corner_is_not_the_rooms():
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(L, "PILLAR_BESIDE", False)
         assert len(L._drop_pillars([list(r) for r in beside], lines, 512)) == 6
+    # a 0.4 m pillar 1.4 m away on the corner's ray (3.9 m): 17° of the view, wider than
+    # PILLAR_SHARE but near the camera: it goes when the camera height (1.5) is given,
+    # and its columns are marked hidden
+    near = [(4, (1.0, -1.6), (1.0, -1.2)), (7, (1.0, -1.2), (1.4, -1.2))]
+    lines[4], lines[7] = (np.array([-1.0, 0.0]), 1.0), (np.array([0.0, 1.0]), 1.2)
+    runs = [list(r) for r in L._runs(_column_ids(walls + near))]
+    width = sum(r[2] for r in runs if r[0] in (4, 7))
+    assert 0.04 * 512 < width < 0.16 * 512 and len(runs) == 6
+    hidden = np.zeros(512, bool)
+    got = L._drop_pillars([list(r) for r in runs], lines, 512, 1.5, hidden)
+    assert sorted(r[0] for r in got) == [0, 1, 2, 3] and hidden.sum() == width
+    assert len(L._drop_pillars([list(r) for r in runs], lines, 512)) == 6  # (no height)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(L, "PILLAR_NEAR", 1.0)
+        assert len(L._drop_pillars([list(r) for r in runs], lines, 512, 1.5)) == 6
 
 
 def test_runs_on_one_line_keep_the_wall_behind_a_door_leaf():
@@ -483,6 +498,8 @@ def test_fitted_walls_in_front_of_the_seen_walls_do_not_agree():
     share = np.mean(_column_distances(near) < measured / 1.25)
     assert 0.15 < share < 0.5
     assert not L._agrees(near, measured)
+    # (columns left out, as those of furniture dropped in front of the walls, count not)
+    assert L._agrees(near, measured, skip=_column_distances(near) < measured / 1.01)
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(L, "AGREE_NEAR_SHARE", 1.0)
         assert L._agrees(near, measured)
