@@ -228,6 +228,17 @@ MERGE_FARTHER = True  # neighbouring runs on one line keep the farther plane (Fa
 # run's)
 
 
+def _keeps_second(line_a, line_b, len_a, len_b):
+    """Whether two wall runs merged into one keep the second's plane: the farther
+    (MERGE_FARTHER), else the longer run's (``len_a``, ``len_b`` columns)."""
+    return line_b[1] > line_a[1] if MERGE_FARTHER else len_b > len_a
+
+
+def _mid_lon(lon, run):
+    """The longitude of a run's middle column (``lon``: every column's)."""
+    return lon[(run[1] + run[2] // 2) % len(lon)]
+
+
 def _clean_runs(runs, w, lines, same_tol):
     """Drop unknown and narrow runs (their columns go to the neighbours) and merge
     neighbours on one line: the merged run keeps the farther plane (MERGE_FARTHER),
@@ -256,8 +267,7 @@ def _clean_runs(runs, w, lines, same_tol):
             if a is b:
                 break
             if a[0] == b[0] or same_tol(lines[a[0]], lines[b[0]]):
-                if a[0] != b[0] and (lines[b[0]][1] > lines[a[0]][1] if MERGE_FARTHER
-                                     else b[2] > a[2]):
+                if a[0] != b[0] and _keeps_second(lines[a[0]], lines[b[0]], a[2], b[2]):
                     a[0] = b[0]
                 a[2] += b[2]
                 runs.remove(b)
@@ -303,7 +313,7 @@ def _drop_pillars(runs, lines, w, fy=None, hidden=None):
             off = _lon_offset(lon[cols], lc)
             k = int(np.argmin(off))
             if wide:  # a pillar near the camera: half the corner's distance, PILLAR_WIDTH
-                near = [_ray_point(lines[q[0]], lon[(q[1] + q[2] // 2) % w]) for q in (p1, p2)]
+                near = [_ray_point(lines[q[0]], _mid_lon(lon, q)) for q in (p1, p2)]
                 if off[k] > 2 * math.pi / w or any(f is None for f in near):
                     continue
                 dn = max(float(np.hypot(*f)) for f in near)
@@ -317,9 +327,8 @@ def _drop_pillars(runs, lines, w, fy=None, hidden=None):
                     continue
                 k = 0 if (lc - lon[cols[0]] + math.pi) % (2 * math.pi) < math.pi else len(cols)
                 side = (b if k == 0 else a)[0]
-                mids = [lon[(q[1] + q[2] // 2) % w] for q in (p1, p2)]
-                hits = [(_ray_point(lines[q[0]], m), _ray_point(lines[side], m))
-                        for q, m in zip((p1, p2), mids)]
+                hits = [(_ray_point(lines[q[0]], _mid_lon(lon, q)),
+                         _ray_point(lines[side], _mid_lon(lon, q))) for q in (p1, p2)]
                 if any(f is None or g is None or np.hypot(*f) >= np.hypot(*g)
                        for f, g in hits):
                     continue  # a face at or behind the wall: the room's own
@@ -363,13 +372,12 @@ def _drop_fronts(runs, lines, w, same, hidden=None):
             if a[0] < 0 or b[0] < 0 or p[0] < 0 or p[2] > PILLAR_SHARE * w or \
                     not same(lines[a[0]], lines[b[0]]):
                 continue
-            mid = lon[(p[1] + p[2] // 2) % w]
+            mid = _mid_lon(lon, p)
             wall, face = _ray_point(lines[a[0]], mid), _ray_point(lines[p[0]], mid)
             if wall is None or face is None or \
                     np.hypot(*face) >= (1 - 0.01) * np.hypot(*wall):
                 continue  # not in front: a wall of the room
-            da = lines[a[0]][1]
-            if MERGE_FARTHER and lines[b[0]][1] > da or not MERGE_FARTHER and b[2] > a[2]:
+            if _keeps_second(lines[a[0]], lines[b[0]], a[2], b[2]):
                 a[0] = b[0]
             a[2] += p[2] + b[2]
             if hidden is not None:
@@ -597,8 +605,7 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
     while SNAPPED_MERGE and len(runs) > 3 and i < len(runs):
         j = (i + 1) % len(runs)
         if final[i][0] @ final[j][0] > math.cos(1e-3) and same(final[i], final[j]):
-            keep = j if (final[j][1] > final[i][1] if MERGE_FARTHER
-                         else runs[j][2] > runs[i][2]) else i
+            keep = j if _keeps_second(final[i], final[j], runs[i][2], runs[j][2]) else i
             runs[i] = [runs[keep][0], runs[i][1], runs[i][2] + runs[j][2]]
             final[i] = final[keep]
             del runs[j], final[j]
@@ -636,7 +643,8 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
                    ceiling is not None)
 
 
-SLIVER = 0.1  # a fitted wall this short (camera heights) between two that meet is a corner's (0: kept)
+SLIVER = 0.1  # a fitted wall this short (camera heights) between two that meet is a corner's
+# (0: kept)
 
 
 def _drop_slivers(poly, max_len):
