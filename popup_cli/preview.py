@@ -2,11 +2,15 @@
 
 Panels (each an equirectangular 2:1 image, or a render of the same size):
 
-    rgb            | depth (colour map, scale bar in metres) | normals
+    rgb (1)        | depth (colour map, scale bar in metres) | normals
     boundary map   | plane segments over the rgb             | popped-up depth
     mesh, inside   | mesh from above (cut at camera height)  | mesh by plane, from above
-                     (+ the room layout's walls, when the
-                     bundle has meta["layout"])
+                     (2)
+
+    (1) with the network's room boundary (``meta["layout_boundary"]``) and the room
+        layout (``meta["layout"]``) drawn on it: where the walls meet the floor and the
+        ceiling, and the corners the camera sees
+    (2) with the room layout's walls drawn over it
 
 Renders use Open3D's ray casting (no GPU, no display). Panels whose map the
 bundle lacks say so. ``photo=False`` leaves the photograph out (grey instead of
@@ -138,7 +142,45 @@ def _shell_lines(img, shell):
     return out
 
 
-LAYOUT_COLOUR = (255, 200, 40)  # the room layout's walls drawn over the view from above
+LAYOUT_COLOUR = (255, 200, 40)  # the room layout drawn over the photo and the view from above
+
+
+def _layout_lines(img, layout):
+    """A copy of ``img`` (an equirectangular panel) with the room layout drawn on it in
+    LAYOUT_COLOUR, as the camera sees the shell: where each wall meets the floor and the
+    ceiling, and the vertical edge at each corner the camera sees (a corner hidden
+    behind a nearer wall is not drawn). Checked with :func:`check_layout` first."""
+    from popup_cli.layout import check_layout
+    from popup_cli.polygon import ray_distance
+    from popup_cli.sphere import lonlat2pixel, pixel2lonlat
+    check_layout(layout)
+    cv2 = _cv2()
+    h, w = img.shape[:2]
+    out = img.copy()
+    poly = np.asarray(layout["polygon"], float)  # the ratios below need no unit scale
+    fy, cy = -float(layout["floor_y"]), float(layout["ceiling_y"])
+    lon = pixel2lonlat(0, np.arange(w), h, w)[0]
+    reach = ray_distance(poly, np.stack([np.sin(lon), -np.cos(lon)], 1))
+    x = np.arange(w)
+    for height in (-fy, cy):
+        row = lonlat2pixel(0.0, np.arctan2(height, reach), h, w)[0]
+        ok = np.isfinite(row)
+        pts = np.stack([x[ok], row[ok]], 1).round().astype(np.int32)
+        # no segment across the seam, nor across an occluding corner's jump
+        cut = (np.diff(pts[:, 0]) != 1) | (np.abs(np.diff(pts[:, 1])) > 2)
+        for part in np.split(pts, np.flatnonzero(cut) + 1):
+            if len(part) > 1:
+                cv2.polylines(out, [part.reshape(-1, 1, 2)], False, LAYOUT_COLOUR, 1,
+                              cv2.LINE_8)
+    dist = np.hypot(poly[:, 0], poly[:, 1])
+    u = poly / np.maximum(dist, 1e-12)[:, None]
+    seen = ray_distance(poly, u, margin=-1e-6) >= dist * (1 - 1e-6)
+    for (cx, cz), r in zip(poly[seen], dist[seen]):
+        j = int(round(float(lonlat2pixel(np.arctan2(cx, -cz), 0.0, h, w)[1])))
+        top, bottom = (int(round(float(lonlat2pixel(0.0, np.arctan2(y, r), h, w)[0])))
+                       for y in (cy, -fy))
+        cv2.line(out, (j, top), (j, bottom), LAYOUT_COLOUR, 1, cv2.LINE_8)
+    return out
 
 
 def _renders(mesh, w, h, threads=0, layout=None):
@@ -247,8 +289,13 @@ def preview_sheet(bundle, *, width=PANEL_W, photo=True, mesh=None, threads=0):
     shell = bundle.meta.get("layout_boundary")
     if shell:  # the network's room shell per column: where the walls meet floor, ceiling
         first = _shell_lines(base, shell)
+    layout = bundle.meta.get("layout")
+    if layout:  # the room layout as the camera sees it, over the network's
+        first = _layout_lines(first, layout)
     panels = [_label(first, ("rgb" if rgb is not None else "rgb (left out)")
-                     + (", room boundary (network)" if shell else "")),
+                     + ((", boundary (network)" if layout else ", room boundary (network)")
+                        if shell else "")
+                     + (", layout" if layout else "")),
               depth_panel(depth, "depth")]
     n = bundle.get("normals")
     panels.append(_label(_fit(((n * 0.5 + 0.5) * 255).clip(0, 255).astype(np.uint8), h, w),

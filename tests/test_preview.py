@@ -148,3 +148,47 @@ def test_the_room_layout_is_drawn_over_the_view_from_above(fitted):
     edge = rendered & ~cv2.erode(rendered.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
     close = cv2.dilate(edge.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool)
     assert close[near].mean() > 0.8
+
+
+def _hand_layout(poly, floor_y, ceiling_y):
+    """A layout dict (DESIGN.md §8) for a polygon around the camera, by hand."""
+    poly = np.asarray(poly, float)
+    walls = []
+    for a, b in zip(poly, np.roll(poly, -1, axis=0)):
+        m = np.array([b[1] - a[1], a[0] - b[0]]) / np.hypot(*(b - a))
+        c = float(m @ a)
+        m, c = (m, c) if c > 0 else (-m, -c)  # m away from the camera, c its distance
+        walls.append({"normal": [-m[0], 0.0, -m[1]], "d": c, "from": a.tolist(),
+                      "to": b.tolist(), "length": float(np.hypot(*(b - a)))})
+    return {"frame": "equirect-yup-v1", "metric": False, "camera_height": -floor_y,
+            "floor_y": floor_y, "ceiling_y": ceiling_y, "polygon": poly.tolist(),
+            "walls": walls}
+
+
+def test_the_room_layout_is_drawn_on_the_photo(fitted):
+    from popup_cli.preview import LAYOUT_COLOUR
+    from popup_cli.sphere import lonlat2pixel
+    # an L around the camera: the corner (-1, 3) lies behind the wall x = -1
+    poly = [(-3, -1), (1, -1), (1, 1), (-1, 1), (-1, 3), (-3, 3)]
+    b = Bundle(dict(fitted.arrays), {**fitted.meta, "layout": _hand_layout(poly, -1.0, 1.5)})
+    got = panel(preview_sheet(b, photo=False), 0, 0).astype(int)
+    plain = panel(preview_sheet(fitted, photo=False), 0, 0).astype(int)
+    drawn = np.abs(got - LAYOUT_COLOUR).sum(-1) < 30
+    assert not (np.abs(plain - LAYOUT_COLOUR).sum(-1) < 30).any()
+
+    def pixel(lon, lat):
+        i, j = lonlat2pixel(lon, lat, 256, 512)
+        return int(round(float(i))), int(round(float(j)))
+
+    # along +x (lon 90°) the wall x = 1 is 1 away: floor edge 45° down, ceiling 56.3° up
+    for lat in (-45.0, np.degrees(np.arctan(1.5))):
+        i, j = pixel(np.pi / 2, np.radians(lat))
+        assert drawn[i - 1:i + 2, j].any()
+    # a seen corner's vertical edge runs from the ceiling to the floor: (1, -1) at 135°
+    i_top, j = pixel(np.radians(135), np.arctan2(1.5, np.sqrt(2)))
+    i_bottom, _ = pixel(np.radians(135), np.arctan2(-1.0, np.sqrt(2)))
+    assert drawn[i_top + 3:i_bottom - 3, j - 1:j + 2].any(axis=1).all()
+    # the hidden corner's is not: at (-1, 3)'s longitude only the two edges cross
+    _, j = pixel(np.arctan2(-1, -3), 0.0)
+    assert drawn[40:, j].sum() <= 4
+    assert drawn[40:].sum() < 6 * 512  # the floor and ceiling lines, the corners: no more
