@@ -280,6 +280,8 @@ PILLAR_SHARE = 0.04  # two wall runs this narrow together (of the columns) in fr
 PILLAR_NEAR = 4.0  # ... or up to this many times wider in view, near the camera (1: no wider)
 PILLAR_WIDTH = 0.5  # ... and then at most this wide (camera heights)
 PILLAR_BESIDE = True  # ... or beside it, in front of the wall whose columns they take (False: no)
+PILLAR_ALONE = 0.5  # one such face goes where it stands at most this share of the corner's
+# distance away along the corner's ray (0: never; a chamfer lies near the corner it cuts)
 
 
 def _drop_pillars(runs, lines, w, fy=None, hidden=None):
@@ -289,31 +291,43 @@ def _drop_pillars(runs, lines, w, fy=None, hidden=None):
     lines along it: the two go and the neighbours take their columns, split at that
     ray (0: none dropped); or meet outside them, where both faces stand in front of the
     wall on their side (a wardrobe beside the corner, PILLAR_BESIDE): that wall takes
-    their columns. One narrow run (a chamfer, a short wall) is the room's. Two faces
+    their columns. One narrow run alone is the room's (a chamfer, a short wall), unless
+    it stands at most PILLAR_ALONE of the corner's distance away along the corner's
+    ray, which passes through it: a pillar whose side is unseen. Two faces
     up to PILLAR_NEAR times wider in view go where they stand at most half the corner's
     distance away and PILLAR_WIDTH camera heights (``fy``, the camera height in the
-    lines' units) wide: a pillar near the camera. ``hidden`` (W,) bool, when given, gets
-    the dropped faces' columns (the room's walls there are hidden behind them)."""
+    lines' units) wide: a pillar near the camera (one face alone, too). ``hidden`` (W,)
+    bool, when given, gets the dropped faces' columns (the room's walls there are
+    hidden behind them)."""
     lon = _column_lon(w)
     changed = True
-    while changed and len(runs) >= 5 and PILLAR_SHARE > 0:
+    while changed and len(runs) >= 4 and PILLAR_SHARE > 0:
         changed = False
         n = len(runs)
-        for i in range(n):
-            a, p1, p2, b = (runs[(i + s) % n] for s in (-1, 0, 1, 2))
-            wide = p1[2] + p2[2] > PILLAR_SHARE * w
-            if a[0] < 0 or b[0] < 0 or p1[2] + p2[2] > PILLAR_SHARE * w * PILLAR_NEAR or \
+        for i, m in ((i, m) for i in range(n) for m in (2, 1)):
+            if m == 2 and n < 5 or m == 1 and PILLAR_ALONE <= 0:
+                continue
+            a, b = runs[(i - 1) % n], runs[(i + m) % n]
+            faces = [runs[(i + s) % n] for s in range(m)]
+            span = sum(q[2] for q in faces)
+            wide = span > PILLAR_SHARE * w
+            if a[0] < 0 or b[0] < 0 or span > PILLAR_SHARE * w * PILLAR_NEAR or \
                     wide and fy is None:
                 continue
             c = _intersect(lines[a[0]], lines[b[0]])
             if c is None:
                 continue
-            cols = (p1[1] + np.arange(p1[2] + p2[2])) % w
+            cols = (faces[0][1] + np.arange(span)) % w
             lc = math.atan2(c[0], -c[1])
             off = _lon_offset(lon[cols], lc)
             k = int(np.argmin(off))
+            if m == 1:  # one face: well in front of the corner, on the corner's ray
+                f = _ray_point(lines[faces[0][0]], lc)
+                if off[k] > 2 * math.pi / w or f is None or \
+                        np.hypot(*f) > PILLAR_ALONE * np.hypot(*c):
+                    continue
             if wide:  # a pillar near the camera: half the corner's distance, PILLAR_WIDTH
-                near = [_ray_point(lines[q[0]], _mid_lon(lon, q)) for q in (p1, p2)]
+                near = [_ray_point(lines[q[0]], _mid_lon(lon, q)) for q in faces]
                 if off[k] > 2 * math.pi / w or any(f is None for f in near):
                     continue
                 dn = max(float(np.hypot(*f)) for f in near)
@@ -328,21 +342,21 @@ def _drop_pillars(runs, lines, w, fy=None, hidden=None):
                 k = 0 if (lc - lon[cols[0]] + math.pi) % (2 * math.pi) < math.pi else len(cols)
                 side = (b if k == 0 else a)[0]
                 hits = [(_ray_point(lines[q[0]], _mid_lon(lon, q)),
-                         _ray_point(lines[side], _mid_lon(lon, q))) for q in (p1, p2)]
+                         _ray_point(lines[side], _mid_lon(lon, q))) for q in faces]
                 if any(f is None or g is None or np.hypot(*f) >= np.hypot(*g)
                        for f, g in hits):
                     continue  # a face at or behind the wall: the room's own
             else:
                 rc = float(np.hypot(*c))
-                faces = [_ray_point(lines[p[0]], lc) for p in (p1, p2)]
-                if any(f is None or np.hypot(*f) >= rc for f in faces):
+                if any(f is None or np.hypot(*f) >= rc
+                       for f in (_ray_point(lines[q[0]], lc) for q in faces)):
                     continue  # a face at or behind the corner: the room's own walls
             a[2] += k
             if k < len(cols):
                 b[1], b[2] = int(cols[k]), b[2] + len(cols) - k
             if hidden is not None:
                 hidden[cols] = True
-            runs = [r for r in runs if r is not p1 and r is not p2]
+            runs = [r for r in runs if all(r is not q for q in faces)]
             changed = True
             break
     return runs

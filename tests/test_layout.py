@@ -359,7 +359,8 @@ def test_pillar_in_front_of_a_corner_is_not_the_rooms():
     (11° together) that hide the corner: the fitted walls' runs drop them and the two
     walls meet at the corner behind (_drop_pillars); a single narrow wall (a chamfer)
     stays, and so does the pillar with PILLAR_SHARE = 0. A box's two faces beside the
-    corner go as well (PILLAR_BESIDE), and a wider pillar near the camera (PILLAR_NEAR)."""
+    corner go as well (PILLAR_BESIDE), a wider pillar near the camera (PILLAR_NEAR), and
+    one face alone well in front of the corner (PILLAR_ALONE)."""
     from popup_cli import layout as L
     walls = [(0, (-2, -3), (2.5, -3)), (1, (2.5, -3), (2.5, 1.5)), (2, (2.5, 1.5), (-2, 1.5)),
              (3, (-2, 1.5), (-2, -3))]
@@ -414,6 +415,18 @@ def test_pillar_in_front_of_a_corner_is_not_the_rooms():
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(L, "PILLAR_NEAR", 1.0)
         assert len(L._drop_pillars([list(r) for r in runs], lines, 512, 1.5)) == 6
+    # one face alone (the pillar's side unseen) on the corner's ray: at 0.48 of the
+    # corner's distance it goes (PILLAR_ALONE); at 0.8 (nearer a chamfer's place) it stays
+    for x, z0, z1, goes in ((1.2, -1.8, -1.2, True), (2.0, -2.6, -2.0, False)):
+        lines[4] = (np.array([-1.0, 0.0]), x)
+        runs = [list(r) for r in L._runs(_column_ids(walls + [(4, (x, z0), (x, z1))]))]
+        assert sorted(r[0] for r in runs) == [0, 1, 2, 3, 4]
+        got = L._drop_pillars([list(r) for r in runs], lines, 512, 1.5)
+        assert sorted(r[0] for r in got) == ([0, 1, 2, 3] if goes else [0, 1, 2, 3, 4])
+        assert sum(r[2] for r in got) == 512
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(L, "PILLAR_ALONE", 0.0)
+            assert len(L._drop_pillars([list(r) for r in runs], lines, 512, 1.5)) == 5
 
 
 def test_runs_on_one_line_keep_the_wall_behind_a_door_leaf():
@@ -1021,14 +1034,20 @@ def test_layout_edges_put_the_wall_behind_a_wardrobe_onto_its_image_edges(tmp_pa
     --align): a wardrobe fills a corner, and the columns' wall pixels put the wall
     behind it 15 cm too near (2D IoU 0.934); the image's floor and ceiling edges of that
     wall agree on its distance (0.993), and so, from the maps alone, does the ceiling's
-    edge on it above the wardrobe (layout.CEILING_REACH, 0.978). --no-edges gives the
-    maps' outline back."""
+    edge on it above the wardrobe (layout.CEILING_REACH, 0.978). (The fitted walls'
+    outline, which these maps' exact planes give, is left out with PILLAR_ALONE = 0: the
+    wardrobe's face in front of the corner then stays and the outline is refused; with
+    it the wardrobe goes and the fitted walls give 0.998.) --no-edges gives the maps'
+    outline back, here on network-like maps (columns' outline 0.936, with edges 0.972)."""
     import popup_cli.layout as layout_module
     from popup_cli.align import align_bundle
+    from popup_cli.analytic import add_network_errors
     from popup_cli.synth import synth_scene
 
-    def chain(edges):
+    def chain(edges, network=False):
         b = synth_scene(31, 12, size=(256, 512), rooms="home")
+        if network:
+            b = add_network_errors(b, seed=12)
         true = np.array(b.meta["synth"]["floor_plan"])
         b.arrays.pop("planes")
         assert align_bundle(b).aligned and b.meta["align"]["manhattan"]
@@ -1040,13 +1059,19 @@ def test_layout_edges_put_the_wall_behind_a_wardrobe_onto_its_image_edges(tmp_pa
         assert b.meta["stages"][-1]["params"]["edges"] is edges
         return polygon_iou(np.array(lay["polygon"]), true), lay, b
 
-    with_edges, lay, b = chain(True)
-    without, lay_without, _ = chain(False)
-    assert with_edges >= 0.98 and without >= 0.97, (with_edges, without)
+    walls, lay, _ = chain(True)
+    assert walls >= 0.99 and "evidence" not in lay and len(lay["polygon"]) == 4
     with monkeypatch.context() as m:
+        m.setattr(layout_module, "PILLAR_ALONE", 0.0)
+        with_edges, lay, b = chain(True)
+        without, lay_without, _ = chain(False)
+        assert with_edges >= 0.98 and without >= 0.97, (with_edges, without)
+        assert lay["evidence"] == "columns" and lay["manhattan"] and len(lay["polygon"]) == 4
         m.setattr(layout_module, "CEILING_REACH", False)
         assert chain(False)[0] <= 0.95
-    assert lay["evidence"] == "columns" and lay["manhattan"] and len(lay["polygon"]) == 4
+    with_edges, lay, b = chain(True, network=True)
+    without, lay_without, _ = chain(False, network=True)
+    assert with_edges >= without + 0.02 and lay["evidence"] == "columns"
     src = tmp_path / "fit.npz"
     b.arrays.pop("layout_depth")
     b.meta.pop("layout")
