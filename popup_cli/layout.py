@@ -52,6 +52,8 @@ MODES = ("auto", "manhattan", "atlanta")
 OUTLINES = ("lines", "trace")
 LEVEL_COS = math.cos(math.radians(15))  # a horizontal plane's |n_y| at least
 WALL_SIN = math.sin(math.radians(15))  # a vertical plane's |n_y| at most
+CEILING_SLOPED = True  # a wall meets a sloped ceiling (a plane above, facing down, no wall) as
+# it meets a level one when the columns choose their walls (False: only level ones)
 SNAP_DEG = 15.0  # auto mode in a Manhattan frame: walls this close to x or z snap
 # ... and so do off-axis edges of the columns' outline seen within this of end-on (where
 # the outline jumps between walls at two depths: on HorizonNet's demo 2D IoU 0.714 ->
@@ -560,7 +562,8 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
     walls = np.flatnonzero(is_w)
     if len(walls) == 0:
         raise ProcessingError("no vertical planes (walls) were fitted: cannot make a layout")
-    cols = _column_walls(labels, is_c, is_f, is_w, depth, lat)
+    meets_c = is_c | (planes[:, 1] < -WALL_SIN) if CEILING_SLOPED else is_c
+    cols = _column_walls(labels, meets_c, is_f, is_w, depth, lat)
     lines = {int(i): _wall_line(planes, i) for i in walls}
 
     def same(l1, l2):

@@ -546,6 +546,19 @@ def _aligned_synth_layout(index, rooms, **flags):
         return layout_bundle(b, camera_height=s["camera_height"]), plan
 
 
+def test_walls_meet_a_sloped_ceiling():
+    """Large room 5: five walls under a ceiling sloped 15°, a low cabinet in a corner.
+    Its columns take the walls that meet the sloped ceiling above the cabinet
+    (CEILING_SLOPED), not the cabinet's faces that meet the floor: the fitted walls
+    give the five corners. With only level ceilings counted the cabinet's two faces
+    stand in for the corner (8 corners, 0.947)."""
+    lay, plan = _aligned_synth_layout(5, "large")
+    assert lay.get("evidence", "planes") == "planes" and len(lay["polygon"]) == 5
+    assert polygon_iou(lay["polygon"], plan) > 0.99 and _corner_error(lay["polygon"], plan) < 0.05
+    lay, _ = _aligned_synth_layout(5, "large", CEILING_SLOPED=False)
+    assert len(lay["polygon"]) == 8 and polygon_iou(lay["polygon"], plan) < 0.96
+
+
 def test_fitted_walls_off_the_axes_stay_so_and_snapped_neighbours_merge():
     """Home room 13, a free 9-wall room in a Manhattan frame: two of its walls run 5°
     and 14.5° off the axes, which the fitted walls' pixels say (SNAP_FIT_TOL: snapped,
