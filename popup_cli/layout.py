@@ -662,15 +662,22 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
 
 SLIVER = 0.1  # a fitted wall this short (camera heights) between two that meet is a corner's
 # (0: kept)
+SLIVER_BEND_DEG = 1.0  # ... and one between two that bend by this to EDGE_NEIGHBOUR_DEG (where
+# their lines' crossing is ill-posed) becomes the corner at its middle (90: kept)
 
 
 def _drop_slivers(poly, max_len):
     """An outline without walls shorter than ``max_len`` between two neighbours that
     meet at EDGE_NEIGHBOUR_DEG or more within ``max_len`` of it, shortest first: their
     corner instead (a plane fitted across a room's corner cuts it by a few centimetres;
-    a chamfer that short is none). At least 4 walls stay."""
+    a chamfer that short is none). Between two that meet at a shallower angle (a bend
+    of a few degrees: their lines' crossing moves far with a small error in either;
+    the fitted planes leave a step there), the middle of the short wall is their corner
+    where they bend by SLIVER_BEND_DEG or more (a jog between parallel walls stays).
+    At least 4 walls stay."""
     poly = np.asarray(poly, float)
     sin_min = math.sin(math.radians(EDGE_NEIGHBOUR_DEG))
+    sin_bend = math.sin(math.radians(SLIVER_BEND_DEG))
     while len(poly) > 4:
         n = len(poly)
         length = np.hypot(*(np.roll(poly, -1, 0) - poly).T)
@@ -679,9 +686,14 @@ def _drop_slivers(poly, max_len):
                 return poly
             a, b = poly[i], poly[(i + 1) % n]
             prev, nxt = _edge_line(poly[(i - 1) % n], a), _edge_line(b, poly[(i + 2) % n])
-            x = _intersect(prev, nxt)
-            if x is None or abs(prev[0][0] * nxt[0][1] - prev[0][1] * nxt[0][0]) < sin_min \
-                    or np.hypot(*(x - (a + b) / 2)) > max_len:
+            cross = abs(prev[0][0] * nxt[0][1] - prev[0][1] * nxt[0][0])
+            if cross >= sin_min:
+                x = _intersect(prev, nxt)
+                if x is None or np.hypot(*(x - (a + b) / 2)) > max_len:
+                    continue
+            elif cross >= sin_bend and prev[0] @ nxt[0] > 0:
+                x = (a + b) / 2  # a shallow bend
+            else:
                 continue
             cand = np.array([x if k == i else poly[k] for k in range(n) if k != (i + 1) % n])
             if is_simple(cand) and point_in_polygon(cand, 0.0, 0.0):

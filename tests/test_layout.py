@@ -497,6 +497,20 @@ def test_a_sliver_across_a_corner_goes_and_a_chamfer_stays():
     chamfer = np.array([[-2.0, -3.0], [2.0, -3.0], [2.5, -2.5], [2.5, 1.5], [-2.0, 1.5]])
     assert np.array_equal(_drop_slivers(chamfer, 0.1), chamfer)
     assert np.array_equal(_drop_slivers(cut, 0.0), cut)
+    # a 6° bend whose fitted walls leave a 4 cm step: one corner in the step's middle
+    # (their lines cross 0.38 away); a step between parallel walls (a jog) stays
+    t = np.tan(np.radians(6.0))
+    bend = np.array([[-2.0, -3.0], [0.0, -3.0], [0.0, -3.04], [2.5, -3.04 + 2.5 * t],
+                     [2.5, 1.5], [-2.0, 1.5]])
+    got = _drop_slivers(bend, 0.1)
+    assert len(got) == 5 and np.allclose(got[1], [0.0, -3.02])
+    jog = np.array([[-2.0, -3.0], [0.0, -3.0], [0.0, -3.04], [2.5, -3.04], [2.5, 1.5],
+                    [-2.0, 1.5]])
+    assert np.array_equal(_drop_slivers(jog, 0.1), jog)
+    from popup_cli import layout as L
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(L, "SLIVER_BEND_DEG", 90.0)
+        assert np.array_equal(_drop_slivers(bend, 0.1), bend)
 
 
 def test_fitted_walls_in_front_of_the_seen_walls_do_not_agree():
