@@ -577,15 +577,19 @@ def test_fitted_walls_off_the_axes_stay_so_and_snapped_neighbours_merge():
     """Home room 13, a free 9-wall room in a Manhattan frame: two of its walls run 5°
     and 14.5° off the axes, which the fitted walls' pixels say (SNAP_FIT_TOL: snapped,
     IoU 0.977, corners 36 cm off), and two near-parallel walls meet in two corners
-    5 mm apart (CORNER_MERGE: one; without, the outline folds and the columns' route
-    gives 0.92). Large room 15, a rectangle: a wall's two planes snapped onto one line
-    are one wall (SNAPPED_MERGE: else 6 corners)."""
+    5 mm apart (CORNER_MERGE: one; so does the shallow bend's rule, SLIVER_BEND_DEG;
+    without either, the outline folds and the columns' route gives 0.92). Large room
+    15, a rectangle: a wall's two planes snapped onto one line are one wall
+    (SNAPPED_MERGE: else 6 corners)."""
     lay, plan = _aligned_synth_layout(13, "home")
     assert lay.get("evidence", "planes") == "planes" and len(lay["polygon"]) == 9
     assert polygon_iou(lay["polygon"], plan) > 0.99 and _corner_error(lay["polygon"], plan) < 0.05
-    for flags in ({"SNAP_FIT_TOL": math.inf}, {"CORNER_MERGE": 1e-6}):
+    for flags in ({"SNAP_FIT_TOL": math.inf}, {"CORNER_MERGE": 1e-6, "SLIVER_BEND_DEG": 90.0}):
         lay, _ = _aligned_synth_layout(13, "home", **flags)
         assert polygon_iou(lay["polygon"], plan) < 0.98, flags
+    for flags in ({"CORNER_MERGE": 1e-6}, {"SLIVER_BEND_DEG": 90.0}):
+        lay, _ = _aligned_synth_layout(13, "home", **flags)
+        assert polygon_iou(lay["polygon"], plan) > 0.99, flags
     lay, plan = _aligned_synth_layout(15, "large")
     assert len(lay["polygon"]) == 4 and polygon_iou(lay["polygon"], plan) > 0.99
     lay, _ = _aligned_synth_layout(15, "large", SNAPPED_MERGE=False)
