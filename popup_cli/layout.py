@@ -116,6 +116,30 @@ def _plane_directions(planes, walls, areas):
     return out
 
 
+FRAME_TILT_DEG = 2.0  # an aligned Manhattan frame turns onto the fitted walls' own axes where
+# the walls within this of its axes (half their area at least) ... (0: the alignment's as it is)
+FRAME_TILT_RMS = 0.2  # ... agree on them within this (degrees, area-weighted RMS: exact planes)
+
+
+def _frame_tilt(planes, walls, areas):
+    """Degrees the fitted walls' own axes lie turned from the aligned frame's (from +x
+    towards +z): the area-weighted mean of the walls within FRAME_TILT_DEG of an axis,
+    where those hold half the walls' area and agree within FRAME_TILT_RMS; 0 otherwise
+    (a network's rough planes scatter by degrees). The alignment's vanishing points
+    can be 0.5-1° off in yaw, a few centimetres at a far wall; exact planes are not."""
+    if not len(walls) or FRAME_TILT_DEG <= 0:
+        return 0.0
+    n = planes[walls]
+    dev = (np.degrees(np.arctan2(n[:, 2], n[:, 0])) + 45.0) % 90.0 - 45.0
+    wts = np.asarray(areas, float)[walls]
+    near = np.abs(dev) <= FRAME_TILT_DEG
+    if not wts.sum() > 0 or wts[near].sum() < 0.5 * wts.sum():
+        return 0.0
+    mean = float(np.average(dev[near], weights=wts[near]))
+    rms = math.sqrt(float(np.average((dev[near] - mean) ** 2, weights=wts[near])))
+    return mean if rms <= FRAME_TILT_RMS and abs(mean) >= 0.05 else 0.0
+
+
 def _height_from_pixels(depth, lat, sign):
     """Median |y| of the pixels looking more than 50° down (sign −1) or up (+1)."""
     m = (depth > 0) & (sign * lat > math.radians(50))
@@ -2341,6 +2365,15 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", c
         if dirs is not None and len(dirs) == 2:  # (a chamfer's direction: walls stay free)
             return _layout_in_walls_frame(bundle, dirs, camera_height=camera_height,
                                           outline=outline, columns=columns, edges=edges)
+    elif mode in ("auto", "manhattan") and align.get("manhattan") and \
+            align.get("frame_turns", 0) < 2:  # (a turned copy's walls are on its axes)
+        tilt = _frame_tilt(np.asarray(planes, float), walls, weights)
+        if tilt:  # the walls' own axes, a fraction of a degree off the alignment's
+            return _layout_in_walls_frame(
+                bundle, [tilt, tilt + 90.0], mode=mode, camera_height=camera_height,
+                outline=outline, columns=columns, edges=edges,
+                wall_directions=None if align.get("wall_directions_deg") is None else
+                [d if d in (0.0, 90.0) else d - tilt for d in align["wall_directions_deg"]])
     if camera_height is not None:
         if not camera_height > 0:
             raise InputError(f"camera height must be > 0 metres, got {camera_height}")
@@ -2373,13 +2406,15 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", c
     return lay
 
 
-def _layout_in_walls_frame(bundle, dirs, **kw):
-    """:func:`layout_bundle` (auto) of a bundle that was not aligned to a Manhattan
-    frame (popup align refused it: too few lines in a dark or bare room) but whose
-    fitted walls run along those two perpendicular directions only (``dirs``, from
-    :func:`_plane_directions`): on a copy turned about the vertical so that they are x
-    and z, as an aligned one, the result turned back. The bundle's own frame is kept
-    (``rotation`` as before)."""
+def _layout_in_walls_frame(bundle, dirs, mode="auto", wall_directions=(0.0, 90.0), **kw):
+    """:func:`layout_bundle` of a bundle that was not aligned to a Manhattan frame
+    (popup align refused it: too few lines in a dark or bare room) but whose fitted
+    walls run along those two perpendicular directions only (``dirs``, from
+    :func:`_plane_directions`), or was aligned a fraction of a degree off its walls
+    (:func:`_frame_tilt`): on a copy turned about the vertical so that they are x and
+    z, as an aligned one (``wall_directions``: the image's wall directions in the turned
+    frame), the result turned back. The bundle's own frame is kept (``rotation`` as
+    before)."""
     import copy
 
     from popup_cli.align import rotate_bundle
@@ -2392,8 +2427,11 @@ def _layout_in_walls_frame(bundle, dirs, **kw):
     rotate_bundle(turned, rot)  # (a turn about the vertical: the boundary's columns shift)
     h, w = bundle.shape
     turned.meta["align"] = {"rotation": rot.tolist(), "manhattan": True,
-                            "wall_directions_deg": [0.0, 90.0]}
-    lay = layout_bundle(turned, mode="auto", **kw)
+                            "wall_directions_deg": None if wall_directions is None else
+                            [float(d) for d in wall_directions],
+                            "frame_turns": (bundle.meta.get("align") or {}).get("frame_turns",
+                                                                                0) + 1}
+    lay = layout_bundle(turned, mode=mode, **kw)
 
     def back(x, z):
         return [round(c * x - s * z, 6), round(s * x + c * z, 6)]

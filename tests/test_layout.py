@@ -560,6 +560,30 @@ def _aligned_synth_layout(index, rooms, **flags):
         return layout_bundle(b, camera_height=s["camera_height"]), plan
 
 
+def test_an_aligned_frame_turns_onto_the_fitted_walls_own_axes():
+    """Large room 4, a 7 x 7 m rectangle: the alignment's yaw is 0.85° off its walls,
+    7-10 cm at its far corners; the exact fitted walls agree on their own axes, and the
+    layout is made in those (FRAME_TILT_DEG), the result turned back. Rough planes
+    (1° scatter), or walls mostly off the axes, leave the alignment's frame as it is."""
+    from popup_cli import layout as L
+    lay, plan = _aligned_synth_layout(4, "large")
+    assert polygon_iou(lay["polygon"], plan) > 0.995 and _corner_error(lay["polygon"], plan) < 0.03
+    e = np.diff(np.r_[lay["polygon"], lay["polygon"][:1]], axis=0)
+    turn = np.degrees(np.arctan2(e[:, 1], e[:, 0])) % 90
+    assert np.allclose(np.minimum(turn, 90 - turn), 0.85, atol=0.05)  # still a rectangle
+    lay, _ = _aligned_synth_layout(4, "large", FRAME_TILT_DEG=0.0)
+    assert polygon_iou(lay["polygon"], plan) < 0.985 and _corner_error(lay["polygon"], plan) > 0.08
+
+    def planes(degs):
+        t = np.radians(degs)
+        return np.c_[np.cos(t), np.zeros(len(t)), np.sin(t), np.full(len(t), 2.0)]
+    walls, areas = np.arange(4), np.array([4.0, 3.0, 4.0, 3.0])
+    assert L._frame_tilt(planes([0.6, 90.6, 180.6, 270.6]), walls, areas) == pytest.approx(0.6)
+    assert L._frame_tilt(planes([0.6, 91.8, 179.2, 270.4]), walls, areas) == 0.0
+    # (the two walls on the axes hold under half the walls' area)
+    assert L._frame_tilt(planes([0.6, 95.0, 194.5, 270.6]), walls, np.array([3.0, 5, 5, 3])) == 0.0
+
+
 def test_walls_meet_a_sloped_ceiling():
     """Large room 5: five walls under a ceiling sloped 15°, a low cabinet in a corner.
     Its columns take the walls that meet the sloped ceiling above the cabinet
