@@ -122,7 +122,6 @@ def _shell_lines(img, shell):
     boundaries drawn on it."""
     from popup_cli.predict import resample_columns
     from popup_cli.sphere import lonlat2pixel
-    cv2 = _cv2()
     h, w = img.shape[:2]
     out = img.copy()
     lat = np.stack([np.asarray(shell.get("floor_lat", []), float),
@@ -130,16 +129,25 @@ def _shell_lines(img, shell):
     if lat.shape[1] < 2:
         return out
     lat = resample_columns(lat, w)
-    x = np.arange(w)
     for row, colour in zip(lat, ((230, 40, 40), (40, 220, 40))):
-        y = lonlat2pixel(0.0, row, h, w)[0]
-        ok = np.isfinite(y)
-        pts = np.stack([x[ok], y[ok]], 1).round().astype(np.int32)
-        # no segment across the seam: split where consecutive columns jump
-        for part in np.split(pts, np.flatnonzero(np.diff(pts[:, 0]) != 1) + 1):
-            if len(part) > 1:
-                cv2.polylines(out, [part.reshape(-1, 1, 2)], False, colour, 1, cv2.LINE_8)
+        _draw_rows(out, lonlat2pixel(0.0, row, h, w)[0], colour)
     return out
+
+
+def _draw_rows(img, rows, colour, max_jump=None):
+    """Draw on ``img`` (in place) the line through one row per column (``rows``, (W,)
+    float, NaN or inf where none), not across the ±180° seam, nor where consecutive
+    columns' rows differ by more than ``max_jump`` pixels (an occluding corner)."""
+    cv2 = _cv2()
+    x = np.arange(len(rows))
+    ok = np.isfinite(rows)
+    pts = np.stack([x[ok], rows[ok]], 1).round().astype(np.int32)
+    cut = np.diff(pts[:, 0]) != 1
+    if max_jump is not None:
+        cut |= np.abs(np.diff(pts[:, 1])) > max_jump
+    for part in np.split(pts, np.flatnonzero(cut) + 1):
+        if len(part) > 1:
+            cv2.polylines(img, [part.reshape(-1, 1, 2)], False, colour, 1, cv2.LINE_8)
 
 
 LAYOUT_COLOUR = (255, 200, 40)  # the room layout drawn over the photo and the view from above
@@ -150,28 +158,19 @@ def _layout_lines(img, layout):
     LAYOUT_COLOUR, as the camera sees the shell: where each wall meets the floor and the
     ceiling, and the vertical edge at each corner the camera sees (a corner hidden
     behind a nearer wall is not drawn). Checked with :func:`check_layout` first."""
-    from popup_cli.layout import check_layout
+    from popup_cli.layout import _reach, check_layout
     from popup_cli.polygon import ray_distance
-    from popup_cli.sphere import lonlat2pixel, pixel2lonlat
+    from popup_cli.sphere import lonlat2pixel
     check_layout(layout)
     cv2 = _cv2()
     h, w = img.shape[:2]
     out = img.copy()
     poly = np.asarray(layout["polygon"], float)  # the ratios below need no unit scale
     fy, cy = -float(layout["floor_y"]), float(layout["ceiling_y"])
-    lon = pixel2lonlat(0, np.arange(w), h, w)[0]
-    reach = ray_distance(poly, np.stack([np.sin(lon), -np.cos(lon)], 1))
-    x = np.arange(w)
+    reach = _reach(poly, w)
     for height in (-fy, cy):
-        row = lonlat2pixel(0.0, np.arctan2(height, reach), h, w)[0]
-        ok = np.isfinite(row)
-        pts = np.stack([x[ok], row[ok]], 1).round().astype(np.int32)
-        # no segment across the seam, nor across an occluding corner's jump
-        cut = (np.diff(pts[:, 0]) != 1) | (np.abs(np.diff(pts[:, 1])) > 2)
-        for part in np.split(pts, np.flatnonzero(cut) + 1):
-            if len(part) > 1:
-                cv2.polylines(out, [part.reshape(-1, 1, 2)], False, LAYOUT_COLOUR, 1,
-                              cv2.LINE_8)
+        _draw_rows(out, lonlat2pixel(0.0, np.arctan2(height, reach), h, w)[0],
+                   LAYOUT_COLOUR, max_jump=2)
     dist = np.hypot(poly[:, 0], poly[:, 1])
     u = poly / np.maximum(dist, 1e-12)[:, None]
     seen = ray_distance(poly, u, margin=-1e-6) >= dist * (1 - 1e-6)
