@@ -1273,7 +1273,7 @@ def _edge_offset(edges, idx, fy, cy, view, foot=False):
 
 
 EDGE_CEILING_ALONE = 0.5  # a ceiling edge alone over this share of the view moves a wall (inf: no)
-EDGE_CEILING_ALONE_WINDOW = 1.08  # ... within this factor of the wall's distance
+EDGE_CEILING_ALONE_WINDOW = 1.2  # ... within this factor of the wall's distance (1.08: as before)
 
 
 def _ceiling_alone(edges, idx, d0, cy, view):

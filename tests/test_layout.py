@@ -539,14 +539,18 @@ def test_fitted_walls_in_front_of_the_seen_walls_do_not_agree():
         assert L._agrees(rect * 1.03, measured)
 
 
-def _aligned_synth_layout(index, rooms, **flags):
+def _aligned_synth_layout(index, rooms, network=False, **flags):
     """popup synth's room (seed 31) at 256x512 aligned, segmented, fitted and laid out
-    (exact maps, its camera height) with layout's module constants ``flags`` set:
-    the layout and the true plan in the aligned frame."""
+    (exact maps, or network-like ones: analytic.add_network_errors, seed ``index``; its
+    camera height) with layout's module constants ``flags`` set: the layout and the
+    true plan in the aligned frame."""
     from popup_cli import layout as L
     from popup_cli.align import align_bundle
+    from popup_cli.analytic import add_network_errors
     from popup_cli.synth import synth_scene
     b = synth_scene(31, index, size=(256, 512), rooms=rooms)
+    if network:
+        b = add_network_errors(b, seed=index)
     s = b.meta["synth"]
     plan = np.array(s["floor_plan"])
     if align_bundle(b).aligned:
@@ -582,6 +586,17 @@ def test_an_aligned_frame_turns_onto_the_fitted_walls_own_axes():
     assert L._frame_tilt(planes([0.6, 91.8, 179.2, 270.4]), walls, areas) == 0.0
     # (the two walls on the axes hold under half the walls' area)
     assert L._frame_tilt(planes([0.6, 95.0, 194.5, 270.6]), walls, np.array([3.0, 5, 5, 3])) == 0.0
+
+
+def test_a_ceiling_edge_alone_moves_a_network_wall_up_to_a_fifth():
+    """Home room 15 from network-like maps (a rectangle with a doorway): the x = -3.17
+    wall, which the smooth depth error puts 9 % too far (3.46), has furniture along its
+    foot and its ceiling edge alone across its view; within EDGE_CEILING_ALONE_WINDOW
+    (20 %) it moves onto it (3.18): 0.984; within 8 % (as before) it stays, 0.945."""
+    lay, plan = _aligned_synth_layout(15, "home", network=True)
+    assert lay["evidence"] == "columns" and polygon_iou(lay["polygon"], plan) > 0.98
+    lay, _ = _aligned_synth_layout(15, "home", network=True, EDGE_CEILING_ALONE_WINDOW=1.08)
+    assert polygon_iou(lay["polygon"], plan) < 0.95
 
 
 def test_walls_meet_a_sloped_ceiling():
@@ -1040,7 +1055,7 @@ def test_fit_edges_turns_a_free_wall_onto_its_edges_direction():
 
 def test_fit_edges_moves_a_wall_onto_a_long_ceiling_edge_alone_where_the_depth_is_rough():
     """No floor line along the wall (furniture all along its foot): a ceiling edge over
-    half its view, within 8 % of it, moves it (EDGE_CEILING_ALONE) where the columns'
+    half its view, within 20 % of it, moves it (EDGE_CEILING_ALONE) where the columns'
     distances scatter that much anyway (a network's: the move must explain them within
     EDGE_TURN_RMS of the wall as it was); exact distances keep it; so does a short edge,
     one too far off, or the switch off."""
@@ -1053,7 +1068,7 @@ def test_fit_edges_moves_a_wall_onto_a_long_ceiling_edge_alone_where_the_depth_i
                                [[-2, -1.56], [2, -1.56]], atol=1e-9)
     np.testing.assert_array_equal(L._fit_edges(room, edge, 1.0, 1.5, _column_distances(room)),
                                   room)
-    for lines in ([(front, 1.6, False, 0, 40)], [(front, 1.7, False, 0, 60)]):
+    for lines in ([(front, 1.6, False, 0, 40)], [(front, 1.85, False, 0, 60)]):
         np.testing.assert_array_equal(L._fit_edges(room, _edges(lines), 1.0, 1.5, rough), room)
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(L, "EDGE_CEILING_ALONE", np.inf)
