@@ -948,7 +948,8 @@ def _line_polygon(dist, penalty=None, directions=None, free_penalty=math.inf, we
     mw = float(np.mean(base))
     normals = None if directions is None else \
         [(-math.sin(math.radians(t)), math.cos(math.radians(t))) for t in directions]
-    pen = (LINE_PENALTY if penalty is None else penalty) * n / 256  # residuals are summed over points: scale with their count
+    # residuals are summed over points: the penalty scales with their count
+    pen = (LINE_PENALTY if penalty is None else penalty) * n / 256
     free_pen = free_penalty * pen
 
     # the cost of every run the passes below can ask for, by its end j and its length m
@@ -1173,7 +1174,8 @@ EDGE_DIR_DEG = 2.0  # an image line's direction in the plan within this of the w
 EDGE_WINDOW = 1.35  # a wall moves to the image's edges at most this factor nearer or farther
 EDGE_TOL = 0.02  # lines within this relative distance of each other count as one edge
 EDGE_KEEP = 0.02  # a wall this near its edges' distance stays (LSD's scatter; 0: moves)
-EDGE_BRACKET = 0.12  # a wall between its ceiling edge and a foot line this near beyond stays (-1: off)
+EDGE_BRACKET = 0.12  # a wall between its ceiling edge and a foot line this near beyond stays
+# (-1: off)
 EDGE_FLOOR_RISE = 1.12  # floor-side lines up to this factor beyond the ceiling edge confirm it
 EDGE_CEILING_SHARE = 0.25  # the ceiling edge's lines span at least this share of the view
 EDGE_MIN_DEG = 2.0  # the floor-side and the ceiling lines each span at least this
@@ -1334,8 +1336,8 @@ def _covered(ends, lon_a, view):
     return float(((grid[None, :] - start) % (2 * math.pi) <= s).any(0).mean())
 
 
-EDGE_JOG_MAX = 1.0  # a jog this short (camera heights) under one straight ceiling edge goes (0: no jog
-# merging and no notch filling: _merge_jogs, _fill_notches)
+EDGE_JOG_MAX = 1.0  # a jog this short (camera heights) under one straight ceiling edge goes
+# (0: no jog merging and no notch filling: _merge_jogs, _fill_notches)
 
 
 def _merge_jogs(poly, edges, fy, cy):
@@ -1512,13 +1514,13 @@ def _explains(measured, f, line):
 def _fit_edges(poly, edges, fy, cy, measured=None):
     """The outline with each wall moved onto the image's floor and ceiling edges along
     it (:func:`_edge_offset`), or without a ceiling edge onto its foot when that is
-    more than EDGE_FOOT_KEEP off (:func:`_foot_offset`), the widest walls in view first. A wall moves only when
-    its neighbours meet it at EDGE_NEIGHBOUR_DEG or more and the outline stays simple,
-    around the camera, with every edge its own way round. The ceiling's height stays
-    the planes' (voted from the walls' floor/ceiling line pairs it settled on a wrong
-    pairing, 3 % low on a popup synth room, and moved the walls with it; so did each
-    wall's ceiling lines taken at the height of the ceiling plane over it, on a
-    network's ceiling fitted as several planes). A wall that lies between its ceiling
+    more than EDGE_FOOT_KEEP off (:func:`_foot_offset`), the widest walls in view first.
+    A wall moves only when its neighbours meet it at EDGE_NEIGHBOUR_DEG or more and the
+    outline stays simple, around the camera, with every edge its own way round. The
+    ceiling's height stays the planes' (voted from the walls' floor/ceiling line pairs
+    it settled on a wrong pairing, 3 % low on a popup synth room, and moved the walls
+    with it; so did each wall's ceiling lines taken at the height of the ceiling plane
+    over it, on a network's ceiling fitted as several planes). A wall that lies between its ceiling
     edge and a foot line at most EDGE_BRACKET beyond it stays: both bound it, and LSD
     places a soft ceiling edge a row off (4 % at 256x512). A free wall whose own
     direction finds no edge may turn onto its lines (:func:`_turned_frame`); a wall with

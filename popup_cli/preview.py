@@ -77,7 +77,8 @@ def _scale_bar(img, hi, cmap="turbo", unit="m"):
     h, w = img.shape[:2]
     x0, x1, y0 = 40, w - 40, h - 34
     ramp = np.linspace(0, hi, x1 - x0)[None, :].repeat(10, 0)
-    img[y0 - 4:h - 2, x0 - 30:x1 + 30] = (img[y0 - 4:h - 2, x0 - 30:x1 + 30] * 0.3).astype(np.uint8)
+    box = (slice(y0 - 4, h - 2), slice(x0 - 30, x1 + 30))
+    img[box] = (img[box] * 0.3).astype(np.uint8)
     img[y0:y0 + 10, x0:x1] = _colorize(ramp, 0, hi, cmap)
     ticks = np.linspace(0, hi, 5)
     for t in ticks:
