@@ -1160,7 +1160,7 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
     if rgb is not None and len(poly) >= 3 and point_in_polygon(poly, 0.0, 0.0):
         edges = image_edges(rgb)
         poly = _merge_jogs(_fill_notches(poly, edges, fy, cy, notch_met), edges, fy, cy)
-        poly = _fit_edges(poly, edges, fy, cy, dist)
+        poly = _snap_occluding_corners(_fit_edges(poly, edges, fy, cy, dist), edges, fy, cy)
     if len(poly) < 3 or not point_in_polygon(poly, 0.0, 0.0):
         raise ProcessingError("the walls do not close a polygon around the camera")
     out = _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen)
@@ -1196,12 +1196,17 @@ def image_edges(rgb):
     camera per unit of height (a line at height |y| lies k·|y| away in the plan),
     ``floor`` (N,) bool (below the horizon), ``lon`` (N,) the longitude of its middle,
     ``span`` (N,) its angular length in radians, ``ends`` (N, 2) the longitudes of its
-    two ends.
+    two ends; and the vertical segments (a room's corners, a door's jambs):
+    ``v_lon`` (M,) their longitudes, ``v_lat`` (M, 2) the latitudes of their ends,
+    lower first.
     """
     from popup_cli.align import line_normals
 
     n, weight, ends = line_normals(rgb)
     lat = np.arcsin(np.clip(ends[..., 1], -1, 1))
+    vert = np.abs(n[:, 1]) < math.sin(math.radians(VERTICAL_DEG))
+    v_mid = ends[vert].sum(1)
+    verticals = {"v_lon": np.arctan2(v_mid[:, 0], -v_mid[:, 2]), "v_lat": np.sort(lat[vert], 1)}
     horiz = np.hypot(n[:, 0], n[:, 2])
     low = math.radians(EDGE_MIN_LAT_DEG)
     floor, ceil = (lat < -low).all(1), (lat > low).all(1)
@@ -1212,7 +1217,72 @@ def image_edges(rgb):
     plan *= np.where((plan * mid[:, [0, 2]]).sum(1) < 0, -1.0, 1.0)[:, None]
     return {"normal": plan, "k": np.abs(n[:, 1]) / horiz, "floor": floor,
             "lon": np.arctan2(mid[:, 0], -mid[:, 2]), "span": weight,
-            "ends": np.arctan2(ends[..., 0], -ends[..., 2])}
+            "ends": np.arctan2(ends[..., 0], -ends[..., 2]), **verticals}
+
+
+VERTICAL_DEG = 1.0  # a line segment whose great circle's normal lies this near the horizon
+# is vertical (an aligned panorama's: within its alignment's error)
+CORNER_SNAP_DEG = 1.5  # an occluding corner of the columns' outline moves onto a vertical
+# segment this near it in longitude ... (0: stays)
+CORNER_SNAP_COVER = 0.5  # ... that covers this share of the wall's height seen at the corner
+
+
+def _snap_occluding_corners(poly, edges, fy, cy):
+    """The columns' outline with each occluding corner (the nearer end of a wall the
+    camera cannot see: a jog along a ray, or one seen from behind) moved along its
+    wall onto the image's vertical edge there: the longest vertical segment within
+    CORNER_SNAP_DEG of it covering CORNER_SNAP_COVER of the corner's height from floor
+    (−fy) to ceiling (cy) as seen. The jog's far end follows on the far wall, along the
+    new ray (a jog along a ray) or square to the far wall. The columns put the corner
+    at a jump of their distances, a column or two off on exact maps and more where a
+    network's depth blurs the jump; the photo's edge is sharp."""
+    poly = np.asarray(poly, float)
+    n = len(poly)
+    if CORNER_SNAP_DEG <= 0 or edges is None or not len(edges.get("v_lon", ())) or n < 4:
+        return poly
+    lon = np.arctan2(poly[:, 0], -poly[:, 1])
+    step = (np.roll(lon, -1) - lon + math.pi) % (2 * math.pi) - math.pi
+    turn = 1.0 if np.sum(step) > 0 else -1.0  # the order the visible walls go round
+    for i in range(n):  # the wall from corner i to i + 1
+        if turn * step[i] > math.radians(0.2):
+            continue  # seen from in front
+        j = (i + 1) % n
+        near, far = (i, j) if np.hypot(*poly[i]) < np.hypot(*poly[j]) else (j, i)
+        side = (near - 1) % n if near == i else (near + 1) % n  # its visible wall's far end
+        beyond = (far + 1) % n if far == j else (far - 1) % n
+        c, r = poly[near], float(np.hypot(*poly[near]))
+        low, high = -math.atan2(fy, r), math.atan2(cy, r)
+        rel = (edges["v_lon"] - lon[near] + math.pi) % (2 * math.pi) - math.pi
+        cover = np.maximum(np.minimum(edges["v_lat"][:, 1], high) -
+                           np.maximum(edges["v_lat"][:, 0], low), 0.0)
+        cand = np.flatnonzero((np.abs(rel) <= math.radians(CORNER_SNAP_DEG)) & (cover > 0))
+        if not len(cand):
+            continue
+        # one edge is often several segments (split where lines cross it): grouped
+        group = np.abs(rel[cand][:, None] - rel[cand][None, :]) < math.radians(VERTICAL_DEG / 2)
+        total = group @ cover[cand]
+        k = int(np.argmax(total))
+        if total[k] < CORNER_SNAP_COVER * (high - low):
+            continue
+        members = cand[group[k]]
+        t = lon[near] + float(np.average(rel[members], weights=cover[members]))
+        near_line, far_line = _edge_line(poly[side], c), _edge_line(poly[far], poly[beyond])
+        c2 = _ray_point(near_line, t)
+        if c2 is None or np.hypot(*(c2 - c)) > 0.1 * r:
+            continue
+        if abs(step[i]) < math.radians(0.2):  # along the ray: the far end on the new ray
+            f2 = _ray_point(far_line, t)
+        else:  # square to the far wall
+            f2 = c2 - (far_line[0] @ c2 + far_line[1]) * far_line[0]
+        if f2 is None:
+            continue
+        cand = poly.copy()
+        cand[near], cand[far] = c2, f2
+        if is_simple(cand) and point_in_polygon(cand, 0.0, 0.0):
+            poly = cand
+            lon = np.arctan2(poly[:, 0], -poly[:, 1])
+            step = (np.roll(lon, -1) - lon + math.pi) % (2 * math.pi) - math.pi
+    return poly
 
 
 def _wall_frame(poly, i):

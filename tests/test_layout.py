@@ -912,6 +912,37 @@ def _edges(lines):
             "ends": np.radians([[r[3] - r[4] / 2, r[3] + r[4] / 2] for r in lines])}
 
 
+def test_an_occluding_corner_moves_onto_the_photos_vertical_edge():
+    """An L room seen from its wide arm: the wall x = -1.08 of the narrow arm is hidden
+    behind the inner corner (-1.08, 0.78), which the columns put at x = -1.04 (their
+    jump a column or two off); the image's vertical edge at the true corner, in three
+    segments covering 75 % of the corner's height, moves it there and the hidden
+    wall's far end with it (square to the far wall). One short segment, or an edge
+    more than CORNER_SNAP_DEG away, or the switch off, leaves it."""
+    from popup_cli import layout as L
+    poly = np.array([[-5.7, -2.4], [1.7, -2.4], [1.7, 0.78], [-1.04, 0.78], [-1.04, 2.32],
+                     [-5.7, 2.32]])
+    true = math.atan2(-1.08, -0.78)
+    fy, cy = 1.6, 1.8
+    r = math.hypot(1.08, 0.78)
+    low, high = -math.atan2(fy, r), math.atan2(cy, r)
+    cuts = low + (high - low) * np.array([0.0, 0.25, 0.375, 0.625, 0.75, 1.0])
+
+    def edges(lon, parts):  # parts of the three segments, 25 % of the height each
+        lat = np.array([[cuts[2 * k], cuts[2 * k + 1]] for k in parts])
+        return {"k": np.ones(1), "v_lon": np.full(len(parts), lon), "v_lat": lat}
+    got = L._snap_occluding_corners(poly, edges(true, [0, 1, 2]), fy, cy)
+    np.testing.assert_allclose(got[3], [-1.08, 0.78], atol=1e-9)
+    np.testing.assert_allclose(got[4], [-1.08, 2.32], atol=1e-9)
+    np.testing.assert_array_equal(np.delete(got, [3, 4], 0), np.delete(poly, [3, 4], 0))
+    for e in (edges(true, [1]), edges(true + math.radians(2.5), [0, 1, 2])):
+        np.testing.assert_array_equal(L._snap_occluding_corners(poly, e, fy, cy), poly)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(L, "CORNER_SNAP_DEG", 0.0)
+        np.testing.assert_array_equal(
+            L._snap_occluding_corners(poly, edges(true, [0, 1, 2]), fy, cy), poly)
+
+
 def test_fill_notches_fills_a_corner_behind_furniture_under_the_ceiling_edge():
     """A notch at a corner of the column outline (a wardrobe standing there) goes where
     the ceiling edge of either wall runs on behind it; a room's own inner corner, whose
