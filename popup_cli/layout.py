@@ -166,10 +166,16 @@ def _kind_pixels(labels, *kinds):
     return [np.asarray(kind)[lab] & known for kind in kinds]
 
 
+def _angle_diff(a, ref):
+    """The signed angle from ``ref`` to ``a`` (radians, in [−π, π), wrapping around the
+    circle)."""
+    return (np.asarray(a) - ref + np.pi) % (2 * np.pi) - np.pi
+
+
 def _lon_offset(lon, ref):
     """The absolute angle between longitudes ``lon`` and ``ref`` (radians, in [0, π],
     wrapping around the circle)."""
-    return np.abs((np.asarray(lon) - ref + np.pi) % (2 * np.pi) - np.pi)
+    return np.abs(_angle_diff(lon, ref))
 
 
 def _soffits(labels, depth, lat, is_ceiling, is_wall, fy):
@@ -347,20 +353,20 @@ def _drop_pillars(runs, lines, w, fy=None, hidden=None):
             lc = math.atan2(c[0], -c[1])
             off = _lon_offset(lon[cols], lc)
             k = int(np.argmin(off))
+            beside = off[k] > 2 * math.pi / w  # the corner's ray passes outside the faces
             if m == 1:  # one face: well in front of the corner, on the corner's ray
                 f = _ray_point(lines[faces[0][0]], lc)
-                if off[k] > 2 * math.pi / w or f is None or \
-                        np.hypot(*f) > PILLAR_ALONE * np.hypot(*c):
+                if beside or f is None or np.hypot(*f) > PILLAR_ALONE * np.hypot(*c):
                     continue
             if wide:  # a pillar near the camera: half the corner's distance, PILLAR_WIDTH
                 near = [_ray_point(lines[q[0]], _mid_lon(lon, q)) for q in faces]
-                if off[k] > 2 * math.pi / w or any(f is None for f in near):
+                if beside or any(f is None for f in near):
                     continue
                 dn = max(float(np.hypot(*f)) for f in near)
                 if dn > 0.5 * float(np.hypot(*c)) or \
                         len(cols) * 2 * math.pi / w * dn > PILLAR_WIDTH * fy:
                     continue
-            if off[k] > 2 * math.pi / w:
+            if beside:
                 # the corner's ray passes outside the two runs: furniture beside the
                 # corner, where each face stands in front of the wall behind it
                 if not PILLAR_BESIDE:
@@ -1230,18 +1236,22 @@ CORNER_SNAP_COVER = 0.5  # ... that covers this share of the wall's height seen 
 def _snap_occluding_corners(poly, edges, fy, cy):
     """The columns' outline with each occluding corner (the nearer end of a wall the
     camera cannot see: a jog along a ray, or one seen from behind) moved along its
-    wall onto the image's vertical edge there: the longest vertical segment within
-    CORNER_SNAP_DEG of it covering CORNER_SNAP_COVER of the corner's height from floor
-    (−fy) to ceiling (cy) as seen. The jog's far end follows on the far wall, along the
-    new ray (a jog along a ray) or square to the far wall. The columns put the corner
-    at a jump of their distances, a column or two off on exact maps and more where a
-    network's depth blurs the jump; the photo's edge is sharp."""
+    wall onto the image's vertical edge there: of the vertical segments within
+    CORNER_SNAP_DEG of it, grouped by longitude (lines that cross an edge split it),
+    the group covering most of the corner's height from floor (−fy) to ceiling (cy) as
+    seen, where that is CORNER_SNAP_COVER of it or more. The jog's far end follows on
+    the far wall, along the new ray (a jog along a ray) or square to the far wall. The
+    columns put the corner at a jump of their distances, a column or two off on exact
+    maps and more where a network's depth blurs the jump; the photo's edge is sharp."""
     poly = np.asarray(poly, float)
     n = len(poly)
     if CORNER_SNAP_DEG <= 0 or edges is None or not len(edges.get("v_lon", ())) or n < 4:
         return poly
-    lon = np.arctan2(poly[:, 0], -poly[:, 1])
-    step = (np.roll(lon, -1) - lon + math.pi) % (2 * math.pi) - math.pi
+
+    def steps(poly):  # each corner's longitude and the turn to the next corner's
+        lon = np.arctan2(poly[:, 0], -poly[:, 1])
+        return lon, _angle_diff(np.roll(lon, -1), lon)
+    lon, step = steps(poly)
     turn = 1.0 if np.sum(step) > 0 else -1.0  # the order the visible walls go round
     for i in range(n):  # the wall from corner i to i + 1
         if turn * step[i] > math.radians(0.2):
@@ -1252,19 +1262,20 @@ def _snap_occluding_corners(poly, edges, fy, cy):
         beyond = (far + 1) % n if far == j else (far - 1) % n
         c, r = poly[near], float(np.hypot(*poly[near]))
         low, high = -math.atan2(fy, r), math.atan2(cy, r)
-        rel = (edges["v_lon"] - lon[near] + math.pi) % (2 * math.pi) - math.pi
+        rel = _angle_diff(edges["v_lon"], lon[near])
         cover = np.maximum(np.minimum(edges["v_lat"][:, 1], high) -
                            np.maximum(edges["v_lat"][:, 0], low), 0.0)
-        cand = np.flatnonzero((np.abs(rel) <= math.radians(CORNER_SNAP_DEG)) & (cover > 0))
-        if not len(cand):
+        near_v = np.flatnonzero((np.abs(rel) <= math.radians(CORNER_SNAP_DEG)) & (cover > 0))
+        if not len(near_v):
             continue
         # one edge is often several segments (split where lines cross it): grouped
-        group = np.abs(rel[cand][:, None] - rel[cand][None, :]) < math.radians(VERTICAL_DEG / 2)
-        total = group @ cover[cand]
+        group = np.abs(rel[near_v][:, None] - rel[near_v][None, :]) < \
+            math.radians(VERTICAL_DEG / 2)
+        total = group @ cover[near_v]
         k = int(np.argmax(total))
         if total[k] < CORNER_SNAP_COVER * (high - low):
             continue
-        members = cand[group[k]]
+        members = near_v[group[k]]
         t = lon[near] + float(np.average(rel[members], weights=cover[members]))
         near_line, far_line = _edge_line(poly[side], c), _edge_line(poly[far], poly[beyond])
         c2 = _ray_point(near_line, t)
@@ -1280,8 +1291,7 @@ def _snap_occluding_corners(poly, edges, fy, cy):
         cand[near], cand[far] = c2, f2
         if is_simple(cand) and point_in_polygon(cand, 0.0, 0.0):
             poly = cand
-            lon = np.arctan2(poly[:, 0], -poly[:, 1])
-            step = (np.roll(lon, -1) - lon + math.pi) % (2 * math.pi) - math.pi
+            lon, step = steps(poly)
     return poly
 
 
@@ -1544,8 +1554,7 @@ def _turned_frame(edges, f, mid, fy, cy, view):
     if not len(c) or span.sum() < EDGE_CEILING_SHARE * view:
         return None
     a0 = math.atan2(u[1], u[0])
-    rel = (np.arctan2(edges["normal"][c, 1], edges["normal"][c, 0]) - a0 + np.pi) \
-        % (2 * np.pi) - np.pi
+    rel = _angle_diff(np.arctan2(edges["normal"][c, 1], edges["normal"][c, 0]), a0)
     order = np.argsort(rel)
     cum = np.cumsum(span[order])
     t = float(rel[order][np.searchsorted(cum, cum[-1] / 2)])
