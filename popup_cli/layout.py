@@ -2587,7 +2587,6 @@ def plan_svg(layout, title=""):
     '<svg'
     """
     poly, px, k, span = _plan_geometry(layout)
-    unit = "m" if layout["metric"] else "camera heights"
     ushort = "m" if layout["metric"] else "h"
     size = PLAN_SIZE
     pts = " ".join(f"{u:.1f},{v:.1f}" for u, v in (px(p) for p in poly))
@@ -2617,21 +2616,30 @@ def plan_svg(layout, title=""):
     out.append(f'<text x="40" y="{y0 + 28}" font-size="14">0</text>'
                f'<text x="{40 + bar:.1f}" y="{y0 + 28}" font-size="14" text-anchor="middle">'
                f'{step:g} {ushort}</text>')
-    legend = (f'area {layout["area"]:.2f} {ushort}², ceiling '
-              f'{layout["ceiling_y"] - layout["floor_y"]:.2f} {ushort} high, camera '
-              f'{layout["camera_height"]:.2f} {ushort} above the floor'
-              f'{"" if layout["metric"] else " (lengths in camera heights)"}')
+    legend, notes = _plan_legend(layout)
     out.append(f'<text x="{size - 30}" y="{y0 + 8}" font-size="16" text-anchor="end">'
                f'{_xml(title)}</text>')
     # the long lines below the scale bar's labels (they ran over its "N m" label)
     out.append(f'<text x="{size - 30}" y="{y0 + 58}" font-size="16" text-anchor="end">'
                f'{legend}</text>')
     out.append(f'<text x="{size - 30}" y="{y0 + 82}" font-size="13" text-anchor="end" '
-               f'fill="#666">{len(layout["walls"])} walls, '
-               f'{"right angles" if layout["manhattan"] else "general angles"}; unit: {unit}'
-               f'</text>')
+               f'fill="#666">{notes}</text>')
     out.append("</svg>")
     return "\n".join(out) + "\n"
+
+
+def _plan_legend(layout):
+    """The plan's legend, for both renderers: the line of the area and the heights, and
+    the line of the walls' count, their angles and the unit."""
+    u = "m" if layout["metric"] else "h"
+    legend = (f'area {layout["area"]:.2f} {u}², ceiling '
+              f'{layout["ceiling_y"] - layout["floor_y"]:.2f} {u} high, camera '
+              f'{layout["camera_height"]:.2f} {u} above the floor'
+              f'{"" if layout["metric"] else " (lengths in camera heights)"}')
+    notes = (f'{len(layout["walls"])} walls, '
+             f'{"right angles" if layout["manhattan"] else "general angles"}; unit: '
+             f'{"m" if layout["metric"] else "camera heights"}')
+    return legend, notes
 
 
 def _wall_labels(layout, unit, px, text_size, rotate, size=PLAN_SIZE, keep_out=()):
@@ -2733,29 +2741,51 @@ def plan_png(layout, title=""):
         return tw, th + base
 
     for u, v, _, text in _wall_labels(layout, ushort, px, text_size, rotate=False,
-                                      keep_out=[(cu - 10, cv - 10, cu + 10, cv + 10)]):
+                                      keep_out=[(cu - 10, cv - 24, cu + 70, cv + 10)]):
         (tw, th), base = cv2.getTextSize(text, font, 0.5, 1)
         cv2.putText(img, text, (int(round(u - tw / 2)), int(round(v + (th - base) / 2))),
                     font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.circle(img, (int(cu), int(cv)), 7, (43, 57, 192), -1, cv2.LINE_AA)
+    red = (43, 57, 192)
+    cv2.circle(img, (int(cu), int(cv)), 7, red, -1, cv2.LINE_AA)
+    cv2.putText(img, "camera", (int(cu) + 12, int(cv) - 10), font, 0.4, red, 1, cv2.LINE_AA)
     cv2.fillPoly(img, [np.array([[60, 30], [70, 60], [60, 54], [50, 60]], np.int32)],
                  (34, 34, 34), cv2.LINE_AA)
     cv2.putText(img, "N", (54, 80), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
     step = _nice_step(span)
-    bar = int(step * k)
+    bar = int(round(step * k))
     y0 = size + 20
     cv2.rectangle(img, (40, y0), (40 + bar, y0 + 8), (34, 34, 34), -1)
-    cv2.putText(img, f"0      {step:g} {ushort}", (36, y0 + 28), font, 0.45, (0, 0, 0), 1,
+    # as the SVG's: "0" under the bar's start, its length centred under its end
+    cv2.putText(img, "0", (36, y0 + 28), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    label = f"{step:g} {ushort}"
+    (tw, _), _ = cv2.getTextSize(label, font, 0.45, 1)
+    cv2.putText(img, label, (40 + bar - tw // 2, y0 + 28), font, 0.45, (0, 0, 0), 1,
                 cv2.LINE_AA)
-    legend = (f'area {layout["area"]:.2f} {ushort}^2, ceiling '
-              f'{layout["ceiling_y"] - layout["floor_y"]:.2f} {ushort}, camera '
-              f'{layout["camera_height"]:.2f} {ushort}')
-    for row, text in enumerate((title, legend)):
-        (tw, _), _ = cv2.getTextSize(text, font, 0.5, 1)
-        cv2.putText(img, text, (size - 30 - tw, y0 + 10 + 24 * row), font, 0.5, (0, 0, 0), 1,
-                    cv2.LINE_AA)
+    legend, notes = _plan_legend(layout)
+    for text, y, scale, colour in ((title, y0 + 10, 0.5, (0, 0, 0)),
+                                   (legend, y0 + 58, 0.45, (0, 0, 0)),
+                                   (notes, y0 + 82, 0.4, (102, 102, 102))):
+        _put_text_right(img, text, size - 30, y, font, scale, colour)
     ok, buf = cv2.imencode(".png", img)
     return buf.tobytes()
+
+
+def _put_text_right(img, text, right, y, font, scale, colour):
+    """``cv2.putText`` of ``text`` ending at column ``right``, its "²" drawn as a raised
+    small 2 (OpenCV's Hershey fonts have no such glyph)."""
+    import cv2
+
+    parts = []  # (text, scale, rise)
+    for i, chunk in enumerate(text.split("²")):
+        if i:
+            parts.append(("2", scale * 0.7, int(round(8 * scale / 0.5))))
+        if chunk:
+            parts.append((chunk, scale, 0))
+    widths = [cv2.getTextSize(t, font, s, 1)[0][0] for t, s, _ in parts]
+    x = right - sum(widths)
+    for (t, s, rise), tw in zip(parts, widths):
+        cv2.putText(img, t, (x, y - rise), font, s, colour, 1, cv2.LINE_AA)
+        x += tw
 
 
 # -- the shell mesh --------------------------------------------------------------------

@@ -173,6 +173,22 @@ def test_plans_render(tmp_path):
     assert img.shape == (920, 800, 3) and (img < 100).any()
 
 
+def test_png_plans_scale_bar_is_labelled_at_both_ends():
+    # as in the SVG: "0" under the bar's start, its length centred under its end (the
+    # PNG once wrote both next to the start)
+    from popup_cli.layout import PLAN_SIZE, _nice_step, _plan_geometry
+    lay = layout_bundle(analytic_room(64, seed=1))
+    img = cv2.imdecode(np.frombuffer(plan_png(lay), np.uint8), cv2.IMREAD_GRAYSCALE)
+    _, _, k, span = _plan_geometry(lay)
+    bar = int(round(_nice_step(span) * k))
+    y0 = PLAN_SIZE + 20
+    assert bar > 120
+    assert (img[y0:y0 + 8, 42:40 + bar - 2] < 60).all()  # the bar
+    ink = (img[y0 + 14:y0 + 30] < 128).any(0)  # the labels' row
+    assert ink[34:50].any() and ink[40 + bar - 12:40 + bar + 12].any()
+    assert not ink[52:40 + bar - 30].any()
+
+
 def test_cli_chain(tmp_path):
     truth = analytic_room(128, seed=4)
     src = bundle_to_bytes(add_noise(truth, seed=4))
