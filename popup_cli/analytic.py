@@ -12,6 +12,8 @@ map with gaps).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy import ndimage
 
@@ -331,18 +333,36 @@ def add_network_errors(bundle, *, seed=0, depth_lowfreq=0.06, normal_deg=11.0,
     h, w = bundle["depth"].shape
 
     def smooth(shape=(4, 8)):
-        f = cv2.resize(rng.standard_normal(shape), (w, h), interpolation=cv2.INTER_CUBIC)
+        # a random grid, interpolated as OpenCV's INTER_CUBIC does but with the columns
+        # wrapping: the error is smooth across the ±180° seam too, as a network's whose
+        # convolutions wrap (an unwrapped one jumped there, a cliff in the depth that
+        # the layout took for a jog)
+        g = cv2.resize(rng.standard_normal(shape), (shape[1], h), interpolation=cv2.INTER_CUBIC)
+        n = shape[1]
+        src = (np.arange(w) + 0.5) * n / w - 0.5
+        i0 = np.floor(src).astype(int)
+        t = (src - i0)[None, :]
+        a = -0.75  # OpenCV's bicubic kernel
+        wts = [((a * (t + 1) - 5 * a) * (t + 1) + 8 * a) * (t + 1) - 4 * a,
+               ((a + 2) * t - (a + 3)) * t * t + 1,
+               ((a + 2) * (1 - t) - (a + 3)) * (1 - t) * (1 - t) + 1]
+        wts.append(1 - wts[0] - wts[1] - wts[2])
+        f = sum(wt * g[:, (i0 + k - 1) % n] for k, wt in enumerate(wts))
         return f / max(f.std(), 1e-12)
+
+    def blur(a):  # Gaussian, the columns wrapping
+        pad = int(math.ceil(4 * blur_px))
+        return cv2.GaussianBlur(pad_wrap(a, 0, pad), (0, 0), blur_px)[:, pad:pad + w]
 
     b = add_noise(bundle, seed=seed, depth_rel=0.01, normal_deg=normal_deg, gaps=gaps)
     tilt = np.stack([smooth((3, 6)) for _ in range(3)], -1) * np.radians(normal_bias_deg)
     n = b["normals"].astype(np.float64)
     n = n + np.cross(tilt, n)
-    n = cv2.GaussianBlur(n, (0, 0), blur_px)
+    n = blur(n)
     n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
     b["normals"] = n.astype(np.float32)
-    b["depth"] = (cv2.GaussianBlur(b["depth"], (0, 0), blur_px)
+    b["depth"] = (blur(b["depth"])
                   * (1 + depth_lowfreq * smooth())).astype(np.float32)
-    b["boundary"] = cv2.GaussianBlur(b["boundary"], (0, 0), blur_px).astype(np.float32)
+    b["boundary"] = blur(b["boundary"]).astype(np.float32)
     return b
 

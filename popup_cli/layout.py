@@ -1159,8 +1159,9 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
     notch_met = ceiling_met if NOTCH_MET else None
     if axes:
         poly = _bridge_openings(poly, max(OPENING_WIDTH, MIN_WALL) * fy, ceiling_reach,
-                                notch_met)
-    poly = _bridge_views(poly, max(OPENING_WIDTH, MIN_WALL) * fy, ceiling_reach)
+                                notch_met, OPENING_WIDE * fy, ceiling_met)
+    poly = _bridge_views(poly, max(OPENING_WIDTH, MIN_WALL) * fy, ceiling_reach,
+                         OPENING_WIDE * fy, ceiling_met)
     if axes:
         poly = _drop_short_walls(poly, MIN_WALL * fy, notch_met)
     if rgb is not None and len(poly) >= 3 and point_in_polygon(poly, 0.0, 0.0):
@@ -1931,7 +1932,12 @@ def _drop_short_walls(poly, min_len, ceiling_met=None):
     return _shortest_first(poly, min_len, 5, propose)
 
 
-def _bridge_openings(poly, max_width, ceiling_reach=None, ceiling_met=None):
+OPENING_WIDE = 2.5  # a view out up to this wide (camera heights) is an opening too where the
+# ceiling is seen meeting a wall across it at the bridge: a lintel (0: OPENING_WIDTH only)
+
+
+def _bridge_openings(poly, max_width, ceiling_reach=None, ceiling_met=None, wide=0.0,
+                     lintel=None):
     """A Manhattan-frame outline with its narrow bumps and notches bridged: a wall
     along an axis narrower than ``max_width`` whose neighbours leave it on the same
     side (out to a doorway's view of the room behind it, at least
@@ -1942,7 +1948,12 @@ def _bridge_openings(poly, max_width, ceiling_reach=None, ceiling_met=None):
     seen extent that ends at tall furniture's top is not),
     between two walls parallel to it and nearer each other than to it, goes with
     its two sides, and those two walls merge at their length-weighted
-    coordinate; narrowest first. A
+    coordinate; narrowest first. A bump out up to ``wide`` is bridged too where
+    ``lintel`` (the ceiling's reach where a wall is seen meeting it) stops within
+    NOTCH_REACH of the bridge over ALCOVE_SHARE of the opening: a doorway's lintel,
+    whose view a deep room behind widens (the outline's view runs along the axes
+    from the door's jambs to the far wall's seen span: 1.6 m for a 1 m door 1.4 m
+    away, 2.4 m beyond). A
     removal that would leave fewer than 4 walls, fold the outline or lose the
     camera is not made."""
     def propose(poly, i, t, length, kind):
@@ -1964,6 +1975,11 @@ def _bridge_openings(poly, max_width, ceiling_reach=None, ceiling_met=None):
             line = (np.array([0.0, 1.0]) if k == 0 else np.array([1.0, 0.0]), -c)
             if _ceiling_goes_on(u, v, line, ceiling_reach):
                 return None  # an alcove or an arm of the room
+            if length[i] >= max_width and (lintel is None or _ceiling_beyond(
+                    u, v, line, lintel, NOTCH_REACH) is not False):
+                return None  # wide: only with the lintel seen
+        elif length[i] >= max_width:
+            return None
         elif np.isfinite(NOTCH_REACH):  # a notch in: furniture, unless it holds the ceiling
             face = (np.array([0.0, 1.0]) if k == 0 else np.array([1.0, 0.0]), -c_face)
             if _ceiling_beyond(poly[i], poly[(i + 1) % n], face,
@@ -1971,7 +1987,7 @@ def _bridge_openings(poly, max_width, ceiling_reach=None, ceiling_met=None):
                                NOTCH_REACH) is False:
                 return None  # the ceiling stops at its face: the room's own notch
         return _replace_walls(poly, e[0], e[3], k, c)  # the face, its sides, the outer walls
-    return _shortest_first(poly, max_width, 8, propose)
+    return _shortest_first(poly, max(max_width, wide), 8, propose)
 
 
 def _bump(poly, i, kind):
@@ -2035,7 +2051,7 @@ def _ceiling_beyond(u, v, line, ceiling_reach, factor):
     return bool(np.mean(r[seen] > factor * s[seen]) >= ALCOVE_SHARE)
 
 
-def _bridge_views(poly, max_width, ceiling_reach=None):
+def _bridge_views(poly, max_width, ceiling_reach=None, wide=0.0, lintel=None):
     """An outline with its narrow views out bridged whatever their shape: two walls
     on one line (parallel within OPENING_PARALLEL_DEG, offsets within a quarter of the
     view's depth) with up to OPENING_CHAIN walls between them that all lie beyond that
@@ -2043,8 +2059,10 @@ def _bridge_views(poly, max_width, ceiling_reach=None):
     width deep and seen within OPENING_SEEN_DEG: the walls between go and the two merge
     on their length-weighted line, narrowest opening first. A network's blurred view
     through a doorway comes out slanted or stepped, which :func:`_bridge_openings`'
-    face-and-two-sides bump along an axis does not match. A removal that would leave
-    fewer than 4 walls, fold the outline or lose the camera is not made."""
+    face-and-two-sides bump along an axis does not match; up to ``wide`` where
+    ``lintel`` shows the ceiling stopping at the line (:func:`_bridge_openings`). A
+    removal that would leave fewer than 4 walls, fold the outline or lose the camera
+    is not made."""
     poly = np.asarray(poly, float)
     cos_par = math.cos(math.radians(OPENING_PARALLEL_DEG))
     while len(poly) >= 6 and OPENING_CHAIN > 0:
@@ -2070,13 +2088,16 @@ def _bridge_views(poly, max_width, ceiling_reach=None):
                 depth, reach = float(np.min(sign * (inner - c))), float(np.max(sign * (inner - c)))
                 u, v = poly[(a + 1) % n], poly[b]  # the opening's two ends
                 width = abs(along @ (u - v))
-                if depth <= 0 or abs(c_a - c_b) > 0.25 * reach or width >= max_width or \
-                        reach < OPENING_DEPTH_RATIO * width:
+                if depth <= 0 or abs(c_a - c_b) > 0.25 * reach or \
+                        width >= max(max_width, wide) or reach < OPENING_DEPTH_RATIO * width:
                     continue
                 if _seen_deg(u, v) > OPENING_SEEN_DEG:
                     continue
                 if _ceiling_goes_on(u, v, (nrm, -c), ceiling_reach):
                     continue  # an alcove or an arm of the room
+                if width >= max_width and (lintel is None or _ceiling_beyond(
+                        u, v, (nrm, -c), lintel, NOTCH_REACH) is not False):
+                    continue  # wide: only with the lintel seen
                 found.append((width, a, b, (nrm, -c)))
         for _, a, b, line in sorted(found, key=lambda f: f[:3]):
             cand = _replace_with_line(poly, a, b, line)

@@ -225,8 +225,8 @@ def test_cli_chain(tmp_path):
 @pytest.mark.parametrize("seed", range(4))
 def test_network_like_maps(seed):
     """Blurred maps, 6 % low-frequency depth error, 7-8° mean normal error (mostly a
-    smooth bias), boundary gaps: measured 2D IoU 0.90-0.95 over 8 seeds (mean 0.92;
-    the aim is 0.90, seed 0 gives 0.8999), pinned at 0.89."""
+    smooth bias), boundary gaps: measured 2D IoU 0.886-0.950 over 8 seeds (mean 0.924;
+    the aim is 0.90, seeds 0 and 7 give 0.894 and 0.886), pinned at 0.89."""
     from popup_cli.analytic import add_network_errors
     truth = analytic_room(256, seed=seed)
     lay = _through_the_chain(add_network_errors(analytic_room(256, seed=seed), seed=seed),
@@ -606,9 +606,9 @@ def test_an_aligned_frame_turns_onto_the_fitted_walls_own_axes():
 
 def test_a_ceiling_edge_alone_moves_a_network_wall_up_to_a_fifth():
     """Home room 15 from network-like maps (a rectangle with a doorway): the x = -3.17
-    wall, which the smooth depth error puts 9 % too far (3.46), has furniture along its
+    wall, which the smooth depth error puts 9 % too far (3.44), has furniture along its
     foot and its ceiling edge alone across its view; within EDGE_CEILING_ALONE_WINDOW
-    (20 %) it moves onto it (3.18): 0.984; within 8 % (as before) it stays, 0.945."""
+    (20 %) it moves onto it (3.17): 0.986; within 8 % (as before) it stays, 0.948."""
     lay, plan = _aligned_synth_layout(15, "home", network=True)
     assert lay["evidence"] == "columns" and polygon_iou(lay["polygon"], plan) > 0.98
     lay, _ = _aligned_synth_layout(15, "home", network=True, EDGE_CEILING_ALONE_WINDOW=1.08)
@@ -1398,6 +1398,31 @@ def test_a_narrow_view_whose_ceiling_runs_on_is_part_of_the_room():
         assert len(bridge(stem, 1.44, runs_on)) == 8
         partly = np.where(np.abs(np.degrees(_column_lon(w))) < 4, runs_on, at_wall)
         assert len(bridge(stem, 1.44, partly)) == 4  # a few columns are not enough
+
+
+def test_a_wide_view_out_is_an_opening_under_a_lintel():
+    """A view out wider than the doorway rule's ``max_width`` (a bump 2 m wide and 2 m
+    deep out of the rectangle's x = 2.5 wall) is bridged up to ``wide`` only where the
+    ceiling is seen meeting a wall at the bridge (``lintel``: a doorway's lintel); not
+    where it runs on into the bump (an alcove, an arm) or is not seen. Home room 15
+    from network-like maps: its doorway, 1.45 m behind the camera with a room 2.4 m
+    deep beyond, comes out as a view 1.6 m wide (the narrow rule's limit there 1.52 m):
+    bridged under its lintel, 0.986; with OPENING_WIDE = 0, a bump, 0.77."""
+    from popup_cli.layout import _bridge_openings, _bridge_views, _reach
+    bump = np.array([[-2, -3], [2.5, -3], [2.5, -1], [4.5, -1], [4.5, 1], [2.5, 1],
+                     [2.5, 1.5], [-2, 1.5]], float)
+    w = 512
+    lintel, runs_on = _reach(np.array(RECT), w), _reach(bump, w)
+    for bridge in (_bridge_openings, _bridge_views):
+        assert len(bridge(bump, 1.8)) == 8
+        assert _corner_error(bridge(bump, 1.8, wide=3.75, lintel=lintel), RECT) < 1e-9
+        assert len(bridge(bump, 1.8, wide=3.75, lintel=runs_on)) == 8
+        assert len(bridge(bump, 1.8, wide=3.75)) == 8  # no ceiling seen
+        assert len(bridge(bump, 1.8, wide=1.9, lintel=lintel)) == 8  # wider than wide
+    lay, plan = _aligned_synth_layout(15, "home", network=True)
+    assert len(lay["polygon"]) == 4 and polygon_iou(lay["polygon"], plan) > 0.98
+    lay, _ = _aligned_synth_layout(15, "home", network=True, OPENING_WIDE=0.0)
+    assert len(lay["polygon"]) == 8 and polygon_iou(lay["polygon"], plan) < 0.8
 
 
 def test_plane_directions_are_the_walls_two_perpendicular_directions():

@@ -41,6 +41,19 @@ def _network_like(bundle, seed):
     return add_network_errors(bundle, seed=seed)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_network_like_errors_are_smooth_across_the_seam(seed):
+    """add_network_errors' smooth depth error wraps at ±180°, as a network's whose
+    convolutions wrap: the last column's error runs on into the first's as between any
+    two neighbours (until session 16 the field was not periodic, a jump of 6-13 % of
+    the depth at the seam that the layout took for a wall's jog)."""
+    truth = analytic_room(256, seed=seed, n_walls=4, n_boxes=0)
+    ratio = add_network_errors(truth, seed=seed)["depth"] / truth["depth"]
+    seam = np.abs(ratio[:, 0] - ratio[:, -1])
+    step = np.abs(ratio[:, 1] - ratio[:, 0])
+    assert np.median(seam) < 2 * np.median(step) + 1e-3 and seam.max() < 0.01
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_manhattan_prior_on_noisy_manhattan_rooms(seed):
     truth = analytic_room(256, seed=seed, n_walls=4, n_boxes=0)
