@@ -2242,6 +2242,11 @@ def _drop_duplicates(poly, tol):
     return poly[keep]
 
 
+def _num(v):
+    """A number for the layout's JSON: rounded to 6 decimals, never -0.0."""
+    return round(float(v), 6) + 0.0
+
+
 def _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen):
     p = poly * scale
     walls = []
@@ -2252,17 +2257,17 @@ def _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen):
         d = -float(n @ a)
         if d < 0:
             n, d = -n, -d
-        walls.append({"normal": [round(float(n[0]), 6), 0.0, round(float(n[1]), 6)],
-                      "d": round(d, 6), "from": [round(float(v), 6) for v in a],
-                      "to": [round(float(v), 6) for v in b], "length": round(length, 6)})
+        walls.append({"normal": [_num(n[0]), 0.0, _num(n[1])],
+                      "d": _num(d), "from": [_num(v) for v in a],
+                      "to": [_num(v) for v in b], "length": _num(length)})
     right = all(abs(w1["normal"][0] * w2["normal"][0] + w1["normal"][2] * w2["normal"][2])
                 < math.sin(math.radians(1)) for w1, w2 in zip(walls, walls[1:] + walls[:1]))
-    return {"metric": bool(metric), "camera_height": round(float(fy * scale), 6),
-            "floor_y": round(-float(fy * scale), 6), "ceiling_y": round(float(cy * scale), 6),
-            "polygon": [[round(float(x), 6), round(float(z), 6)] for x, z in p],
+    return {"metric": bool(metric), "camera_height": _num(fy * scale),
+            "floor_y": _num(-fy * scale), "ceiling_y": _num(cy * scale),
+            "polygon": [[_num(x), _num(z)] for x, z in p],
             "walls": walls, "manhattan": bool(right),
-            "area": round(polygon_area(p), 6),
-            "perimeter": round(float(sum(w_["length"] for w_ in walls)), 6),
+            "area": _num(polygon_area(p)),
+            "perimeter": _num(sum(w_["length"] for w_ in walls)),
             "mode": mode, "ceiling_seen": bool(ceiling_seen),
             "unit_scale": float(scale)}
 
@@ -2382,7 +2387,7 @@ def onto_shell(bundle, tol):
 
 COLUMNS = ("auto", "boundary", "depth", "both")
 #: What ``columns="auto"`` uses for a bundle with the network's room boundary (chosen by
-#: measurement, README "Room layout").
+#: measurement, docs/LAYOUT.md: "The network's room boundary").
 AUTO_COLUMNS = "both"
 
 
@@ -2536,7 +2541,7 @@ def _layout_in_walls_frame(bundle, dirs, mode="auto", wall_directions=(0.0, 90.0
     lay = layout_bundle(turned, mode=mode, **kw)
 
     def back(x, z):
-        return [round(c * x - s * z, 6), round(s * x + c * z, 6)]
+        return [_num(c * x - s * z), _num(s * x + c * z)]
 
     lay["polygon"] = [back(*p) for p in lay["polygon"]]
     for wall in lay["walls"]:

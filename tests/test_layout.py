@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import re
 
 import cv2
 import numpy as np
@@ -198,6 +199,10 @@ def test_cli_chain(tmp_path):
                      "--plan", tmp_path / "p.svg", "-o", tmp_path / "l.npz", input=fit.stdout)
     assert proc.returncode == 0, proc.stderr
     lay = json.loads((tmp_path / "l.json").read_text())
+    # a wall along an axis has a normal of 0.0 across it, never -0.0 (as in JSON files)
+    from popup_cli.layout import _result
+    text = json.dumps(_result(np.array(RECT), 1.0, 1.5, 1.0, True, "auto", True, True))
+    assert '"normal": [0.0, 0.0, 1.0]' in text and not re.search(r"-0\.0\b(?!\d)", text)
     from popup_cli.bundle import read_bundle
     b = read_bundle(tmp_path / "l.npz")
     assert b.meta["layout"] == lay and lay["camera_height"] == 1.5 and lay["floor_y"] == -1.5
@@ -240,7 +245,7 @@ def test_popup_synth_rooms_with_exact_maps():
     floor plans: over 16 rooms of the "large" sizes (benchmarks/bench_layout_synth.py
     --rooms large) 13 at 2D IoU ≥ 0.97, median 0.992, worst 0.950; pinned on the first
     six. (Home-sized rooms hide more of themselves behind their corners and furniture:
-    a T-shaped room seen from its foot shows a third of its bar; see the README.)"""
+    a T-shaped room seen from its foot shows a third of its bar; see docs/LAYOUT.md.)"""
     from popup_cli.layout import polygon_iou
     from popup_cli.polygon import polygon_area
     from popup_cli.segment import segment_bundle
