@@ -1163,7 +1163,7 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
     poly = _bridge_views(poly, max(OPENING_WIDTH, MIN_WALL) * fy, ceiling_reach,
                          OPENING_WIDE * fy, ceiling_met)
     if axes:
-        poly = _drop_short_walls(poly, MIN_WALL * fy, notch_met)
+        poly = _drop_ramp_jogs(_drop_short_walls(poly, MIN_WALL * fy, notch_met), dist)
     if rgb is not None and len(poly) >= 3 and point_in_polygon(poly, 0.0, 0.0):
         edges = image_edges(rgb)
         poly = _merge_jogs(_fill_notches(poly, edges, fy, cy, notch_met), edges, fy, cy)
@@ -1930,6 +1930,46 @@ def _drop_short_walls(poly, min_len, ceiling_met=None):
                 np.array([x if k == i else poly[k] for k in range(n) if k != q])
         return None
     return _shortest_first(poly, min_len, 5, propose)
+
+
+JOG_END_ON_DEG = 3.0  # a jog whose face spans at most this in view (seen end-on) ...
+JOG_JUMP_SHARE = 0.5  # ... where the columns' distances change by less than this share of its
+# length across it (within half the smoothing's width each side: no jump, a slope of the
+# depth's error) is no step: its walls merge (0: off)
+
+
+def _drop_ramp_jogs(poly, dist):
+    """A Manhattan-frame outline without the jogs its columns' distances ``dist`` do
+    not jump at: a jog between two parallel walls seen end-on (within JOG_END_ON_DEG)
+    hides the step behind it, so a real one sits at a jump of the distances, sharp
+    after the median smoothing; where they change by less than JOG_JUMP_SHARE of the
+    jog's length within half the smoothing's width each side of its ray, the outline
+    stepped across a slope of the depth's error (a network's low-frequency error turns
+    a straight wall's distances by several per cent over tens of degrees), and the two
+    walls merge at their length-weighted coordinate, as :func:`_drop_short_walls`."""
+    if JOG_JUMP_SHARE <= 0:
+        return poly
+    w = len(dist)
+    half = _smooth_kernel(w) // 2 + 1
+
+    def propose(poly, i, t, length, kind):
+        n = len(poly)
+        p, q = (i - 1) % n, (i + 1) % n
+        if not (kind[i] < 2 and kind[p] == kind[q] == 1 - kind[i] and t[p] @ t[q] > 0):
+            return None
+        a, b = poly[i], poly[(i + 1) % n]
+        if _seen_deg(a, b) > JOG_END_ON_DEG:
+            return None  # its face shows: no jump to look for
+        start, view = _arc(*(math.atan2(v[0], -v[1]) for v in (a, b)))
+        c0 = int(math.floor((start + math.pi) / (2 * math.pi) * w - 0.5))
+        c1 = int(math.ceil((start + view + math.pi) / (2 * math.pi) * w - 0.5))
+        if abs(dist[(c1 + half) % w] - dist[(c0 - half) % w]) >= JOG_JUMP_SHARE * length[i]:
+            return None  # a jump: a real step
+        ax = kind[p]
+        co = (poly[p, 1 - ax] * length[p] + poly[q, 1 - ax] * length[q]) / \
+            max(length[p] + length[q], 1e-12)
+        return _replace_walls(poly, p, q, ax, co)
+    return _shortest_first(poly, math.inf, 5, propose)
 
 
 OPENING_WIDE = 2.5  # a view out up to this wide (camera heights) is an opening too where the

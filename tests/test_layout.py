@@ -1430,6 +1430,29 @@ def test_a_wide_view_out_is_an_opening_under_a_lintel():
     assert len(lay["polygon"]) == 8 and polygon_iou(lay["polygon"], plan) < 0.8
 
 
+def test_a_jog_the_columns_do_not_jump_at_is_the_depths_slope():
+    """A jog seen end-on hides the step behind it: a real one sits at a jump of the
+    columns' distances, and where they pass smoothly from one wall's distance to the
+    other's it is a slope of the depth's error, and the two walls merge at their
+    length-weighted distance. A jog whose face shows (over 3° in view) stays. Large
+    room 23 from network-like maps, a 7.5 x 8 m room whose far wall the depth's error
+    turns by 22 % over 50°: 0.843 with the step, 0.877 without."""
+    from popup_cli.layout import _drop_ramp_jogs, _reach
+    w = 512
+    jog = np.array([[-3, -2], [3, -2], [3, 4], [-0.3, 4], [-0.3, 4.7], [-3, 4.7]], float)
+    slope = np.array([[-3, -2], [3, -2], [3, 4], [-3, 4.7]], float)
+    assert len(_drop_ramp_jogs(jog, _reach(jog, w))) == 6  # the step's own jump
+    got = _drop_ramp_jogs(jog, _reach(slope, w))
+    assert len(got) == 4 and np.allclose(np.sort(np.unique(got[:, 1])), [-2, 4.315])
+    side = jog.copy()
+    side[3:5, 0] = -2.0  # the face spans 3.5° in view
+    assert len(_drop_ramp_jogs(side, _reach(slope, w))) == 6
+    lay, plan = _aligned_synth_layout(23, "large", network=True)
+    assert len(lay["polygon"]) == 4 and polygon_iou(lay["polygon"], plan) > 0.87
+    lay, _ = _aligned_synth_layout(23, "large", network=True, JOG_JUMP_SHARE=0.0)
+    assert len(lay["polygon"]) == 6 and polygon_iou(lay["polygon"], plan) < 0.85
+
+
 def test_plane_directions_are_the_walls_two_perpendicular_directions():
     from popup_cli.layout import _plane_directions
     walls = np.arange(6)
