@@ -43,7 +43,8 @@ import numpy as np
 from popup_cli.errors import InputError, ProcessingError
 from popup_cli.polygon import (is_simple, point_in_polygon, polygon_area, ray_distance,
                                triangulate)
-from popup_cli.sphere import check_equirect_shape, equirect_lonlat, equirect_rays, pixel2lonlat
+from popup_cli.sphere import (check_equirect_shape, equirect_lonlat, equirect_rays, lonlat2pixel,
+                              pixel2lonlat)
 
 __all__ = ["room_layout", "layout_bundle", "layout_depth", "plan_svg", "plan_png",
            "shell_mesh", "polygon_iou", "MODES"]
@@ -1915,15 +1916,12 @@ def _drop_short_walls(poly, min_len, ceiling_met=None):
     def propose(poly, i, t, length, kind):
         n = len(poly)
         p, q = (i - 1) % n, (i + 1) % n
-        if kind[i] < 2 and kind[p] == kind[q] == 1 - kind[i] and t[p] @ t[q] > 0:
+        if _is_jog(i, t, kind):
             if ceiling_met is not None and np.isfinite(NOTCH_REACH) and \
                     length[i] >= min_len / 2 and (holds_ceiling(poly, i, p, t, length, kind) or
                                                   holds_ceiling(poly, i, q, t, length, kind)):
                 return None  # the side of the room's own notch
-            ax = kind[p]  # the neighbours' axis: 0 along x (z = c), 1 along z (x = c)
-            c = (poly[p, 1 - ax] * length[p] + poly[q, 1 - ax] * length[q]) / \
-                max(length[p] + length[q], 1e-12)
-            return _replace_walls(poly, p, q, ax, c)
+            return _merge_jog(poly, i, length, kind)
         if kind[i] == 2:
             x = _intersect(_edge_line(poly[p], poly[i]), _edge_line(poly[q], poly[(q + 1) % n]))
             return None if x is None else \
@@ -1953,23 +1951,36 @@ def _drop_ramp_jogs(poly, dist):
     half = _smooth_kernel(w) // 2 + 1
 
     def propose(poly, i, t, length, kind):
-        n = len(poly)
-        p, q = (i - 1) % n, (i + 1) % n
-        if not (kind[i] < 2 and kind[p] == kind[q] == 1 - kind[i] and t[p] @ t[q] > 0):
-            return None
-        a, b = poly[i], poly[(i + 1) % n]
-        if _seen_deg(a, b) > JOG_END_ON_DEG:
-            return None  # its face shows: no jump to look for
+        a, b = poly[i], poly[(i + 1) % len(poly)]
+        if not _is_jog(i, t, kind) or _seen_deg(a, b) > JOG_END_ON_DEG:
+            return None  # no jog, or its face shows: no jump to look for
         start, view = _arc(*(math.atan2(v[0], -v[1]) for v in (a, b)))
-        c0 = int(math.floor((start + math.pi) / (2 * math.pi) * w - 0.5))
-        c1 = int(math.ceil((start + view + math.pi) / (2 * math.pi) * w - 0.5))
+        c0 = int(math.floor(lonlat2pixel(start, 0.0, 1, w)[1]))
+        c1 = int(math.ceil(lonlat2pixel(start + view, 0.0, 1, w)[1]))
         if abs(dist[(c1 + half) % w] - dist[(c0 - half) % w]) >= JOG_JUMP_SHARE * length[i]:
             return None  # a jump: a real step
-        ax = kind[p]
-        co = (poly[p, 1 - ax] * length[p] + poly[q, 1 - ax] * length[q]) / \
-            max(length[p] + length[q], 1e-12)
-        return _replace_walls(poly, p, q, ax, co)
+        return _merge_jog(poly, i, length, kind)
     return _shortest_first(poly, math.inf, 5, propose)
+
+
+def _is_jog(i, t, kind):
+    """Whether edge i of a Manhattan-frame outline (:func:`_edge_kinds`' ``t`` and
+    ``kind``) is a jog: along an axis, between two walls along the other that run the
+    same way (a step, not the side of a bump)."""
+    n = len(kind)
+    p, q = (i - 1) % n, (i + 1) % n
+    return bool(kind[i] < 2 and kind[p] == kind[q] == 1 - kind[i] and t[p] @ t[q] > 0)
+
+
+def _merge_jog(poly, i, length, kind):
+    """The outline without jog i (:func:`_is_jog`): its two neighbours merge at their
+    length-weighted coordinate (None where the result runs parallel to a wall)."""
+    n = len(poly)
+    p, q = (i - 1) % n, (i + 1) % n
+    ax = kind[p]  # the neighbours' axis: 0 along x (z = c), 1 along z (x = c)
+    c = (poly[p, 1 - ax] * length[p] + poly[q, 1 - ax] * length[q]) / \
+        max(length[p] + length[q], 1e-12)
+    return _replace_walls(poly, p, q, ax, c)
 
 
 OPENING_WIDE = 2.5  # a view out up to this wide (camera heights) is an opening too where the
@@ -2015,8 +2026,7 @@ def _bridge_openings(poly, max_width, ceiling_reach=None, ceiling_met=None, wide
             line = (np.array([0.0, 1.0]) if k == 0 else np.array([1.0, 0.0]), -c)
             if _ceiling_goes_on(u, v, line, ceiling_reach):
                 return None  # an alcove or an arm of the room
-            if length[i] >= max_width and (lintel is None or _ceiling_beyond(
-                    u, v, line, lintel, NOTCH_REACH) is not False):
+            if length[i] >= max_width and not _under_lintel(u, v, line, lintel):
                 return None  # wide: only with the lintel seen
         elif length[i] >= max_width:
             return None
@@ -2028,6 +2038,13 @@ def _bridge_openings(poly, max_width, ceiling_reach=None, ceiling_met=None, wide
                 return None  # the ceiling stops at its face: the room's own notch
         return _replace_walls(poly, e[0], e[3], k, c)  # the face, its sides, the outer walls
     return _shortest_first(poly, max(max_width, wide), 8, propose)
+
+
+def _under_lintel(u, v, line, lintel):
+    """Whether the ceiling is seen meeting a wall across the opening from u to v at
+    ``line`` (``lintel``: the ceiling's reach where a wall meets it, NaN elsewhere):
+    it stops within NOTCH_REACH of the line over ALCOVE_SHARE of the opening's columns."""
+    return lintel is not None and _ceiling_beyond(u, v, line, lintel, NOTCH_REACH) is False
 
 
 def _bump(poly, i, kind):
@@ -2135,8 +2152,7 @@ def _bridge_views(poly, max_width, ceiling_reach=None, wide=0.0, lintel=None):
                     continue
                 if _ceiling_goes_on(u, v, (nrm, -c), ceiling_reach):
                     continue  # an alcove or an arm of the room
-                if width >= max_width and (lintel is None or _ceiling_beyond(
-                        u, v, (nrm, -c), lintel, NOTCH_REACH) is not False):
+                if width >= max_width and not _under_lintel(u, v, (nrm, -c), lintel):
                     continue  # wide: only with the lintel seen
                 found.append((width, a, b, (nrm, -c)))
         for _, a, b, line in sorted(found, key=lambda f: f[:3]):
