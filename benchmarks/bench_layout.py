@@ -10,6 +10,10 @@
    aligned; segment; fit; layout, auto, --manhattan and --no-edges) on demo_aligned_rgb.png,
    2D IoU of popup's polygon against HorizonNet's layout of the same image, both at
    camera height 1; and the EVL room from camera B at 1.535 m against the tape.
+3. The EVL room from cameras B and C, one room with no tape for the most of it: each
+   camera's four walls along the axes placed in camera_data.txt's frame (B at x -0.385,
+   z -0.230, 1.535 m high; C at the origin, 1.585 m), and how far apart the two put each
+   wall, at predict's default 256x512 and at --size 512x1024.
 """
 
 from __future__ import annotations
@@ -46,13 +50,14 @@ def timed_layout(bundle, repeat=5, **kw):
 
 
 SEGMENT_NORMALS = "off"
+EVL_CAMERAS = {"B": (-0.385, -0.230, 1.535), "C": (0.0, 0.0, 1.585)}  # x, z, height (m)
 
 
-def chain(image, camera_height=None, **fit):
+def chain(image, camera_height=None, size=None, **fit):
     from popup_cli.fit import fit_bundle
     from popup_cli.predict import predict_bundle
     from popup_cli.segment import segment_bundle
-    b = predict_bundle(image)
+    b = predict_bundle(image, size=size)
     segment_bundle(b, normals=SEGMENT_NORMALS)
     fit_bundle(b, camera_height=camera_height, rng=0, **fit)  # fit's defaults unless given
     return b
@@ -135,6 +140,22 @@ def main():
             ang = np.degrees(np.arccos(np.clip(cos[k], -1, 1)))
             return f"{ang:.1f}° off, {planes[k, 3]:.2f} m ({planes[k, 3] / tape - 1:+.0%})"
         print(f"| EVL_360_B | {prior} | {wall((0, 0, 1), 2.03)} | {wall((1, 0, 0), 0.71)} |")
+    print()
+    print("| EVL, one room from cameras B and C | size | TV wall z (B, C) | whiteboard wall x | "
+          "opposite wall x | back wall z | B and C apart, worst |")
+    print("|---|---|---|---|---|---|---|")
+    axes = np.array([[0.0, -1.0], [-1.0, 0.0], [1.0, 0.0], [0.0, 1.0]])  # -z, -x, +x, +z
+    for size in ((256, 512), (512, 1024)):
+        at = {}
+        for cam, (x0, z0, height) in EVL_CAMERAS.items():
+            b = chain(real / f"EVL_360_{cam}.jpg", size=size)
+            lay = layout_bundle(b, camera_height=height)
+            d = ray_distance(np.array(lay["polygon"]), axes)
+            # the input's -z is camera_data's +z (the TV wall), its -x camera_data's -x
+            at[cam] = np.array([z0 + d[0], x0 - d[1], x0 + d[2], z0 - d[3]])
+        cells = " | ".join(f"{at['B'][k]:+.2f}, {at['C'][k]:+.2f}" for k in range(4))
+        print(f"| EVL_360_B, EVL_360_C | {size[0]}x{size[1]} | {cells} | "
+              f"{np.abs(at['B'] - at['C']).max():.2f} m |")
 
 
 if __name__ == "__main__":
