@@ -190,8 +190,16 @@ def _soffits(labels, depth, lat, is_ceiling, is_wall, fy):
     (ceil_px,) = _kind_pixels(labels, is_ceiling)
     y = depth * np.sin(lat)
     out = np.zeros(k, bool)
-    for i in np.flatnonzero(is_wall):
-        m = (lab == i) & (labels > 0) & (depth > 0)
+    # a plane with enough pixels under SOFFIT_RISE that its SOFFIT_LOW_PCT percentile
+    # (numpy's linear one, between sorted values floor(q (n - 1)) and the next) lies
+    # under it too is no soffit: counted for all planes at once, the masks below are
+    # made only for the planes that may be
+    valid = (labels > 0) & (depth > 0)
+    count = np.bincount(lab[valid], minlength=k)[:k]
+    low = np.bincount(lab[valid & (y < SOFFIT_RISE * fy)], minlength=k)[:k]
+    surely_low = low >= np.floor(SOFFIT_LOW_PCT / 100 * np.maximum(count - 1, 0)) + 2
+    for i in np.flatnonzero(is_wall & ~surely_low):
+        m = (lab == i) & valid
         # (its 1st percentile: a few pixels of the wall below it can carry its label)
         if not m.any() or np.percentile(y[m], SOFFIT_LOW_PCT) < SOFFIT_RISE * fy:
             continue
@@ -204,11 +212,16 @@ def _soffits(labels, depth, lat, is_ceiling, is_wall, fy):
     return out
 
 
+def _leading_run(mask):
+    """Per column of an (H, W) bool map the length of its run of True from the top
+    row down (the first False row's index; H where there is none)."""
+    return np.where(mask.all(0), mask.shape[0], np.argmin(mask, axis=0))
+
+
 def _ceiling_run_end(ceil_px, wall_px, floor_px):
     """Per column the first row below the top run of ceiling pixels (0: none)."""
     rows = np.arange(ceil_px.shape[0])[:, None]
-    top_run = np.cumprod(ceil_px | ((rows < 1) & ~wall_px & ~floor_px), axis=0).astype(bool)
-    return top_run.sum(0)
+    return _leading_run(ceil_px | ((rows < 1) & ~wall_px & ~floor_px))
 
 
 def _column_walls(labels, is_ceiling, is_floor, is_wall, depth, lat):
@@ -221,7 +234,7 @@ def _column_walls(labels, is_ceiling, is_floor, is_wall, depth, lat):
     rows = np.arange(h)[:, None]
     below_c = _ceiling_run_end(ceil_px, wall_px, floor_px)
     rev = (floor_px[::-1] | ((rows < 1) & ~wall_px[::-1] & ~ceil_px[::-1]))
-    above_f = h - 1 - np.cumprod(rev, axis=0).astype(bool).sum(0)
+    above_f = h - 1 - _leading_run(rev)
     cols = np.arange(w)
     for source in ("ceiling", "floor"):
         idx = below_c if source == "ceiling" else above_f
