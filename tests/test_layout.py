@@ -198,6 +198,8 @@ def test_cli_chain(tmp_path):
     proc = run_popup("layout", "--camera-height", "1.5", "--json", tmp_path / "l.json",
                      "--plan", tmp_path / "p.svg", "-o", tmp_path / "l.npz", input=fit.stdout)
     assert proc.returncode == 0, proc.stderr
+    assert re.search(r"popup layout: \d+ walls, area [\d.]+ m², ceiling [\d.]+ m high, ",
+                     proc.stderr), proc.stderr
     lay = json.loads((tmp_path / "l.json").read_text())
     # a wall along an axis has a normal of 0.0 across it, never -0.0 (as in JSON files)
     from popup_cli.layout import _result

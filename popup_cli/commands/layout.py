@@ -89,7 +89,8 @@ def layout(
             atomic_write(plan, data)
         if write_bundle_too:
             write_bundle(bundle, output)
-        unit = "m" if lay["metric"] else "camera heights"
-        say("layout", f"{len(lay['walls'])} walls, area {lay['area']:.2f}, ceiling "
-                      f"{lay['ceiling_y'] - lay['floor_y']:.2f} high ({unit}), "
+        u = "m" if lay["metric"] else "h"  # as the plan's legend: h, camera heights
+        say("layout", f"{len(lay['walls'])} walls, area {lay['area']:.2f} {u}², ceiling "
+                      f"{lay['ceiling_y'] - lay['floor_y']:.2f} {u} high"
+                      f"{'' if lay['metric'] else ' (h: camera heights)'}, "
                       f"{'right angles' if lay['manhattan'] else 'general angles'}")
