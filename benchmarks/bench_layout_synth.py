@@ -2,7 +2,8 @@
 the walls, sometimes a doorway, flat, sloped and stepped ceilings) against each room's
 true floor plan (``meta["synth"]["floor_plan"]``).
 
-    python benchmarks/bench_layout_synth.py [--count 12] [--size 256x512]
+    python benchmarks/bench_layout_synth.py [--count 12] [--size 256x512] [--align]
+        [--rooms home|large] [--segments]
 
 Two inputs per room: the exact maps (depth, derived normals and boundary) through
 ``segment | fit | layout --camera-height``, and the same maps with network-like errors
@@ -74,6 +75,10 @@ def main(argv=None):
                     "(default) or large (popup synth's earlier default)")
     ap.add_argument("--align", action="store_true",
                     help="align each panorama first, as predict does (Manhattan frame)")
+    ap.add_argument("--segments", action="store_true",
+                    help="the image's line segments from the room rendered at twice the size "
+                    "(1024 columns for 256x512), as predict keeps those it finds on a photo "
+                    "(meta['segments']), instead of those of the bundle's own RGB")
     ap.add_argument("--no-edges", dest="edges", action="store_false",
                     help="layout --no-edges: the walls from the depth's distances alone")
     args = ap.parse_args(argv)
@@ -91,9 +96,14 @@ def main(argv=None):
         b = synth_scene(args.seed, i, size=size, rooms=args.rooms)
         s = b.meta["synth"]
         true = np.array(s["floor_plan"])
+        nb = add_network_errors(synth_scene(args.seed, i, size=size, rooms=args.rooms), seed=i)
+        if args.segments:
+            from popup_cli.align import line_normals, segments_meta
+            photo = synth_scene(args.seed, i, size=(2 * size[0], 2 * size[1]), rooms=args.rooms)
+            b.meta["segments"] = nb.meta["segments"] = segments_meta(
+                line_normals(photo["rgb"])[2])
         ex = one(b, s["camera_height"], true, args.align, args.outline, args.edges)
-        nl = one(add_network_errors(synth_scene(args.seed, i, size=size, rooms=args.rooms), seed=i),
-                 s["camera_height"], true, args.align, args.outline, args.edges)
+        nl = one(nb, s["camera_height"], true, args.align, args.outline, args.edges)
         res["exact"].append(ex[0])
         res["network-like"].append(nl[0])
         if ex[4] is not None:

@@ -63,6 +63,8 @@ class AlignInfo:
         lines vanish at (degrees in [0, 180) in the floor plan, from +x towards +z;
         0 and 90 are the Manhattan axes): the directions walls may take
         (``popup layout``).
+    segments : the line segments found (their end rays, (N, 2, 3), input frame), or
+        None for an image too small to search.
     """
 
     rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
@@ -73,6 +75,7 @@ class AlignInfo:
     reason: str = ""
     residual_deg: float = 0.0
     wall_directions: list = field(default_factory=list)
+    segments: np.ndarray | None = None  # the segments' end rays (N, 2, 3), input frame
 
     def meta(self):
         """The ``meta["align"]`` object of DESIGN.md §7."""
@@ -157,15 +160,53 @@ def line_normals(image, *, width=ALIGN_WIDTH, min_length_deg=1.5):
                               np.ones(p.shape[:2] + (1,))], -1)
         xyz = xyz @ axes
         xyz /= np.linalg.norm(xyz, axis=-1, keepdims=True)
-        n = np.cross(xyz[:, 0], xyz[:, 1])
-        length = np.arcsin(np.clip(np.linalg.norm(n, axis=1), 0, 1))
+        n, length = segment_normals(xyz)
         keep = length >= np.radians(min_length_deg)
-        normals.append(n[keep] / np.linalg.norm(n[keep], axis=1, keepdims=True))
+        normals.append(n[keep])
         weights.append(length[keep])
         ends.append(xyz[keep])
     if not normals:
         return np.zeros((0, 3)), np.zeros(0), np.zeros((0, 2, 3))
     return np.concatenate(normals), np.concatenate(weights), np.concatenate(ends)
+
+
+def segment_normals(ends):
+    """The great-circle normals ((N, 3) unit) and angular lengths ((N,) radians) of
+    line segments given by their end rays ``ends`` ((N, 2, 3) unit)."""
+    n = np.cross(ends[:, 0], ends[:, 1])
+    norm = np.linalg.norm(n, axis=1)
+    return n / np.maximum(norm, 1e-300)[:, None], np.arcsin(np.clip(norm, 0, 1))
+
+
+SEGMENTS_MAX = 50000  # a bundle's meta["segments"] holds at most this many
+
+
+def segments_meta(ends):
+    """The ``meta["segments"]`` object of line segments' end rays ``ends`` ((N, 2, 3),
+    the bundle's frame): ``{"ends": [[x0, y0, z0, x1, y1, z1], ...]}``, 6 decimals."""
+    ends = np.asarray(ends, np.float64).reshape(-1, 6)
+    return {"ends": [[round(float(v), 6) for v in row] for row in ends]}
+
+
+def bundle_segments(meta):
+    """The line segments of ``meta["segments"]`` as (N, 2, 3) unit end rays, or None
+    when the bundle has none. Raises InputError when they are not N rows of six finite
+    numbers (N up to SEGMENTS_MAX)."""
+    seg = meta.get("segments")
+    if seg is None:
+        return None
+    ends = seg.get("ends") if isinstance(seg, dict) else None
+    if not isinstance(ends, list) or len(ends) > SEGMENTS_MAX or \
+            not all(isinstance(r, list) and len(r) == 6 and
+                    all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in r)
+                    for r in ends):
+        raise InputError(f'the bundle\'s meta "segments" is not {{"ends": [[x0, y0, z0, '
+                         f'x1, y1, z1], ...]}} with at most {SEGMENTS_MAX} rows')
+    a = np.array(ends, np.float64).reshape(-1, 2, 3)
+    norm = np.linalg.norm(a, axis=-1, keepdims=True)
+    if not np.isfinite(a).all() or (np.abs(norm - 1) > 1e-3).any():
+        raise InputError('the bundle\'s meta "segments" holds ends that are not unit rays')
+    return a / norm
 
 
 # -- vanishing directions --------------------------------------------------------------
@@ -350,7 +391,15 @@ def find_alignment(image, *, width=ALIGN_WIDTH):
     if np.shape(image)[0] < MIN_HEIGHT:
         return AlignInfo(reason=f"image too small to align ({np.shape(image)[0]} rows, need "
                                 f"{MIN_HEIGHT})")
-    normals, weights, _ = line_normals(image, width=width)
+    normals, weights, ends = line_normals(image, width=width)
+    info = _alignment_from_lines(normals, weights)
+    info.segments = ends
+    return info
+
+
+def _alignment_from_lines(normals, weights):
+    """:func:`find_alignment` from the image's line segments' great-circle normals
+    and angular lengths (:func:`line_normals`)."""
     n = len(normals)
     if n < MIN_LINES:
         return AlignInfo(lines=n, reason=f"too few line segments ({n}, need {MIN_LINES})")
@@ -548,6 +597,8 @@ def rotate_bundle(bundle, rotation):
     lon = np.arctan2(rays[..., 0], -rays[..., 2])
     lat = np.arcsin(np.clip(rays[..., 1], -1, 1))
     a = bundle.arrays
+    if bundle.meta.get("segments") is not None:  # the image's line segments turn with it
+        bundle.meta["segments"] = segments_meta(bundle_segments(bundle.meta) @ rot.T)
     boundary = bundle.meta.pop("layout_boundary", None)
     bundle.meta.pop("layout", None)
     a.pop("layout_depth", None)

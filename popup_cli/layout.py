@@ -488,7 +488,7 @@ def _snap(lines, mode, manhattan_frame):
 
 def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_frame=False,
                 scale=1.0, metric=False, outline="lines", boundary=None, fuse=False,
-                wall_directions=None, rgb=None):
+                wall_directions=None, rgb=None, segments=None):
     """The room shell of a fitted panorama.
 
     When the fitted walls do not close a star-shaped polygon around the camera
@@ -547,6 +547,11 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         within EDGE_WINDOW of the depth's distance (:func:`_fit_edges`): the line
         segments are exact where the network's depth is not, and furniture in front
         of a wall rarely hides its ceiling edge and its floor edge both.
+    segments : (N, 2, 3) float or None, optional
+        The image's line segments as their end rays in the same frame
+        (``meta["segments"]``, found by predict on the photo at up to 1024 columns,
+        :func:`bundle_segments`): used with ``rgb`` instead of the segments found on
+        ``rgb`` itself at the bundle's size.
 
     Returns
     -------
@@ -591,7 +596,7 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         dist, c_height = _boundary_distance(boundary, fy, w)
         out = _column_polygon(dist, fy, c_height if c_height else cy, scale, metric, mode,
                               manhattan_frame, bool(c_height) or ceiling is not None, outline,
-                              wall_directions, rgb)
+                              wall_directions, rgb, segments=segments)
         out["evidence"] = "boundary"
         return out
     if len(walls) == 0:
@@ -630,7 +635,7 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
     def fallback():  # the polygon of the columns' wall distances
         out = _column_polygon(measured, fy, cy, scale, metric, mode, manhattan_frame,
                               ceiling is not None, outline, wall_directions, rgb,
-                              ceiling_reach=reach, hidden=hidden,
+                              segments=segments, ceiling_reach=reach, hidden=hidden,
                               ceiling_met=np.where(met, reach, np.nan))
         if boundary is not None:
             out["evidence"] = "columns+boundary"
@@ -1131,7 +1136,7 @@ FRAME_AXES = True  # one listed axis of a Manhattan frame brings the other (Fals
 
 def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen,
                     outline="lines", wall_directions=None, rgb=None, ceiling_reach=None,
-                    hidden=None, ceiling_met=None):
+                    hidden=None, ceiling_met=None, segments=None):
     """Fallback: per column the horizontal distance of its wall pixels between the
     floor and ceiling edges (their upper quartile, so furniture in front counts
     little), smoothed, and its outline as straight walls (``outline="lines"``,
@@ -1179,7 +1184,7 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
     if axes:
         poly = _drop_ramp_jogs(_drop_short_walls(poly, MIN_WALL * fy, notch_met), dist)
     if rgb is not None and len(poly) >= 3 and point_in_polygon(poly, 0.0, 0.0):
-        edges = image_edges(rgb)
+        edges = image_edges(rgb, segments)
         poly = _merge_jogs(_fill_notches(poly, edges, fy, cy, notch_met), edges, fy, cy)
         poly = _snap_occluding_corners(_fit_edges(poly, edges, fy, cy, dist), edges, fy, cy)
     if len(poly) < 3 or not point_in_polygon(poly, 0.0, 0.0):
@@ -1198,6 +1203,8 @@ EDGE_KEEP = 0.02  # a wall this near its edges' distance stays (LSD's scatter; 0
 EDGE_BRACKET = 0.12  # a wall between its ceiling edge and a foot line this near beyond stays
 # (-1: off)
 EDGE_FLOOR_RISE = 1.12  # floor-side lines up to this factor beyond the ceiling edge confirm it
+EDGE_FLOOR_RISE_FAR = 1.2  # ... and up to this one where no ceiling edge has lines that near
+# (a tall baseboard or cable duct, a ceiling's height a few % high; 0: off)
 EDGE_CEILING_SHARE = 0.25  # the ceiling edge's lines span at least this share of the view
 EDGE_MIN_DEG = 2.0  # the floor-side and the ceiling lines each span at least this
 EDGE_MIN_LAT_DEG = 3.0  # floor lines below, ceiling lines above this latitude
@@ -1208,10 +1215,12 @@ EDGE_FOOT_KEEP = 0.06  # ... where the wall is farther than this from it (a base
 # and its shadow put the foot's line 1-3 % in front of the wall)
 
 
-def image_edges(rgb):
+def image_edges(rgb, segments=None):
     """The panorama's horizontal line segments, as candidate floor and ceiling edges.
 
-    rgb : (H, W, 3) uint8 in the bundle's (aligned) frame. Returns a dict of arrays, one
+    rgb : (H, W, 3) uint8 in the bundle's (aligned) frame; ``segments`` ((N, 2, 3) end
+    rays in that frame, :func:`bundle_segments`), when given, are the segments instead
+    of those LSD finds on ``rgb``. Returns a dict of arrays, one
     entry per segment wholly below or above the horizon: ``normal`` (N, 2) the plan
     normal of its line pointing away from the camera, ``k`` (N,) its distance from the
     camera per unit of height (a line at height |y| lies k·|y| away in the plan),
@@ -1221,9 +1230,13 @@ def image_edges(rgb):
     ``v_lon`` (M,) their longitudes, ``v_lat`` (M, 2) the latitudes of their ends,
     lower first.
     """
-    from popup_cli.align import line_normals
+    from popup_cli.align import line_normals, segment_normals
 
-    n, weight, ends = line_normals(rgb)
+    if segments is None:
+        n, weight, ends = line_normals(rgb)
+    else:
+        ends = np.asarray(segments, np.float64).reshape(-1, 2, 3)
+        n, weight = segment_normals(ends)
     lat = np.arcsin(np.clip(ends[..., 1], -1, 1))
     vert = np.abs(n[:, 1]) < math.sin(math.radians(VERTICAL_DEG))
     v_mid = ends[vert].sum(1)
@@ -1352,15 +1365,18 @@ def _edge_offset(edges, idx, fy, cy, view, foot=False):
     span = edges["span"][idx]
     diff = logd[None, :] - logd[:, None]  # [i, j]: line j's distance over line i's
     agree = np.abs(diff) < EDGE_TOL
-    # a wall's floor-side lines lie at or above the floor (its foot, the top of a
-    # baseboard or a cable duct): taken at the floor, at or beyond the wall
-    above = (diff > -EDGE_TOL) & (diff < math.log(EDGE_FLOOR_RISE))
-    s_floor = above.astype(float) @ np.where(flo, span, 0.0)
     s_ceil = agree.astype(float) @ np.where(flo, 0.0, span)
-    score = np.where(flo | (s_ceil < EDGE_CEILING_SHARE * view), 0.0,
-                     np.minimum(s_floor, s_ceil))
-    best = int(np.argmax(score))
-    if score[best] < math.radians(EDGE_MIN_DEG):
+    for rise in (EDGE_FLOOR_RISE, max(EDGE_FLOOR_RISE, EDGE_FLOOR_RISE_FAR)):
+        # a wall's floor-side lines lie at or above the floor (its foot, the top of a
+        # baseboard or a cable duct): taken at the floor, at or beyond the wall
+        above = (diff > -EDGE_TOL) & (diff < math.log(rise))
+        s_floor = above.astype(float) @ np.where(flo, span, 0.0)
+        score = np.where(flo | (s_ceil < EDGE_CEILING_SHARE * view), 0.0,
+                         np.minimum(s_floor, s_ceil))
+        best = int(np.argmax(score))
+        if score[best] >= math.radians(EDGE_MIN_DEG):
+            break
+    else:
         return (None, None) if foot else None
     m = agree[best]
     d = float(np.exp(np.average(logd[m], weights=span[m])))
@@ -2518,6 +2534,8 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", c
     >>> lay["metric"], lay["camera_height"], len(lay["walls"])
     (False, 1.0, 8)
     """
+    from popup_cli.align import bundle_segments
+
     depth, labels, planes = bundle.require("depth", "labels", "planes", stage="layout")
     if columns not in COLUMNS:
         raise InputError(f"columns must be one of {', '.join(COLUMNS)}, got {columns!r}")
@@ -2570,7 +2588,8 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", c
                       manhattan_frame=bool(align.get("manhattan")), scale=scale, metric=metric,
                       outline=outline, boundary=boundary, fuse=used == "both",
                       wall_directions=align.get("wall_directions_deg"),
-                      rgb=bundle["rgb"] if edges and "rgb" in bundle.arrays else None)
+                      rgb=bundle["rgb"] if edges and "rgb" in bundle.arrays else None,
+                      segments=bundle_segments(bundle.meta) if edges else None)
     rot = align.get("rotation") or np.eye(3).tolist()
     lay = {"frame": bundle.meta.get("frame"), "rotation": rot, **lay}
     bundle["layout_depth"] = layout_depth(lay, *depth.shape) / np.float32(lay["unit_scale"])

@@ -356,14 +356,19 @@ def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals=
     model = model or load_model()
     check_sizes(model, size, run_size)  # bad usage is said before any work
     views = check_views(views)
+    from popup_cli.align import MIN_HEIGHT, align_panorama, line_normals, segments_meta
+
     rgb = read_image_rgb(image_path)
-    info = None
+    info = segments = None
     if align:
-        from popup_cli.align import MIN_HEIGHT, align_panorama
         rgb, _, info = align_panorama(rgb)
         # a thumbnail too small to align is not worth a warning; a real photo is
         if not info.aligned and warn is not None and rgb.shape[0] >= MIN_HEIGHT:
             warn(f"{Path(image_path).name}: not aligned ({info.reason}); left as it is")
+        if info.segments is not None:  # the photo's line segments, in the bundle's frame
+            segments = info.segments @ info.rotation.T
+    elif rgb.shape[0] >= MIN_HEIGHT:
+        segments = line_normals(rgb)[2]
     source = normals_source(model, normals)
     maps = _predict(model, rgb, size=size, run_size=run_size, normals=source, views=views)
     depth, nrm, boundary = maps["depth"], maps["normals"], maps["boundary"]
@@ -374,6 +379,8 @@ def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals=
                      "run_size": list(run), "normals": source, "views": views}
     if info is not None and info.aligned:
         meta["align"] = info.meta()
+    if segments is not None:  # (found at up to 1024 columns: popup layout's edges)
+        meta["segments"] = segments_meta(segments)
     if "layout" in maps:  # the network's room shell per column, in the bundle's frame
         meta["layout_boundary"] = {
             "floor_lat": [round(float(v), 5) for v in maps["layout"][0]],

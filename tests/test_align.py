@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import json
+import re
 
 import cv2
 import numpy as np
 import pytest
 
 from conftest import run_popup
-from popup_cli.align import (_rodrigues, align_bundle, align_panorama, find_alignment,
+from popup_cli.align import (_rodrigues, align_bundle, align_panorama, bundle_segments,
+                             find_alignment, segment_normals, segments_meta,
                              rotate_equirect)
 from popup_cli.analytic import analytic_room
 from popup_cli.sphere import equirect_rays
@@ -96,6 +98,54 @@ def test_bundle_maps_follow_the_rotation():
     assert np.median(np.abs(b["plane_depth"][ok] / exact[ok] - 1)) < 1e-4
     nb = np.einsum("ijk,ijk->ij", b["normals"], rays)
     assert (nb[np.linalg.norm(b["normals"], axis=-1) > 0] <= 1e-3).mean() > 0.99
+
+
+def test_line_segments_turn_with_the_bundle_and_are_checked():
+    """``meta["segments"]`` (the photo's line segments, for popup layout) turns with
+    the bundle's maps; anything but rows of six numbers making two unit rays is one
+    clear error."""
+    from popup_cli.errors import InputError
+    room = analytic_room(64, seed=4)
+    ends = np.random.default_rng(3).normal(size=(5, 2, 3))
+    ends /= np.linalg.norm(ends, axis=-1, keepdims=True)
+    room.meta["segments"] = segments_meta(ends)
+    rot = _rodrigues(np.array([0.1, 0.3, -0.05]))
+    align_bundle(room, rotation=rot)
+    np.testing.assert_allclose(bundle_segments(room.meta), ends @ rot.T, atol=2e-6)
+    assert bundle_segments({}) is None
+    shape = ('the bundle\'s meta "segments" is not {"ends": [[x0, y0, z0, x1, y1, z1], '
+             '...]} with at most 50000 rows')
+    unit = 'the bundle\'s meta "segments" holds ends that are not unit rays'
+    for bad, why in (({"ends": [[1, 0, 0, 0, 1]]}, shape), ([[1, 0, 0, 0, 1, 0]], shape),
+                     ({"ends": [[1, 0, 0, "0", 1, 0]]}, shape),
+                     ({"ends": [[1, 0, 0, 0, True, 0]]}, shape),
+                     ({"ends": [[2, 0, 0, 0, 1, 0]]}, unit),
+                     ({"ends": [[float("nan"), 0, 0, 0, 1, 0]]}, unit)):
+        with pytest.raises(InputError, match=f"^{re.escape(why)}$"):
+            bundle_segments({"segments": bad})
+
+
+def test_predict_keeps_the_photos_line_segments_in_the_aligned_frame(tmp_path):
+    """predict stores the line segments align found on the photo (at up to 1024
+    columns, more than the bundle's 512), turned into the aligned frame: there the
+    room's vertical edges are vertical, which in the tilted photo they are not."""
+    from popup_cli.predict import predict_bundle
+    from popup_cli.synth import synth_scene
+    scene = synth_scene(5, 0, size=(512, 1024), rotation=_tilted(np.random.default_rng(0)))
+    cv2.imwrite(str(tmp_path / "tilted.png"), cv2.cvtColor(scene["rgb"], cv2.COLOR_RGB2BGR))
+    b = predict_bundle(tmp_path / "tilted.png")
+    seg = bundle_segments(b.meta)
+    assert len(seg) == b.meta["align"]["lines"] > 100
+    normals, length = segment_normals(seg)
+
+    def vertical_share(n):  # of the segments' length, on great circles through the vertical
+        return float(length[np.abs(n[:, 1]) < np.sin(np.radians(0.5))].sum() / length.sum())
+
+    r = np.asarray(b.meta["align"]["rotation"])
+    # (measured 0.12 aligned, 0.045 in the input frame)
+    assert vertical_share(normals) > max(0.1, 2.5 * vertical_share(normals @ r))
+    unaligned = predict_bundle(tmp_path / "tilted.png", align=False)
+    np.testing.assert_allclose(bundle_segments(unaligned.meta), seg @ r, atol=1e-5)
 
 
 def test_resampling_round_trip():

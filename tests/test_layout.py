@@ -935,6 +935,28 @@ def _edges(lines):
             "ends": np.radians([[r[3] - r[4] / 2, r[3] + r[4] / 2] for r in lines])}
 
 
+def test_a_ceiling_edge_is_confirmed_by_the_nearest_floor_side_lines_first():
+    """A wall's ceiling edge needs floor-side lines at its distance or beyond: up to
+    EDGE_FLOOR_RISE (1.12, a foot and a low baseboard), and only where no ceiling edge
+    has those, up to EDGE_FLOOR_RISE_FAR (1.2: EVL camera B's whiteboard wall, whose
+    foot LSD does not find and whose cable duct's top lies 14-17 % beyond the ceiling
+    edge at 1024 columns)."""
+    from popup_cli import layout as L
+    u = (0.0, 1.0)
+    duct = _edges([(u, 2.0, False, 0, 40), (u, 2.3, True, 0, 30)])  # 1.15: a tall duct
+    idx = np.arange(2)
+    assert L._edge_offset(duct, idx, 1.0, 1.5, math.radians(90)) == pytest.approx(2.0)
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(L, "EDGE_FLOOR_RISE_FAR", 0.0)
+        assert L._edge_offset(duct, idx, 1.0, 1.5, math.radians(90)) is None
+    # a longer ceiling line that only the far rise confirms (a soffit's edge 17 % in
+    # front of the wall) loses to the one that the wall's own foot confirms
+    both = _edges([(u, 2.0, False, 0, 50), (u, 2.3, True, 0, 40),
+                   (u, 2.4, False, 10, 30), (u, 2.46, True, 10, 30)])
+    assert L._edge_offset(both, np.arange(4), 1.0, 1.5, math.radians(90)) == \
+        pytest.approx(2.4)
+
+
 def test_an_occluding_corner_moves_onto_the_photos_vertical_edge():
     """An L room seen from its wide arm: the wall x = -1.08 of the narrow arm is hidden
     behind the inner corner (-1.08, 0.78), which the columns put at x = -1.04 (their
@@ -1209,33 +1231,56 @@ def test_layout_edges_put_the_wall_behind_a_wardrobe_onto_its_image_edges(tmp_pa
         assert got["area"] == pytest.approx(area)
 
 
+def _wall_frames(plan):
+    """Each wall of a floor plan: (its plan normal away from the camera, its distance,
+    the longitude it starts at and the angle it spans as seen from the camera)."""
+    for a, c in zip(plan, np.roll(plan, -1, 0)):
+        t = (c - a) / np.linalg.norm(c - a)
+        u = np.array([t[1], -t[0]])
+        u = u if u @ a > 0 else -u
+        lon_a, lon_c = np.arctan2(a[0], -a[1]), np.arctan2(c[0], -c[1])
+        view = (lon_c - lon_a) % (2 * np.pi)
+        lo, view = (lon_c, 2 * np.pi - view) if view > np.pi else (lon_a, view)
+        yield u, float(u @ a), lo, view
+
+
+def _ceiling_line_errors(e, plan, cy):
+    """Per wall, the relative distance error of its longest ceiling line (image_edges'
+    ``e``) within 10 % of the wall."""
+    out = []
+    for u, d, lo, view in _wall_frames(plan):
+        mine = (e["normal"] @ u > np.cos(np.radians(2))) & ((e["lon"] - lo) % (2 * np.pi) < view)
+        ceil = np.flatnonzero(mine & ~e["floor"])
+        near = ceil[np.abs(e["k"][ceil] * cy / d - 1) < 0.1]
+        out.append(e["k"][near[np.argmax(e["span"][near])]] * cy / d - 1)
+    return np.array(out)
+
+
 def test_image_edges_lie_on_the_rooms_floor_and_ceiling_edges():
     """The line segments' distances from a rendered popup synth room (256×512, flat
     ceiling, exact camera and ceiling heights): each wall's longest ceiling line within
     0.6 % of the wall (measured 0.08-0.47 %; LSD's coordinates shifted by
     align.LSD_OFFSET: without the shift 1.0-1.5 %), and a floor line within 1.5 %
-    (the floor also holds a rug's edge and the baseboard's top)."""
+    (the floor also holds a rug's edge and the baseboard's top). The segments of the
+    room seen at 1024 columns (``meta["segments"]``, as predict keeps a photo's) put
+    every ceiling line nearer: within 0.25 % (0.06-0.23 %)."""
+    from popup_cli.align import line_normals
     from popup_cli.layout import image_edges
     from popup_cli.synth import synth_scene
     b = synth_scene(31, 12, size=(256, 512), rooms="home")
     s = b.meta["synth"]
     fy, cy = s["camera_height"], s["ceiling_y"]
-    e = image_edges(b["rgb"])
     plan = np.array(s["floor_plan"])
-    for a, c in zip(plan, np.roll(plan, -1, 0)):
-        t = (c - a) / np.linalg.norm(c - a)
-        u = np.array([t[1], -t[0]])
-        u = u if u @ a > 0 else -u
-        d = float(u @ a)
-        lon_a, lon_c = np.arctan2(a[0], -a[1]), np.arctan2(c[0], -c[1])
-        view = (lon_c - lon_a) % (2 * np.pi)
-        lo, view = (lon_c, 2 * np.pi - view) if view > np.pi else (lon_a, view)
+    e = image_edges(b["rgb"])
+    errors = _ceiling_line_errors(e, plan, cy)
+    assert np.abs(errors).max() < 0.006, errors
+    photo = synth_scene(31, 12, size=(512, 1024), rooms="home")
+    assert photo.meta["synth"]["floor_plan"] == s["floor_plan"]
+    finer = _ceiling_line_errors(image_edges(b["rgb"], line_normals(photo["rgb"])[2]), plan, cy)
+    assert np.abs(finer).max() < min(0.0025, np.abs(errors).max()), (finer, errors)
+    for u, d, lo, view in _wall_frames(plan):
         mine = (e["normal"] @ u > np.cos(np.radians(2))) & \
             ((e["lon"] - lo) % (2 * np.pi) < view)
-        ceil = np.flatnonzero(mine & ~e["floor"])
-        near = ceil[np.abs(e["k"][ceil] * cy / d - 1) < 0.1]
-        k = near[np.argmax(e["span"][near])]
-        assert e["k"][k] * cy == pytest.approx(d, rel=0.006), d
         floor = np.flatnonzero(mine & e["floor"])
         assert np.abs(e["k"][floor] * fy / d - 1).min() < 0.015, d
 
@@ -1505,6 +1550,53 @@ def test_an_unaligned_room_gets_its_walls_along_its_planes_directions():
         assert chain().max() > 1.0
     finally:
         L.PLANE_AXES_SHARE = saved
+
+
+def test_layout_takes_the_photos_line_segments_turned_with_the_walls_frame(monkeypatch,
+                                                                           tmp_path):
+    """The image's edges come from ``meta["segments"]`` when the bundle has them
+    (predict's, found on the photo at up to 1024 columns) and from LSD on the bundle's
+    RGB otherwise; on the copy a layout turns onto an unaligned room's walls they turn
+    with it. Malformed ones are one line and exit 2."""
+    import math
+
+    import popup_cli.layout as L
+    from popup_cli.align import line_normals, rotate_bundle, segments_meta
+    from popup_cli.bundle import write_bundle
+    from popup_cli.synth import synth_scene
+
+    seen, real = [], L.image_edges
+
+    def spy(rgb, segments=None):
+        seen.append(segments)
+        return real(rgb, segments)
+
+    monkeypatch.setattr(L, "image_edges", spy)
+    yaw = math.radians(22.0)
+    rot = np.array([[math.cos(yaw), 0, math.sin(yaw)], [0, 1, 0],
+                    [-math.sin(yaw), 0, math.cos(yaw)]])
+    b = synth_scene(31, 4, size=(256, 512), rooms="home")
+    rotate_bundle(b, rot)
+    segment_bundle(b)
+    fit_bundle(b, rng=0)
+    ends = line_normals(b["rgb"])[2]
+    layout_bundle(b)
+    assert seen.pop() is None  # no segments stored: LSD on the RGB
+    b.meta["segments"] = segments_meta(ends)
+    layout_bundle(b)
+    theta = math.radians(b.meta["stages"][-1]["params"]["walls_frame_deg"])
+    turn = np.array([[math.cos(theta), 0, math.sin(theta)], [0, 1, 0],
+                     [-math.sin(theta), 0, math.cos(theta)]])
+    np.testing.assert_allclose(seen.pop(), ends @ turn.T, atol=1e-5)
+    b.meta["segments"] = {"ends": [[1, 0, 0]]}
+    b.meta.pop("layout")
+    b.arrays.pop("layout_depth")
+    write_bundle(b, tmp_path / "bad.npz")
+    proc = run_popup("layout", tmp_path / "bad.npz", "--json", tmp_path / "l.json")
+    assert proc.returncode == 2 and not (tmp_path / "l.json").exists()
+    assert proc.stderr.strip() == ('popup layout: error: the bundle\'s meta "segments" is not '
+                                   '{"ends": [[x0, y0, z0, x1, y1, z1], ...]} with at most '
+                                   '50000 rows'), proc.stderr
 
 
 def test_a_notch_that_holds_the_ceiling_is_not_bridged_as_furniture():
