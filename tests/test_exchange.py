@@ -69,6 +69,25 @@ def test_resize_to_working_size(exported, room):
     assert np.isin(b["depth"], room["depth"]).all()
 
 
+def test_import_keeps_the_colour_panoramas_line_segments(tmp_path):
+    """As predict does, import finds the colour panorama's line segments at its own
+    resolution (a 512×1024 render with 256×512 depth: 1024 columns), for popup
+    layout's edges, in ``meta["segments"]``; a panorama too small to search has none."""
+    import cv2
+
+    from popup_cli.align import bundle_segments, line_normals
+    from popup_cli.synth import synth_scene
+    photo = synth_scene(31, 12, size=(512, 1024), rooms="home")["rgb"]
+    cv2.imwrite(str(tmp_path / "rgb.png"), cv2.cvtColor(photo, cv2.COLOR_RGB2BGR))
+    small = synth_scene(31, 12, size=(256, 512), rooms="home")
+    np.save(tmp_path / "d.npy", small["depth"])
+    b = import_maps(rgb=tmp_path / "rgb.png", depth=tmp_path / "d.npy")
+    assert b.shape == (256, 512)
+    np.testing.assert_allclose(bundle_segments(b.meta), line_normals(photo)[2], atol=1e-6)
+    cv2.imwrite(str(tmp_path / "tiny.png"), cv2.resize(photo, (128, 64)))
+    assert "segments" not in import_maps(rgb=tmp_path / "tiny.png").meta
+
+
 def test_flipped_normals_warn(tmp_path, room):
     np.save(tmp_path / "n.npy", -room["normals"])
     with pytest.warns(UserWarning, match="faced away from the camera and were flipped"):
