@@ -30,7 +30,8 @@ def import_maps(*, rgb=None, depth=None, normals=None, boundary=None, size=None,
     than 5 % needed it, a warning says the file may use another frame. The colour
     panorama's line segments are found at its own resolution (up to 1024 columns,
     :func:`popup_cli.align.line_normals`) and kept in ``meta["segments"]``, as
-    predict does, for popup layout's edges.
+    predict does, for popup layout's edges, where that is more columns than the
+    bundle's.
     """
     if not any((rgb, depth, normals, boundary)):
         raise InputError("nothing to import: give at least one of --rgb, --depth, "
@@ -60,10 +61,10 @@ def import_maps(*, rgb=None, depth=None, normals=None, boundary=None, size=None,
     meta["imported"] = {k: str(v) for k, v in
                         (("rgb", rgb), ("depth", depth), ("normals", normals),
                          ("boundary", boundary)) if v}
-    if rgb:
-        from popup_cli.align import MIN_HEIGHT, line_normals, segments_meta
+    if rgb:  # (as predict: where found at more columns than the bundle's RGB gives)
+        from popup_cli.align import ALIGN_WIDTH, MIN_HEIGHT, line_normals, segments_meta
         h, w = loaded["rgb"].shape[:2]
-        if w == 2 * h and h >= MIN_HEIGHT:
+        if w == 2 * h and h >= MIN_HEIGHT and min(w, ALIGN_WIDTH) > min(size[1], ALIGN_WIDTH):
             meta["segments"] = segments_meta(line_normals(loaded["rgb"])[2])
     return Bundle(arrays, meta).validated()
 

@@ -356,19 +356,16 @@ def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals=
     model = model or load_model()
     check_sizes(model, size, run_size)  # bad usage is said before any work
     views = check_views(views)
-    from popup_cli.align import MIN_HEIGHT, align_panorama, line_normals, segments_meta
+    from popup_cli.align import (ALIGN_WIDTH, MIN_HEIGHT, align_panorama, line_normals,
+                                 segments_meta)
 
     rgb = read_image_rgb(image_path)
-    info = segments = None
+    info = None
     if align:
         rgb, _, info = align_panorama(rgb)
         # a thumbnail too small to align is not worth a warning; a real photo is
         if not info.aligned and warn is not None and rgb.shape[0] >= MIN_HEIGHT:
             warn(f"{Path(image_path).name}: not aligned ({info.reason}); left as it is")
-        if info.segments is not None:  # the photo's line segments, in the bundle's frame
-            segments = info.segments @ info.rotation.T
-    elif rgb.shape[0] >= MIN_HEIGHT:
-        segments = line_normals(rgb)[2]
     source = normals_source(model, normals)
     maps = _predict(model, rgb, size=size, run_size=run_size, normals=source, views=views)
     depth, nrm, boundary = maps["depth"], maps["normals"], maps["boundary"]
@@ -379,7 +376,12 @@ def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals=
                      "run_size": list(run), "normals": source, "views": views}
     if info is not None and info.aligned:
         meta["align"] = info.meta()
-    if segments is not None:  # (found at up to 1024 columns: popup layout's edges)
+    if rgb.shape[0] >= MIN_HEIGHT and min(rgb.shape[1], ALIGN_WIDTH) > min(work[1], ALIGN_WIDTH):
+        # the photo's line segments, found at more columns (up to 1024) than the bundle's
+        # RGB gives, in the bundle's frame: popup layout's edges (from a photo no wider
+        # than the bundle, LSD on the bundle's RGB, upsampled, does as well or better)
+        segments = line_normals(rgb)[2] if info is None else \
+            info.segments @ info.rotation.T
         meta["segments"] = segments_meta(segments)
     if "layout" in maps:  # the network's room shell per column, in the bundle's frame
         meta["layout_boundary"] = {
