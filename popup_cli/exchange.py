@@ -61,11 +61,11 @@ def import_maps(*, rgb=None, depth=None, normals=None, boundary=None, size=None,
     meta["imported"] = {k: str(v) for k, v in
                         (("rgb", rgb), ("depth", depth), ("normals", normals),
                          ("boundary", boundary)) if v}
-    if rgb:  # (as predict: where found at more columns than the bundle's RGB gives)
-        from popup_cli.align import ALIGN_WIDTH, MIN_HEIGHT, line_normals, segments_meta
-        h, w = loaded["rgb"].shape[:2]
-        if w == 2 * h and h >= MIN_HEIGHT and min(w, ALIGN_WIDTH) > min(size[1], ALIGN_WIDTH):
-            meta["segments"] = segments_meta(line_normals(loaded["rgb"])[2])
+    if rgb:
+        from popup_cli.align import photo_segments
+        segments = photo_segments(loaded["rgb"], size[1])
+        if segments is not None:
+            meta["segments"] = segments
     return Bundle(arrays, meta).validated()
 
 

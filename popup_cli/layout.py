@@ -2589,7 +2589,8 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", c
                       outline=outline, boundary=boundary, fuse=used == "both",
                       wall_directions=align.get("wall_directions_deg"),
                       rgb=bundle["rgb"] if edges and "rgb" in bundle.arrays else None,
-                      segments=bundle_segments(bundle.meta) if edges else None)
+                      segments=bundle_segments(bundle.meta) if edges and "rgb" in bundle.arrays
+                      else None)
     rot = align.get("rotation") or np.eye(3).tolist()
     lay = {"frame": bundle.meta.get("frame"), "rotation": rot, **lay}
     bundle["layout_depth"] = layout_depth(lay, *depth.shape) / np.float32(lay["unit_scale"])
@@ -2597,6 +2598,8 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", c
     bundle.add_stage("layout", {"mode": mode, "camera_height": camera_height,
                                 "outline": outline, "columns": used,
                                 "edges": bool(edges and "rgb" in bundle.arrays),
+                                "segments": bool(edges and "rgb" in bundle.arrays and
+                                                 bundle.meta.get("segments") is not None),
                                 "evidence": lay.get("evidence", "planes")})
     return lay
 

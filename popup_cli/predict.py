@@ -356,8 +356,7 @@ def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals=
     model = model or load_model()
     check_sizes(model, size, run_size)  # bad usage is said before any work
     views = check_views(views)
-    from popup_cli.align import (ALIGN_WIDTH, MIN_HEIGHT, align_panorama, line_normals,
-                                 segments_meta)
+    from popup_cli.align import MIN_HEIGHT, align_panorama, photo_segments
 
     rgb = read_image_rgb(image_path)
     info = None
@@ -376,13 +375,12 @@ def predict_bundle(image_path, *, model=None, size=None, run_size=None, normals=
                      "run_size": list(run), "normals": source, "views": views}
     if info is not None and info.aligned:
         meta["align"] = info.meta()
-    if rgb.shape[0] >= MIN_HEIGHT and min(rgb.shape[1], ALIGN_WIDTH) > min(work[1], ALIGN_WIDTH):
-        # the photo's line segments, found at more columns (up to 1024) than the bundle's
-        # RGB gives, in the bundle's frame: popup layout's edges (from a photo no wider
-        # than the bundle, LSD on the bundle's RGB, upsampled, does as well or better)
-        segments = line_normals(rgb)[2] if info is None else \
-            info.segments @ info.rotation.T
-        meta["segments"] = segments_meta(segments)
+    # the photo's line segments in the bundle's frame, for popup layout's edges (the
+    # alignment's, turned, when it searched the photo)
+    segments = photo_segments(rgb, work[1], None if info is None or info.segments is None
+                              else info.segments @ info.rotation.T)
+    if segments is not None:
+        meta["segments"] = segments
     if "layout" in maps:  # the network's room shell per column, in the bundle's frame
         meta["layout_boundary"] = {
             "floor_lat": [round(float(v), 5) for v in maps["layout"][0]],

@@ -1582,8 +1582,10 @@ def test_layout_takes_the_photos_line_segments_turned_with_the_walls_frame(monke
     ends = line_normals(b["rgb"])[2]
     layout_bundle(b)
     assert seen.pop() is None  # no segments stored: LSD on the RGB
+    assert b.meta["stages"][-1]["params"]["segments"] is False
     b.meta["segments"] = segments_meta(ends)
     layout_bundle(b)
+    assert b.meta["stages"][-1]["params"]["segments"] is True
     theta = math.radians(b.meta["stages"][-1]["params"]["walls_frame_deg"])
     turn = np.array([[math.cos(theta), 0, math.sin(theta)], [0, 1, 0],
                      [-math.sin(theta), 0, math.cos(theta)]])
