@@ -1187,6 +1187,8 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
         edges = image_edges(rgb, segments)
         poly = _merge_jogs(_fill_notches(poly, edges, fy, cy, notch_met), edges, fy, cy)
         poly = _snap_occluding_corners(_fit_edges(poly, edges, fy, cy, dist), edges, fy, cy)
+        if EDGE_SLIVERS:  # a wall the edges' moves left a few centimetres long goes
+            poly = _drop_slivers(poly, SLIVER * fy)
     if len(poly) < 3 or not point_in_polygon(poly, 0.0, 0.0):
         raise ProcessingError("the walls do not close a polygon around the camera")
     out = _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen)
@@ -1199,6 +1201,7 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
 EDGE_DIR_DEG = 2.0  # an image line's direction in the plan within this of the wall's
 EDGE_WINDOW = 1.35  # a wall moves to the image's edges at most this factor nearer or farther
 EDGE_TOL = 0.02  # lines within this relative distance of each other count as one edge
+EDGE_SLIVERS = True  # walls under SLIVER left by the moves onto the edges go (False: stay)
 EDGE_KEEP = 0.02  # a wall this near its edges' distance stays (LSD's scatter; 0: moves)
 EDGE_BRACKET = 0.12  # a wall between its ceiling edge and a foot line this near beyond stays
 # (-1: off)

@@ -1552,6 +1552,27 @@ def test_an_unaligned_room_gets_its_walls_along_its_planes_directions():
         L.PLANE_AXES_SHARE = saved
 
 
+def test_no_wall_of_a_few_centimetres_is_left_by_the_moves_onto_the_edges(monkeypatch):
+    """The example through the shipped model: the image's edges move its front wall
+    0.79 → 0.65 camera heights, which left the chamfer beside it 0.02 long (a 3 cm wall
+    on the plan); walls under layout.SLIVER between two that meet go, their corner
+    instead (EDGE_SLIVERS = False: it stays)."""
+    from pathlib import Path
+
+    import popup_cli.layout as L
+    from popup_cli.predict import predict_bundle
+    b = predict_bundle(Path(__file__).resolve().parents[1] / "examples" / "room.png")
+    segment_bundle(b)
+    fit_bundle(b, rng=0)
+
+    def shortest():
+        c = Bundle(dict(b.arrays), json.loads(json.dumps(b.meta)))
+        return min(w["length"] for w in layout_bundle(c)["walls"])
+    assert shortest() >= L.SLIVER
+    monkeypatch.setattr(L, "EDGE_SLIVERS", False)
+    assert shortest() < 0.05
+
+
 def test_layout_takes_the_photos_line_segments_turned_with_the_walls_frame(monkeypatch,
                                                                            tmp_path):
     """The image's edges come from ``meta["segments"]`` when the bundle has them
