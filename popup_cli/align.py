@@ -192,11 +192,12 @@ def photo_segments(photo, width, ends=None):
     """The ``meta["segments"]`` object of a photo for a bundle ``width`` columns wide,
     or None: its line segments (``ends`` when already found, e.g. by the alignment and
     turned into the bundle's frame; else :func:`line_normals`) where they are found at
-    more columns than the bundle's RGB gives (both up to ALIGN_WIDTH). From a photo no
-    wider than the bundle, LSD on the bundle's RGB, upsampled, does as well or better
+    no fewer columns than the bundle's RGB gives (both up to ALIGN_WIDTH): more, or as
+    many without the alignment's resampling (and the layout need not run LSD). From a
+    photo narrower than the bundle, LSD on the bundle's RGB, upsampled, does better
     (v5's 128×256 held-out photos: layout 2D IoU median 0.829 against 0.826)."""
     h, w = np.shape(photo)[:2]
-    if w != 2 * h or h < MIN_HEIGHT or min(w, ALIGN_WIDTH) <= min(width, ALIGN_WIDTH):
+    if w != 2 * h or h < MIN_HEIGHT or min(w, ALIGN_WIDTH) < min(width, ALIGN_WIDTH):
         return None
     return segments_meta(line_normals(photo)[2] if ends is None else ends)
 

@@ -30,7 +30,7 @@ def import_maps(*, rgb=None, depth=None, normals=None, boundary=None, size=None,
     than 5 % needed it, a warning says the file may use another frame. The colour
     panorama's line segments are found at its own resolution (up to 1024 columns,
     :func:`popup_cli.align.line_normals`) and kept in ``meta["segments"]``, as
-    predict does, for popup layout's edges, where that is more columns than the
+    predict does, for popup layout's edges, where that is no fewer columns than the
     bundle's.
     """
     if not any((rgb, depth, normals, boundary)):

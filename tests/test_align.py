@@ -146,8 +146,11 @@ def test_predict_keeps_the_photos_line_segments_in_the_aligned_frame(tmp_path):
     assert vertical_share(normals) > max(0.1, 2.5 * vertical_share(normals @ r))
     unaligned = predict_bundle(tmp_path / "tilted.png", align=False)
     np.testing.assert_allclose(bundle_segments(unaligned.meta), seg @ r, atol=1e-5)
-    # a bundle as wide as the photo: LSD on its own RGB sees as much, none are kept
-    assert "segments" not in predict_bundle(tmp_path / "tilted.png", size=(512, 1024)).meta
+    # a bundle wider than the photo: LSD on its upsampled RGB does better, none are kept
+    cv2.imwrite(str(tmp_path / "small.png"),
+                cv2.resize(cv2.imread(str(tmp_path / "tilted.png")), (512, 256),
+                           interpolation=cv2.INTER_AREA))
+    assert "segments" not in predict_bundle(tmp_path / "small.png", size=(512, 1024)).meta
 
 
 def test_resampling_round_trip():

@@ -73,7 +73,7 @@ def test_import_keeps_the_colour_panoramas_line_segments(tmp_path):
     """As predict does, import finds the colour panorama's line segments at its own
     resolution (a 512×1024 render with 256×512 depth: 1024 columns), for popup
     layout's edges, in ``meta["segments"]``; a panorama too small to search, or no
-    wider than the bundle, has none."""
+    narrower than the bundle, has none."""
     import cv2
 
     from popup_cli.align import bundle_segments, line_normals
@@ -87,8 +87,11 @@ def test_import_keeps_the_colour_panoramas_line_segments(tmp_path):
     np.testing.assert_allclose(bundle_segments(b.meta), line_normals(photo)[2], atol=1e-6)
     cv2.imwrite(str(tmp_path / "tiny.png"), cv2.resize(photo, (128, 64)))
     assert "segments" not in import_maps(rgb=tmp_path / "tiny.png").meta
-    # no wider than the bundle: LSD on the bundle's own RGB sees as much
-    assert "segments" not in import_maps(rgb=tmp_path / "rgb.png", size=(512, 1024)).meta
+    # narrower than the bundle: LSD on the bundle's upsampled RGB does better
+    cv2.imwrite(str(tmp_path / "half.png"), cv2.resize(photo[..., ::-1], (512, 256)))
+    assert "segments" not in import_maps(rgb=tmp_path / "half.png", size=(512, 1024)).meta
+    # as wide as the bundle: kept (no resampling; the layout need not run LSD)
+    assert "segments" in import_maps(rgb=tmp_path / "rgb.png", size=(512, 1024)).meta
 
 
 def test_flipped_normals_warn(tmp_path, room):

@@ -1553,15 +1553,17 @@ def test_an_unaligned_room_gets_its_walls_along_its_planes_directions():
 
 
 def test_no_wall_of_a_few_centimetres_is_left_by_the_moves_onto_the_edges(monkeypatch):
-    """The example through the shipped model: the image's edges move its front wall
-    0.79 → 0.65 camera heights, which left the chamfer beside it 0.02 long (a 3 cm wall
-    on the plan); walls under layout.SLIVER between two that meet go, their corner
-    instead (EDGE_SLIVERS = False: it stays)."""
+    """The example through the shipped model, its edges found on the bundle's RGB (the
+    photo's own segments left out, as for maps brought in without them): they move its
+    front wall 0.79 → 0.65 camera heights, which left the chamfer beside it 0.02 long (a
+    3 cm wall on the plan); walls under layout.SLIVER between two that meet go, their
+    corner instead (EDGE_SLIVERS = False: it stays)."""
     from pathlib import Path
 
     import popup_cli.layout as L
     from popup_cli.predict import predict_bundle
     b = predict_bundle(Path(__file__).resolve().parents[1] / "examples" / "room.png")
+    b.meta.pop("segments")
     segment_bundle(b)
     fit_bundle(b, rng=0)
 
