@@ -34,8 +34,10 @@ def layout(
     edges: Annotated[bool, typer.Option(
         "--edges/--no-edges", help="Move the walls onto the image's floor and ceiling "
                                    "edges where both agree, and drop short jogs "
-                                   "under one straight ceiling edge (--no-edges: the "
-                                   "depth's distances alone).")] = True,
+                                   "under one straight ceiling edge: the photo's line "
+                                   "segments that predict kept, else those of the "
+                                   "bundle's RGB (--no-edges: the depth's distances "
+                                   "alone).")] = True,
     debug: Debug = False,
 ):
     """The room shell: floor, ceiling and the walls as one closed polygon around
