@@ -14,6 +14,10 @@
    camera's four walls along the axes placed in camera_data.txt's frame (B at x -0.385,
    z -0.230, 1.535 m high; C at the origin, 1.585 m), and how far apart the two put each
    wall, at predict's default 256x512 and at --size 512x1024.
+4. Every photo of the folder (JPEG/PNG) through the chain, its layout in camera heights
+   (EVL B and C in metres at their stated heights): corners, area, ceiling height, the
+   walls' lengths, whether the photo's own segments were used — a record that shows, in
+   a diff of the results file, which photos a change moves.
 """
 
 from __future__ import annotations
@@ -156,6 +160,20 @@ def main():
         cells = " | ".join(f"{at['B'][k]:+.2f}, {at['C'][k]:+.2f}" for k in range(4))
         print(f"| EVL_360_B, EVL_360_C | {size[0]}x{size[1]} | {cells} | "
               f"{np.abs(at['B'] - at['C']).max():.2f} m |")
+    print()
+    print("| photo | unit | corners | area | ceiling above the floor | walls' lengths | "
+          "photo's segments |")
+    print("|---|---|---|---|---|---|---|")
+    for path in sorted(p for p in real.iterdir() if p.suffix.lower() in (".jpg", ".png")):
+        cam = EVL_CAMERAS.get(path.stem.replace("EVL_360_", "")) \
+            if path.stem.startswith("EVL_360_") else None
+        b = chain(path)
+        lay = layout_bundle(b, camera_height=cam[2] if cam else None)
+        unit = "m" if lay["metric"] else "h"
+        lengths = ", ".join(f"{w['length']:.2f}" for w in lay["walls"])
+        print(f"| {path.name} | {unit} | {len(lay['polygon'])} | {lay['area']:.2f} | "
+              f"{lay['ceiling_y'] - lay['floor_y']:.2f} | {lengths} | "
+              f"{'yes' if b.meta['stages'][-1]['params'].get('segments') else 'no'} |")
 
 
 if __name__ == "__main__":
