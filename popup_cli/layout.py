@@ -1200,6 +1200,8 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
 
 EDGE_DIR_DEG = 2.0  # an image line's direction in the plan within this of the wall's
 EDGE_WINDOW = 1.35  # a wall moves to the image's edges at most this factor nearer or farther
+EDGE_WINDOW_WIDE = 2.0  # ... and, with no evidence in that window, up to this factor farther
+# onto a ceiling edge its foot confirms (EDGE_FLOOR_RISE; 1.35: off)
 EDGE_TOL = 0.02  # lines within this relative distance of each other count as one edge
 EDGE_SLIVERS = True  # walls under SLIVER left by the moves onto the edges go (False: stay)
 EDGE_KEEP = 0.02  # a wall this near its edges' distance stays (LSD's scatter; 0: moves)
@@ -1338,7 +1340,7 @@ def _wall_frame(poly, i):
     return u, d0, math.atan2(a[0], -a[1]), math.atan2(b[0], -b[1])
 
 
-def _wall_lines(edges, u, d0, lon_a, lon_b, fy, cy, dir_deg=EDGE_DIR_DEG):
+def _wall_lines(edges, u, d0, lon_a, lon_b, fy, cy, dir_deg=EDGE_DIR_DEG, far=None):
     """The indices of the image's lines along a wall (plan normal u, d0 away, seen
     between longitudes lon_a and lon_b; along it: within ``dir_deg`` of its direction)
     whose middles lie in its view and whose distances (floor lines at −fy, ceiling lines
@@ -1347,11 +1349,13 @@ def _wall_lines(edges, u, d0, lon_a, lon_b, fy, cy, dir_deg=EDGE_DIR_DEG):
     inside = (edges["lon"] - lon_a) % (2 * math.pi) < view
     along = edges["normal"] @ u > math.cos(math.radians(dir_deg))
     dist = edges["k"] * np.where(edges["floor"], fy, cy)
-    near = np.abs(np.log(np.maximum(dist, 1e-12) / d0)) < math.log(EDGE_WINDOW)
+    ratio = np.log(np.maximum(dist, 1e-12) / d0)
+    near = (ratio > -math.log(EDGE_WINDOW)) & \
+        (ratio < math.log(max(EDGE_WINDOW, far or EDGE_WINDOW)))
     return np.flatnonzero(inside & along & near)
 
 
-def _edge_offset(edges, idx, fy, cy, view, foot=False):
+def _edge_offset(edges, idx, fy, cy, view, foot=False, far_rise=True):
     """The distance of a wall from its image edges (lines ``idx`` along it, seen over
     ``view`` radians), or None: the distance of its ceiling lines (taken at cy; those
     within EDGE_TOL of each other, spanning EDGE_CEILING_SHARE of the view) that its
@@ -1369,7 +1373,8 @@ def _edge_offset(edges, idx, fy, cy, view, foot=False):
     diff = logd[None, :] - logd[:, None]  # [i, j]: line j's distance over line i's
     agree = np.abs(diff) < EDGE_TOL
     s_ceil = agree.astype(float) @ np.where(flo, 0.0, span)
-    for rise in (EDGE_FLOOR_RISE, max(EDGE_FLOOR_RISE, EDGE_FLOOR_RISE_FAR)):
+    for rise in (EDGE_FLOOR_RISE, max(EDGE_FLOOR_RISE, EDGE_FLOOR_RISE_FAR) if far_rise else
+                 EDGE_FLOOR_RISE):
         # a wall's floor-side lines lie at or above the floor (its foot, the top of a
         # baseboard or a cable duct): taken at the floor, at or beyond the wall
         above = (diff > -EDGE_TOL) & (diff < math.log(rise))
@@ -1681,6 +1686,13 @@ def _fit_edges(poly, edges, fy, cy, measured=None):
             keep = EDGE_KEEP
             if d_new is not None and not _explains(measured, f, (u, d_new)):
                 d_new = None  # the columns' distances, exact here, say otherwise
+        seen_foot = edges["span"][idx][edges["floor"][idx]].sum() >= EDGE_FOOT_SHARE * views[i]
+        if d_new is None and keep >= 0 and EDGE_WINDOW_WIDE > EDGE_WINDOW and not seen_foot:
+            # nothing in the window, and no long floor line there (a floor line cannot be
+            # seen beyond a wall: long ones near the depth's distance are its foot)
+            wide = _wall_lines(edges, *f, fy, cy, far=EDGE_WINDOW_WIDE)
+            d_new = _edge_offset(edges, wide, fy, cy, views[i], far_rise=False)
+            keep = EDGE_KEEP
         if d_new is None or abs(d_new - f[1]) <= keep * f[1]:
             continue  # (within the lines' own scatter the wall stays where it is)
         line = (u, -d_new)

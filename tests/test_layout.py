@@ -1081,12 +1081,34 @@ def test_fit_edges_moves_a_wall_only_where_its_floor_and_ceiling_edges_agree():
                   [(front, 1.65, True, 5, 20), (front, 1.75, False, 0, 20)],  # floor nearer
                   [(front, 1.95, True, 5, 20), (front, 1.65, False, 0, 20)],  # too far above
                   [(front, 1.65, True, 5, 20), (front, 1.65, False, 0, 5)],  # ceiling too short
-                  [(front, 2.2, True, 5, 20), (front, 2.2, False, 0, 20)],  # too far off
+                  [(front, 3.2, True, 5, 20), (front, 3.2, False, 0, 20)],  # too far off
                   [(front, 1.65, True, 175, 20), (front, 1.65, False, 180, 20)],  # behind
                   [((0.2, -1.0), 1.65, True, 5, 20), ((0.2, -1.0), 1.65, False, 0, 20)],
                   # within the lines' own scatter (EDGE_KEEP, 2 %) the wall stays
                   [(front, 1.52, True, 5, 20), (front, 1.52, False, -5, 30)]):
         np.testing.assert_array_equal(_fit_edges(room, _edges(lines), 1.0, 1.5), room)
+
+
+def test_fit_edges_looks_farther_where_nothing_is_seen_near_the_depths_wall():
+    """A wall with no edge within EDGE_WINDOW (1.35×) of the depth's distance moves up
+    to EDGE_WINDOW_WIDE (2×) farther onto a ceiling edge that its foot confirms (0001's
+    living-room wall: the network's depth 45 % short, its edges at 3.8 camera heights);
+    not where a long floor line lies near the depth's distance (a floor line cannot be
+    seen beyond a wall: that is its foot, under a sloped ceiling whose edge is
+    elsewhere), not onto a pair only the far floor-side rise confirms, nor with the
+    switch off (EDGE_WINDOW_WIDE = EDGE_WINDOW)."""
+    from popup_cli import layout as L
+    room = np.array([[-2.0, -1.5], [2.0, -1.5], [2.0, 1.5], [-2.0, 1.5]])
+    front = (0.0, -1.0)  # the wall at z = -1.5, seen from longitude -53° to 53°
+    far = [(front, 2.6, False, 0, 40), (front, 2.7, True, 5, 30)]
+    np.testing.assert_allclose(L._fit_edges(room, _edges(far), 1.0, 1.5)[:2],
+                               [[-2, -2.6], [2, -2.6]], atol=1e-9)
+    for lines in (far + [(front, 1.5, True, 0, 60)],  # its foot is seen where it is
+                  [(front, 2.6, False, 0, 40), (front, 3.05, True, 5, 30)]):  # 1.17 above
+        np.testing.assert_array_equal(L._fit_edges(room, _edges(lines), 1.0, 1.5), room)
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(L, "EDGE_WINDOW_WIDE", L.EDGE_WINDOW)
+        np.testing.assert_array_equal(L._fit_edges(room, _edges(far), 1.0, 1.5), room)
 
 
 def test_fit_edges_keeps_a_wall_between_its_ceiling_edge_and_its_foot():
