@@ -2525,7 +2525,9 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", c
     edges : bool, optional
         Whether the per-column outline's walls move onto the image's floor and
         ceiling edges and its short jogs under one straight ceiling edge go
-        (``rgb`` of :func:`room_layout`; default True, when the bundle has ``rgb``).
+        (``rgb`` of :func:`room_layout`; default True, when the bundle has ``rgb``):
+        the photo's line segments of ``meta["segments"]`` when predict or import kept
+        them (``segments`` of :func:`room_layout`), else LSD's on ``rgb``.
 
     Returns
     -------
