@@ -129,8 +129,11 @@ def test_changed_input_and_overwrite_are_redone(panos, tmp_path):
 def _wait_for(cond, timeout=60):
     t = time.monotonic() + timeout
     while time.monotonic() < t:
-        if cond():
-            return True
+        try:
+            if cond():
+                return True
+        except FileNotFoundError:  # a folder the run renamed while rglob walked it
+            pass
         time.sleep(0.05)
     return False
 
