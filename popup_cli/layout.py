@@ -1373,8 +1373,9 @@ def _edge_offset(edges, idx, fy, cy, view, foot=False, far_rise=True):
     diff = logd[None, :] - logd[:, None]  # [i, j]: line j's distance over line i's
     agree = np.abs(diff) < EDGE_TOL
     s_ceil = agree.astype(float) @ np.where(flo, 0.0, span)
-    for rise in (EDGE_FLOOR_RISE, max(EDGE_FLOOR_RISE, EDGE_FLOOR_RISE_FAR) if far_rise else
-                 EDGE_FLOOR_RISE):
+    rises = (EDGE_FLOOR_RISE,) + ((EDGE_FLOOR_RISE_FAR,) if far_rise and
+                                  EDGE_FLOOR_RISE_FAR > EDGE_FLOOR_RISE else ())
+    for rise in rises:
         # a wall's floor-side lines lie at or above the floor (its foot, the top of a
         # baseboard or a cable duct): taken at the floor, at or beyond the wall
         above = (diff > -EDGE_TOL) & (diff < math.log(rise))
@@ -1686,8 +1687,8 @@ def _fit_edges(poly, edges, fy, cy, measured=None):
             keep = EDGE_KEEP
             if d_new is not None and not _explains(measured, f, (u, d_new)):
                 d_new = None  # the columns' distances, exact here, say otherwise
-        seen_foot = edges["span"][idx][edges["floor"][idx]].sum() >= EDGE_FOOT_SHARE * views[i]
-        if d_new is None and keep >= 0 and EDGE_WINDOW_WIDE > EDGE_WINDOW and not seen_foot:
+        if d_new is None and keep >= 0 and EDGE_WINDOW_WIDE > EDGE_WINDOW and \
+                edges["span"][idx][edges["floor"][idx]].sum() < EDGE_FOOT_SHARE * views[i]:
             # nothing in the window, and no long floor line there (a floor line cannot be
             # seen beyond a wall: long ones near the depth's distance are its foot)
             wide = _wall_lines(edges, *f, fy, cy, far=EDGE_WINDOW_WIDE)
@@ -2554,6 +2555,7 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", c
     from popup_cli.align import bundle_segments
 
     depth, labels, planes = bundle.require("depth", "labels", "planes", stage="layout")
+    use_edges = bool(edges and "rgb" in bundle.arrays)
     if columns not in COLUMNS:
         raise InputError(f"columns must be one of {', '.join(COLUMNS)}, got {columns!r}")
     boundary = bundle.meta.get("layout_boundary")
@@ -2605,18 +2607,17 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", c
                       manhattan_frame=bool(align.get("manhattan")), scale=scale, metric=metric,
                       outline=outline, boundary=boundary, fuse=used == "both",
                       wall_directions=align.get("wall_directions_deg"),
-                      rgb=bundle["rgb"] if edges and "rgb" in bundle.arrays else None,
-                      segments=bundle_segments(bundle.meta) if edges and "rgb" in bundle.arrays
-                      else None)
+                      rgb=bundle["rgb"] if use_edges else None,
+                      segments=bundle_segments(bundle.meta) if use_edges else None)
     rot = align.get("rotation") or np.eye(3).tolist()
     lay = {"frame": bundle.meta.get("frame"), "rotation": rot, **lay}
     bundle["layout_depth"] = layout_depth(lay, *depth.shape) / np.float32(lay["unit_scale"])
     bundle.meta["layout"] = lay
     bundle.add_stage("layout", {"mode": mode, "camera_height": camera_height,
                                 "outline": outline, "columns": used,
-                                "edges": bool(edges and "rgb" in bundle.arrays),
-                                "segments": bool(edges and "rgb" in bundle.arrays and
-                                                 bundle.meta.get("segments") is not None),
+                                "edges": use_edges,
+                                "segments": use_edges and
+                                bundle.meta.get("segments") is not None,
                                 "evidence": lay.get("evidence", "planes")})
     return lay
 
