@@ -333,21 +333,12 @@ def add_network_errors(bundle, *, seed=0, depth_lowfreq=0.06, normal_deg=11.0,
     h, w = bundle["depth"].shape
 
     def smooth(shape=(4, 8)):
-        # a random grid, interpolated as OpenCV's INTER_CUBIC does but with the columns
-        # wrapping: the error is smooth across the ±180° seam too, as a network's whose
-        # convolutions wrap (an unwrapped one jumped there, a cliff in the depth that
-        # the layout took for a jog)
-        g = cv2.resize(rng.standard_normal(shape), (shape[1], h), interpolation=cv2.INTER_CUBIC)
-        n = shape[1]
-        src = (np.arange(w) + 0.5) * n / w - 0.5
-        i0 = np.floor(src).astype(int)
-        t = (src - i0)[None, :]
-        a = -0.75  # OpenCV's bicubic kernel
-        wts = [((a * (t + 1) - 5 * a) * (t + 1) + 8 * a) * (t + 1) - 4 * a,
-               ((a + 2) * t - (a + 3)) * t * t + 1,
-               ((a + 2) * (1 - t) - (a + 3)) * (1 - t) * (1 - t) + 1]
-        wts.append(1 - wts[0] - wts[1] - wts[2])
-        f = sum(wt * g[:, (i0 + k - 1) % n] for k, wt in enumerate(wts))
+        # a random grid, interpolated bicubically with the columns wrapping (the grid
+        # three periods wide, the middle one kept): the error is smooth across the ±180°
+        # seam too, as a network's whose convolutions wrap (an unwrapped one jumped
+        # there, a cliff in the depth that the layout took for a jog)
+        g = np.tile(rng.standard_normal(shape), 3)
+        f = cv2.resize(g, (3 * w, h), interpolation=cv2.INTER_CUBIC)[:, w:2 * w]
         return f / max(f.std(), 1e-12)
 
     def blur(a):  # Gaussian, the columns wrapping

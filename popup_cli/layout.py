@@ -2751,7 +2751,7 @@ def plan_svg(layout, title=""):
     out.append(f'<text x="40" y="{y0 + 28}" font-size="14">0</text>'
                f'<text x="{40 + bar:.1f}" y="{y0 + 28}" font-size="14" text-anchor="middle">'
                f'{step:g} {ushort}</text>')
-    legend, notes = _plan_legend(layout)
+    legend, notes = plan_legend(layout)
     out.append(f'<text x="{size - 30}" y="{y0 + 8}" font-size="16" text-anchor="end">'
                f'{_xml(title)}</text>')
     # the long lines below the scale bar's labels (they ran over its "N m" label)
@@ -2763,7 +2763,7 @@ def plan_svg(layout, title=""):
     return "\n".join(out) + "\n"
 
 
-def _plan_legend(layout):
+def plan_legend(layout):
     """The plan's legend, for both renderers: the line of the area and the heights, and
     the line of the walls' count, their angles and the unit."""
     u = "m" if layout["metric"] else "h"
@@ -2896,7 +2896,7 @@ def plan_png(layout, title=""):
     (tw, _), _ = cv2.getTextSize(label, font, 0.45, 1)
     cv2.putText(img, label, (40 + bar - tw // 2, y0 + 28), font, 0.45, (0, 0, 0), 1,
                 cv2.LINE_AA)
-    legend, notes = _plan_legend(layout)
+    legend, notes = plan_legend(layout)
     for text, y, scale, colour in ((title, y0 + 10, 0.5, (0, 0, 0)),
                                    (legend, y0 + 58, 0.45, (0, 0, 0)),
                                    (notes, y0 + 82, 0.4, (102, 102, 102))):

@@ -57,7 +57,7 @@ def layout(
         from popup_cli.bundle import read_bundle, write_bundle
         from popup_cli.errors import InputError
         from popup_cli.fileio import atomic_write, check_binary_target, check_output_path
-        from popup_cli.layout import _plan_legend, layout_bundle, plan_png, plan_svg
+        from popup_cli.layout import layout_bundle, plan_legend, plan_png, plan_svg
 
         check_option("--camera-height", camera_height, low=0, low_open=True, high=1000)
         if manhattan and atlanta:
@@ -91,5 +91,5 @@ def layout(
             atomic_write(plan, data)
         if write_bundle_too:
             write_bundle(bundle, output)
-        say("layout", f"{len(lay['walls'])} walls, {_plan_legend(lay)[0]}, "
+        say("layout", f"{len(lay['walls'])} walls, {plan_legend(lay)[0]}, "
                       f"{'right angles' if lay['manhattan'] else 'general angles'}")
