@@ -224,6 +224,12 @@ def _ceiling_run_end(ceil_px, wall_px, floor_px):
     return _leading_run(ceil_px | ((rows < 1) & ~wall_px & ~floor_px))
 
 
+EDGE_LABEL_SLIVER = True  # a one-pixel wall label at a column's edge gives way to the wall
+# below it, where its plane is a strip along the edge (False: taken)
+EDGE_LABEL_SLIVER_PX = 2.0  # ... a strip under this many pixels thick (its pixels over the
+# rows and columns it is seen in)
+
+
 def _column_walls(labels, is_ceiling, is_floor, is_wall, depth, lat):
     """Per column the wall plane id (0-based) meeting the ceiling, else the floor,
     else the farthest wall pixel; −1 where none."""
@@ -233,6 +239,14 @@ def _column_walls(labels, is_ceiling, is_floor, is_wall, depth, lat):
     ceil_px, floor_px, wall_px = _kind_pixels(labels, is_ceiling, is_floor, is_wall)
     rows = np.arange(h)[:, None]
     below_c = _ceiling_run_end(ceil_px, wall_px, floor_px)
+    if EDGE_LABEL_SLIVER:  # planes whose labels form a strip this thin (pixels over the
+        # rows and columns they are seen in)
+        k = int(lab.max()) + 1
+        count = np.bincount(lab.ravel() + 1, minlength=k + 1)[1:]
+        in_col, in_row = np.zeros((k + 1, w), bool), np.zeros((k + 1, h), bool)
+        in_col[lab + 1, np.broadcast_to(np.arange(w), lab.shape)] = True
+        in_row[lab + 1, np.broadcast_to(rows, lab.shape)] = True
+        thin = count < EDGE_LABEL_SLIVER_PX * np.maximum(in_col[1:].sum(1) + in_row[1:].sum(1), 1)
     rev = (floor_px[::-1] | ((rows < 1) & ~wall_px[::-1] & ~ceil_px[::-1]))
     above_f = h - 1 - _leading_run(rev)
     cols = np.arange(w)
@@ -243,6 +257,14 @@ def _column_walls(labels, is_ceiling, is_floor, is_wall, depth, lat):
         ok &= seen
         ii = np.clip(idx, 0, h - 1)
         hit = wall_px[ii, cols] & ok
+        if EDGE_LABEL_SLIVER:  # a wall label one pixel thick along the edge, another wall's
+            # two pixels below it (a segment left along a blurred edge): the latter's
+            s = 1 if source == "ceiling" else -1
+            j1, j2 = np.clip(ii + s, 0, h - 1), np.clip(ii + 2 * s, 0, h - 1)
+            l0, l1, l2 = lab[ii, cols], lab[j1, cols], lab[j2, cols]
+            sliver = hit & wall_px[j1, cols] & wall_px[j2, cols] & (l1 == l2) & (l0 != l1) & \
+                thin[np.maximum(l0, 0)]
+            out[sliver] = l1[sliver]
         # allow a row or two of label noise at the edge
         for step in (1, 2):
             jj = np.clip(ii + (step if source == "ceiling" else -step), 0, h - 1)

@@ -477,6 +477,31 @@ def test_runs_on_one_line_keep_the_wall_behind_a_door_leaf():
         assert sorted(r[0] for r in got) == [0, 2, 3, 4]
 
 
+def test_a_one_pixel_strip_along_the_ceiling_edge_is_not_the_wall_meeting_it(monkeypatch):
+    """A plane one pixel thick along a wall's ceiling edge (a segment left between two
+    boundary lines, as exact maps give) tops the columns it runs along: the wall two
+    pixels below it meets the ceiling there (EDGE_LABEL_SLIVER), not the strip; a wall
+    in front that is thick stays the columns'."""
+    from popup_cli import layout as L
+    from popup_cli.sphere import equirect_lonlat
+    h, w = 64, 128
+    labels = np.full((h, w), 2, np.int32)  # plane 1, a wall; 1 the ceiling, 3 the floor
+    labels[:20], labels[44:] = 1, 3
+    for c in range(30, 61):  # the strip (plane 3) steps down along the edge
+        r = 20 + (c - 30) // 8
+        labels[20:r, c] = 1
+        labels[r, c] = 4
+    labels[20:40, 90:101] = 5  # a tall cabinet's face (plane 4) under the ceiling
+    is_c, is_f = np.array([1, 0, 0, 0, 0], bool), np.array([0, 0, 1, 0, 0], bool)
+    is_w = np.array([0, 1, 0, 1, 1], bool)
+    lat = equirect_lonlat(h, w)[1]
+    got = L._column_walls(labels, is_c, is_f, is_w, np.ones((h, w)), lat)
+    assert (got[:90] == 1).all() and (got[90:101] == 4).all() and (got[101:] == 1).all()
+    monkeypatch.setattr(L, "EDGE_LABEL_SLIVER", False)
+    got = L._column_walls(labels, is_c, is_f, is_w, np.ones((h, w)), lat)
+    assert (got[30:61] == 3).all() and (got[90:101] == 4).all()
+
+
 def test_a_pillar_in_front_of_a_wall_is_not_the_rooms():
     """A pillar's face 0.4 m wide 0.5 m in front of RECT's x = 2.5 wall, seen on both
     sides of it: the three runs become the wall's one (_drop_fronts); a protrusion
@@ -642,7 +667,8 @@ def test_fitted_walls_off_the_axes_stay_so_and_snapped_neighbours_merge():
     5 mm apart (CORNER_MERGE: one; so does the shallow bend's rule, SLIVER_BEND_DEG;
     without either, the outline folds and the columns' route gives 0.92). Large room
     15, a rectangle: a wall's two planes snapped onto one line are one wall
-    (SNAPPED_MERGE: else 6 corners)."""
+    (SNAPPED_MERGE: else 6 corners; since EDGE_LABEL_SLIVER its columns no longer hold
+    the second plane, a strip along the ceiling edge, so both are switched off)."""
     lay, plan = _aligned_synth_layout(13, "home")
     assert lay.get("evidence", "planes") == "planes" and len(lay["polygon"]) == 9
     assert polygon_iou(lay["polygon"], plan) > 0.99 and _corner_error(lay["polygon"], plan) < 0.05
@@ -654,8 +680,10 @@ def test_fitted_walls_off_the_axes_stay_so_and_snapped_neighbours_merge():
         assert polygon_iou(lay["polygon"], plan) > 0.99, flags
     lay, plan = _aligned_synth_layout(15, "large")
     assert len(lay["polygon"]) == 4 and polygon_iou(lay["polygon"], plan) > 0.99
-    lay, _ = _aligned_synth_layout(15, "large", SNAPPED_MERGE=False)
+    lay, _ = _aligned_synth_layout(15, "large", SNAPPED_MERGE=False, EDGE_LABEL_SLIVER=False)
     assert len(lay["polygon"]) == 6
+    lay, _ = _aligned_synth_layout(15, "large", EDGE_LABEL_SLIVER=False)
+    assert len(lay["polygon"]) == 4
 
 
 def test_outline_lines_smooth_a_wavy_network_depth():
