@@ -614,11 +614,12 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         raise ProcessingError("no floor in sight: cannot make a layout")
     if cy is None:
         cy = 1.6 * fy  # no ceiling seen at all: a typical room, said in the result
+    edges = image_edges(rgb, segments) if rgb is not None else None
     if boundary is not None and not fuse:
         dist, c_height = _boundary_distance(boundary, fy, w)
         out = _column_polygon(dist, fy, c_height if c_height else cy, scale, metric, mode,
                               manhattan_frame, bool(c_height) or ceiling is not None, outline,
-                              wall_directions, rgb, segments=segments)
+                              wall_directions, edges)
         out["evidence"] = "boundary"
         return out
     if len(walls) == 0:
@@ -656,8 +657,8 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
 
     def fallback():  # the polygon of the columns' wall distances
         out = _column_polygon(measured, fy, cy, scale, metric, mode, manhattan_frame,
-                              ceiling is not None, outline, wall_directions, rgb,
-                              segments=segments, ceiling_reach=reach, hidden=hidden,
+                              ceiling is not None, outline, wall_directions, edges,
+                              ceiling_reach=reach, hidden=hidden,
                               ceiling_met=np.where(met, reach, np.nan))
         if boundary is not None:
             out["evidence"] = "columns+boundary"
@@ -728,7 +729,7 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         # the polygon of the columns' wall distances instead
         return fallback()
     return _result(poly, fy, cy, scale, metric, mode, manhattan_frame,
-                   ceiling is not None)
+                   ceiling is not None, edges)
 
 
 SLIVER = 0.1  # a fitted wall this short (camera heights) between two that meet is a corner's
@@ -1157,8 +1158,8 @@ FRAME_AXES = True  # one listed axis of a Manhattan frame brings the other (Fals
 
 
 def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen,
-                    outline="lines", wall_directions=None, rgb=None, ceiling_reach=None,
-                    hidden=None, ceiling_met=None, segments=None):
+                    outline="lines", wall_directions=None, edges=None, ceiling_reach=None,
+                    hidden=None, ceiling_met=None):
     """Fallback: per column the horizontal distance of its wall pixels between the
     floor and ceiling edges (their upper quartile, so furniture in front counts
     little), smoothed, and its outline as straight walls (``outline="lines"``,
@@ -1166,7 +1167,8 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
     columns whose walls tall furniture hides (:func:`_hidden_columns`), which weigh
     HIDDEN_WEIGHT in the outline (their distances are lower bounds: the walls on either
     side run on to meet behind them); ``ceiling_met``: the ceiling's reach where a wall
-    is seen meeting it (NaN elsewhere), for the rules on notches (NOTCH_MET)."""
+    is seen meeting it (NaN elsewhere), for the rules on notches (NOTCH_MET); ``edges``:
+    the image's lines (:func:`image_edges`), which the walls move onto."""
     if mode == "manhattan":
         directions, free = [0.0, 90.0], math.inf
     elif mode == "auto" and manhattan_frame and wall_directions is not None and \
@@ -1205,15 +1207,14 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
                          OPENING_WIDE * fy, ceiling_met)
     if axes:
         poly = _drop_ramp_jogs(_drop_short_walls(poly, MIN_WALL * fy, notch_met), dist)
-    if rgb is not None and len(poly) >= 3 and point_in_polygon(poly, 0.0, 0.0):
-        edges = image_edges(rgb, segments)
+    if edges is not None and len(poly) >= 3 and point_in_polygon(poly, 0.0, 0.0):
         poly = _merge_jogs(_fill_notches(poly, edges, fy, cy, notch_met), edges, fy, cy)
         poly = _snap_occluding_corners(_fit_edges(poly, edges, fy, cy, dist), edges, fy, cy)
         if EDGE_SLIVERS:  # a wall the edges' moves left a few centimetres long goes
             poly = _drop_slivers(poly, SLIVER * fy)
     if len(poly) < 3 or not point_in_polygon(poly, 0.0, 0.0):
         raise ProcessingError("the walls do not close a polygon around the camera")
-    out = _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen)
+    out = _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen, edges)
     out["evidence"] = "columns"
     return out
 
@@ -2370,9 +2371,10 @@ def _num(v):
     return round(float(v), 6) + 0.0
 
 
-def _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen):
+def _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen, edges=None):
     p = poly * scale
     walls = []
+    support = edge_support(poly, edges, fy, cy) if edges is not None else None
     for a, b in zip(p, np.roll(p, -1, axis=0)):
         t = b - a
         length = float(np.linalg.norm(t))
@@ -2383,6 +2385,9 @@ def _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen):
         walls.append({"normal": [_num(n[0]), 0.0, _num(n[1])],
                       "d": _num(d), "from": [_num(v) for v in a],
                       "to": [_num(v) for v in b], "length": _num(length)})
+    if support is not None:
+        for wall, (f, c, _, _) in zip(walls, support):
+            wall["photo_edges"] = {"floor": round(float(f), 3), "ceiling": round(float(c), 3)}
     right = all(abs(w1["normal"][0] * w2["normal"][0] + w1["normal"][2] * w2["normal"][2])
                 < math.sin(math.radians(1)) for w1, w2 in zip(walls, walls[1:] + walls[:1]))
     return {"metric": bool(metric), "camera_height": _num(fy * scale),
@@ -2392,7 +2397,71 @@ def _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen):
             "area": _num(polygon_area(p)),
             "perimeter": _num(sum(w_["length"] for w_ in walls)),
             "mode": mode, "ceiling_seen": bool(ceiling_seen),
-            "unit_scale": float(scale)}
+            "unit_scale": float(scale),
+            **({} if support is None else {"photo_edges": round(float(
+                (support[:, 2] * support[:, 3]).sum() / max(support[:, 3].sum(), 1e-12)), 3)})}
+
+
+EDGE_SUPPORT_TOL = 0.03  # an image line lies on a wall's floor or ceiling edge within this
+# relative distance of the wall (LSD's scatter; a baseboard's shadow moves the foot's line)
+EDGE_SUPPORT_MIN = 0.2  # a wall with less of its view on either edge is the depth's alone
+# (dashed on the plan)
+EDGE_SUPPORT_STEP_DEG = 0.25  # the views are sampled this finely
+
+
+def edge_support(poly, edges, fy, cy):
+    """How much of each wall the photo's lines confirm: per wall of ``poly`` ((N, 2)
+    [x, z] corners around the camera, in the units of ``fy`` and ``cy``, the floor's
+    depth below and the ceiling's height above the camera) the share of its view along
+    which a line of ``edges`` (:func:`image_edges`) runs along it within EDGE_DIR_DEG and
+    lies on its foot (taken at the floor) or its ceiling edge (taken at the ceiling)
+    within EDGE_SUPPORT_TOL of its distance.
+
+    Returns (N, 4) floats: the floor's share, the ceiling's, either's, and the wall's
+    view in radians (0, and shares 0, for a wall the camera sees edge-on or from
+    behind). A wall whose shares are both small is where the layout rests on the
+    network's depth alone.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> poly = np.array([[-2.0, -3.0], [2.0, -3.0], [2.0, 1.0], [-2.0, 1.0]])
+    >>> mid = np.array([[0.0, -1.0]])  # one ceiling line along the wall at z = -3, ±20°
+    >>> edges = {"normal": mid, "k": np.array([3.0]), "floor": np.array([False]),
+    ...          "lon": np.array([0.0]), "span": np.radians([40.0])}
+    >>> s = edge_support(poly, edges, 1.0, 1.0)
+    >>> round(float(s[0, 1]), 2), float(s[0, 0]), round(float(np.degrees(s[0, 3])), 1)
+    (0.59, 0.0, 67.4)
+    """
+    n = len(poly)
+    out = np.zeros((n, 4))
+    dist = edges["k"] * np.where(edges["floor"], fy, cy)
+    tol = math.log1p(EDGE_SUPPORT_TOL)
+    lon = np.arctan2(poly[:, 0], -poly[:, 1])
+    nxt = np.roll(poly, -1, axis=0)
+    turn = np.sign(np.sum(poly[:, 0] * nxt[:, 1] - nxt[:, 0] * poly[:, 1]))
+    for i in range(n):
+        f = _wall_frame(poly, i)
+        a, b = poly[i], nxt[i]
+        faces = ((b[0] - a[0]) * -a[1] - (b[1] - a[1]) * -a[0]) * turn  # the camera's side
+        if f is None or faces <= 0:
+            continue  # edge-on, or its back to the camera (beyond an inner corner)
+        u, d0 = f[0], f[1]
+        start, view = _arc(lon[i], lon[(i + 1) % n])
+        if view <= 0 or d0 <= 0:
+            continue
+        on = (edges["normal"] @ u > math.cos(math.radians(EDGE_DIR_DEG))) & \
+            (np.abs(np.log(np.maximum(dist, 1e-12) / d0)) < tol)
+        steps = max(int(math.ceil(math.degrees(view) / EDGE_SUPPORT_STEP_DEG)), 1)
+        samples = start + (np.arange(steps) + 0.5) * view / steps
+        cover = []
+        for floor in (True, False):
+            idx = np.flatnonzero(on & (edges["floor"] == floor))
+            off = (samples[:, None] - edges["lon"][idx][None, :] + math.pi) % (2 * math.pi) \
+                - math.pi
+            cover.append((np.abs(off) <= edges["span"][idx][None, :] / 2).any(1))
+        out[i] = cover[0].mean(), cover[1].mean(), (cover[0] | cover[1]).mean(), view
+    return out
 
 
 def layout_depth(layout, h, w):
@@ -2752,6 +2821,11 @@ def plan_svg(layout, title=""):
            '<rect width="100%" height="100%" fill="white"/>',
            f'<polygon points="{pts}" fill="#f3efe6" stroke="#222" stroke-width="6" '
            f'stroke-linejoin="miter"/>']
+    for (u0, v0), (u1, v1) in _dashed_walls(layout, px):
+        out.append(f'<line x1="{u0:.1f}" y1="{v0:.1f}" x2="{u1:.1f}" y2="{v1:.1f}" '
+                   f'stroke="white" stroke-width="8"/>'
+                   f'<line x1="{u0:.1f}" y1="{v0:.1f}" x2="{u1:.1f}" y2="{v1:.1f}" '
+                   f'stroke="#222" stroke-width="6" stroke-dasharray="{DASH:g} {DASH:g}"/>')
     cu, cv = px(np.zeros(2))
     # Helvetica at 18 units: about 0.56 em per character of these labels, 18 high
     for u, v, ang, text in _wall_labels(
@@ -2785,9 +2859,40 @@ def plan_svg(layout, title=""):
     return "\n".join(out) + "\n"
 
 
+DASH = 12.0  # plan units: the dashes and gaps of a wall the photo's edges do not confirm
+
+
+def _unconfirmed(wall):
+    """Whether a layout's wall is the network's depth alone: its ``photo_edges`` (when
+    it has them, as numbers) both under EDGE_SUPPORT_MIN."""
+    seen = wall.get("photo_edges") if isinstance(wall, dict) else None
+    if not isinstance(seen, dict):
+        return False
+    shares = [seen.get(k) for k in ("floor", "ceiling")]
+    return all(isinstance(s, (int, float)) and not isinstance(s, bool) and s < EDGE_SUPPORT_MIN
+               for s in shares)
+
+
+def _dashed_walls(layout, px):
+    """The plan's dashed walls: per unconfirmed wall (:func:`_unconfirmed`) its ends in
+    plan pixels, pulled in by 6 so that the corners stay solid."""
+    poly = np.asarray(layout["polygon"], np.float64)
+    out = []
+    for i, wall in enumerate(layout["walls"][:len(poly)]):
+        if not _unconfirmed(wall):
+            continue
+        a, b = np.asarray(px(poly[i]), float), np.asarray(px(poly[(i + 1) % len(poly)]), float)
+        length = float(np.linalg.norm(b - a))
+        if length > 4 * DASH:
+            t = (b - a) / length * 6.0
+            out.append(((a + t).tolist(), (b - t).tolist()))
+    return out
+
+
 def plan_legend(layout):
     """The plan's legend, for both renderers: the line of the area and the heights, and
-    the line of the walls' count, their angles and the unit."""
+    the line of the walls' count, their angles, the unit and, where some are, what the
+    dashed walls mean."""
     u = "m" if layout["metric"] else "h"
     legend = (f'area {layout["area"]:.2f} {u}², ceiling '
               f'{layout["ceiling_y"] - layout["floor_y"]:.2f} {u} high, camera '
@@ -2796,6 +2901,8 @@ def plan_legend(layout):
     notes = (f'{len(layout["walls"])} walls, '
              f'{"right angles" if layout["manhattan"] else "general angles"}; unit: '
              f'{"m" if layout["metric"] else "camera heights"}')
+    if any(_unconfirmed(w) for w in layout["walls"]):
+        notes += "; dashed: no floor or ceiling edge in the photo"
     return legend, notes
 
 
@@ -2890,6 +2997,16 @@ def plan_png(layout, title=""):
                  shift=4)
     cv2.polylines(img, [np.round(pts * 16).astype(np.int32)], True, (34, 34, 34), 6,
                   cv2.LINE_AA, shift=4)
+    for a, b in _dashed_walls(layout, px):
+        a, b = np.asarray(a), np.asarray(b)
+        cv2.line(img, tuple(np.round(a * 16).astype(int)), tuple(np.round(b * 16).astype(int)),
+                 (255, 255, 255), 8, cv2.LINE_AA, shift=4)
+        length = float(np.linalg.norm(b - a))
+        for t0 in np.arange(0.0, length, 2 * DASH):
+            p0, p1 = a + (b - a) * t0 / length, a + (b - a) * min(t0 + DASH, length) / length
+            cv2.line(img, tuple(np.round(p0 * 16).astype(int)),
+                     tuple(np.round(p1 * 16).astype(int)), (34, 34, 34), 6, cv2.LINE_AA,
+                     shift=4)
     font = cv2.FONT_HERSHEY_SIMPLEX
     cu, cv = px(np.zeros(2))
 

@@ -1306,6 +1306,65 @@ def _ceiling_line_errors(e, plan, cy):
     return np.array(out)
 
 
+def test_edge_support_says_which_walls_the_photos_edges_confirm():
+    """popup synth home room 12 (a rectangle, flat ceiling; exact heights): on its true
+    plan each wall has its ceiling edge in the image's lines along more than half of its
+    view (measured 0.62-0.84) and one wall, behind furniture, little of its foot (0.11);
+    the wall x = 2.17 moved 10 % out has neither (its lines lie 9 % in front of it, past
+    EDGE_SUPPORT_TOL), the others keep theirs; in an L the wall the camera sees from
+    behind, past the inner corner, counts no view."""
+    from popup_cli.layout import edge_support, image_edges
+    from popup_cli.synth import synth_scene
+    b = synth_scene(31, 12, size=(256, 512), rooms="home")
+    s = b.meta["synth"]
+    plan = np.array(s["floor_plan"])
+    e = image_edges(b["rgb"])
+    got = edge_support(plan, e, s["camera_height"], s["ceiling_y"])
+    assert (got[:, 1] > 0.5).all() and got[:, 0].min() < 0.2 < got[:, 0].max(), got
+    assert np.all(got[:, 2] >= np.maximum(got[:, 0], got[:, 1]))
+    assert np.degrees(got[:, 3]).sum() == pytest.approx(360.0, abs=1.5)
+    moved = plan.copy()
+    moved[1:3, 0] *= 1.1
+    after = edge_support(moved, e, s["camera_height"], s["ceiling_y"])
+    assert after[1, 2] < 0.02 and (after[[0, 2, 3], 1] > 0.5).all(), after
+    ell = np.array([[-1, -1], [1, -1], [1, 1], [3, 1], [3, 3], [-1, 3]], float)
+    lines = {"normal": np.array([[0.0, 1.0]]), "k": np.array([1.0]), "floor": np.array([False]),
+             "lon": np.array([math.atan2(2.0, -1.0)]), "span": np.radians([20.0])}
+    behind = edge_support(ell, lines, 1.0, 1.0)
+    assert behind[2, 3] == 0 and behind[2, 1] == 0 and behind[:, 3].sum() > 0
+
+
+def test_the_layout_and_its_plan_say_which_walls_the_photo_confirms(tmp_path):
+    """Each wall of a layout made with the image's edges carries ``photo_edges``, its
+    foot's and ceiling edge's shares of its view (edge_support), and the layout their
+    view-weighted share; a wall with both under EDGE_SUPPORT_MIN is drawn dashed on the
+    plan (SVG and PNG) and the legend says what dashes mean; a malformed entry (a plan of
+    a layout from a file) is drawn solid; ``--no-edges`` adds none."""
+    from popup_cli.align import align_bundle
+    from popup_cli.synth import synth_scene
+    b = synth_scene(31, 12, size=(256, 512), rooms="home")
+    align_bundle(b)
+    b.arrays.pop("planes", None)
+    segment_bundle(b)
+    fit_bundle(b, rng=0)
+    lay = layout_bundle(copy.deepcopy(b), camera_height=b.meta["synth"]["camera_height"])
+    shares = [w["photo_edges"] for w in lay["walls"]]
+    assert all(0 <= v <= 1 for s in shares for v in (s["floor"], s["ceiling"]))
+    assert 0.5 < lay["photo_edges"] <= 1 and max(s["ceiling"] for s in shares) > 0.5
+    assert "stroke-dasharray" not in plan_svg(lay) and "dashed" not in plan_svg(lay)
+    doubt = copy.deepcopy(lay)
+    doubt["walls"][0]["photo_edges"] = {"floor": 0.0, "ceiling": 0.1}
+    svg = plan_svg(doubt)
+    assert svg.count("stroke-dasharray") == 1 and "dashed: no floor or ceiling edge" in svg
+    solid = cv2.imdecode(np.frombuffer(plan_png(lay), np.uint8), cv2.IMREAD_COLOR)
+    dashed = cv2.imdecode(np.frombuffer(plan_png(doubt), np.uint8), cv2.IMREAD_COLOR)
+    assert (solid != dashed).any(axis=2).sum() > 200
+    doubt["walls"][0]["photo_edges"] = {"floor": "none", "ceiling": None}
+    assert "stroke-dasharray" not in plan_svg(doubt)
+    plain = layout_bundle(copy.deepcopy(b), edges=False)
+    assert "photo_edges" not in plain and all("photo_edges" not in w for w in plain["walls"])
+
+
 def test_image_edges_lie_on_the_rooms_floor_and_ceiling_edges():
     """The line segments' distances from a rendered popup synth room (256×512, flat
     ceiling, exact camera and ceiling heights): each wall's longest ceiling line within

@@ -76,6 +76,7 @@ def test_run_makes_ten_folders_and_reports_two_failures(first_run, panos):
         if shell:
             lay = json.loads((folder / "layout.json").read_text())
             assert lay == b.meta["layout"] and len(lay["polygon"]) >= 3
+            assert res["photo_edges"] == lay["photo_edges"] and 0 <= res["photo_edges"] <= 1
             assert (folder / "plan.svg").read_text().startswith("<svg")
             assert (folder / "shell.glb").read_bytes()[:4] == b"glTF"
         assert (folder / "room.glb").read_bytes()[:4] == b"glTF"
@@ -91,7 +92,11 @@ def test_run_makes_ten_folders_and_reports_two_failures(first_run, panos):
     assert failed["corrupt.jpg"] == "not a readable image (corrupt or truncated?)"
     assert "W = 2H, got 96x128" in failed["four_three.png"]
     for r in summary["items"]:
-        assert set(r) >= {"input", "output", "status", "error", "seconds", "n_planes"}
+        assert set(r) >= {"input", "output", "status", "error", "seconds", "n_planes",
+                          "photo_edges"}
+        res = (Path(r["output"]) / "result.json")
+        assert r["photo_edges"] == (json.loads(res.read_text())["photo_edges"]
+                                    if r["status"] == "ok" else None)
     assert f"failed: {panos / 'corrupt.jpg'}: not a readable image" in proc.stderr
     assert "10 done, 0 skipped (done before), 2 failed" in proc.stderr
     assert "Traceback" not in proc.stderr
@@ -108,6 +113,8 @@ def test_rerun_skips_finished_and_retries_failures(first_run, panos):
     summary = json.loads((out / "summary.json").read_text())
     assert sorted(r["status"] for r in summary["items"]) == ["failed"] * 2 + ["skipped"] * 10
     assert all(r["n_planes"] is not None for r in summary["items"] if r["status"] == "skipped")
+    assert any(isinstance(r["photo_edges"], float) for r in summary["items"]
+               if r["status"] == "skipped")
 
 
 def test_changed_input_and_overwrite_are_redone(panos, tmp_path):

@@ -14,7 +14,9 @@ Files of a finished folder:
     planes.json   the planes: normal, distance, area, pixels, fit residual
     layout.json   the room shell of popup layout (DESIGN.md §8), plan.svg its floor
                   plan (both absent, with ``layout_error`` in result.json, when the
-                  walls do not close a room)
+                  walls do not close a room; its ``photo_edges``, the share of the
+                  walls' view that the photo's lines confirm, goes in result.json and
+                  the summary)
     preview.png   the contact sheet of :mod:`popup_cli.preview`
     result.json   status, input, seconds, number of planes, popup version
 """
@@ -95,8 +97,10 @@ def skipped_record(path, folder):
     prev = is_done(path, folder)
     if prev is None:
         return None
+    seen = prev.get("photo_edges")
     return {"input": str(path), "output": str(folder), "status": "skipped", "error": None,
-            "seconds": 0.0, "n_planes": prev.get("n_planes")}
+            "seconds": 0.0, "n_planes": prev.get("n_planes"),
+            "photo_edges": seen if isinstance(seen, float) else None}
 
 
 _DASK_THREADS = {}  # Dask worker address -> its thread budget (asked once per process)
@@ -206,7 +210,8 @@ def _build(path, tmp, opts):
     if opts.preview:
         from popup_cli.preview import preview_png
         _write(tmp, "preview.png", preview_png(bundle, photo=opts.photo, threads=threads))
-    return len(bundle["planes"]), model, bundle.meta.get("layout_error")
+    return len(bundle["planes"]), model, bundle.meta.get("layout_error"), \
+        None if lay is None else lay.get("photo_edges")
 
 
 def _swap_in(tmp, final):
@@ -245,7 +250,7 @@ def process_item(path, folder, opts):
         if rec is not None:
             return rec
     rec = {"input": str(path), "output": str(final), "status": "failed", "error": None,
-           "seconds": 0.0, "n_planes": None}
+           "seconds": 0.0, "n_planes": None, "photo_edges": None}
     tmp = None
     try:
         final.parent.mkdir(parents=True, exist_ok=True)
@@ -254,17 +259,17 @@ def process_item(path, folder, opts):
         from popup_cli.fileio import make_temp_folder
         tmp = make_temp_folder(final.parent, f".{final.name}.tmp-")
         _IN_PROGRESS.add(tmp)
-        n_planes, model, layout_error = _build(path, tmp, opts)
+        n_planes, model, layout_error, photo_edges = _build(path, tmp, opts)
         seconds = round(time.perf_counter() - t0, 3)
         result = {"status": "ok", "input": str(path), **stamp, "n_planes": n_planes,
-                  "layout_error": layout_error,
+                  "layout_error": layout_error, "photo_edges": photo_edges,
                   "seconds": seconds, "model": model.name, "model_sha256": model.sha256,
                   "popup_version": __version__, "options": asdict(opts)}
         _write(tmp, RESULT_NAME, (json.dumps(result, indent=1) + "\n").encode())
         _swap_in(tmp, final)
         _IN_PROGRESS.discard(tmp)
         tmp = None
-        rec.update(status="ok", n_planes=n_planes, seconds=seconds)
+        rec.update(status="ok", n_planes=n_planes, seconds=seconds, photo_edges=photo_edges)
     except PopupError as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         if msg.startswith(str(path)):  # the record names the input already

@@ -91,5 +91,7 @@ def layout(
             atomic_write(plan, data)
         if write_bundle_too:
             write_bundle(bundle, output)
+        seen = "" if lay.get("photo_edges") is None else \
+            f", {lay['photo_edges']:.0%} of the walls' view on the photo's edges"
         say("layout", f"{len(lay['walls'])} walls, {plan_legend(lay)[0]}, "
-                      f"{'right angles' if lay['manhattan'] else 'general angles'}")
+                      f"{'right angles' if lay['manhattan'] else 'general angles'}{seen}")
