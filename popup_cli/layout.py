@@ -2448,7 +2448,7 @@ def edge_support(poly, edges, fy, cy):
             continue  # edge-on, or its back to the camera (beyond an inner corner)
         u, d0 = f[0], f[1]
         start, view = _arc(lon[i], lon[(i + 1) % n])
-        if view <= 0 or d0 <= 0:
+        if view <= 0:
             continue
         on = (edges["normal"] @ u > math.cos(math.radians(EDGE_DIR_DEG))) & \
             (np.abs(np.log(np.maximum(dist, 1e-12) / d0)) < tol)
