@@ -2407,15 +2407,17 @@ EDGE_SUPPORT_TOL = 0.03  # an image line lies on a wall's floor or ceiling edge 
 EDGE_SUPPORT_MIN = 0.2  # a wall with less of its view on either edge is the depth's alone
 # (dashed on the plan)
 EDGE_SUPPORT_STEP_DEG = 0.25  # the views are sampled this finely
+EDGE_SUPPORT_DIR_DEG = 5.0  # a line along a wall runs within this of its direction (each sample
+# judged along its own ray: a wall a few degrees off its edge still meets it over part of it)
 
 
 def edge_support(poly, edges, fy, cy):
     """How much of each wall the photo's lines confirm: per wall of ``poly`` ((N, 2)
     [x, z] corners around the camera, in the units of ``fy`` and ``cy``, the floor's
     depth below and the ceiling's height above the camera) the share of its view along
-    which a line of ``edges`` (:func:`image_edges`) runs along it within EDGE_DIR_DEG and
-    lies on its foot (taken at the floor) or its ceiling edge (taken at the ceiling)
-    within EDGE_SUPPORT_TOL of its distance.
+    which a line of ``edges`` (:func:`image_edges`) runs along it (within
+    EDGE_SUPPORT_DIR_DEG) and lies on its foot (taken at the floor) or its ceiling edge
+    (taken at the ceiling) within EDGE_SUPPORT_TOL of its distance along that ray.
 
     Returns (N, 4) floats: the floor's share, the ceiling's, either's, and the wall's
     view in radians (0, and shares 0, for a wall the camera sees edge-on or from
@@ -2450,16 +2452,21 @@ def edge_support(poly, edges, fy, cy):
         start, view = _arc(lon[i], lon[(i + 1) % n])
         if view <= 0:
             continue
-        on = (edges["normal"] @ u > math.cos(math.radians(EDGE_DIR_DEG))) & \
-            (np.abs(np.log(np.maximum(dist, 1e-12) / d0)) < tol)
         steps = max(int(math.ceil(math.degrees(view) / EDGE_SUPPORT_STEP_DEG)), 1)
         samples = start + (np.arange(steps) + 0.5) * view / steps
+        rays = np.stack([np.sin(samples), -np.cos(samples)], 1)  # plan directions (x, z)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            wall = d0 / (rays @ u)  # the wall's distance along each sample's ray
         cover = []
         for floor in (True, False):
-            idx = np.flatnonzero(on & (edges["floor"] == floor))
+            idx = np.flatnonzero((edges["normal"] @ u > math.cos(math.radians(
+                EDGE_SUPPORT_DIR_DEG))) & (edges["floor"] == floor))
             off = (samples[:, None] - edges["lon"][idx][None, :] + math.pi) % (2 * math.pi) \
                 - math.pi
-            cover.append((np.abs(off) <= edges["span"][idx][None, :] / 2).any(1))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                line = dist[idx][None, :] / (rays @ edges["normal"][idx].T)
+                near = np.abs(np.log(line / wall[:, None])) < tol
+            cover.append(((np.abs(off) <= edges["span"][idx][None, :] / 2) & near).any(1))
         out[i] = cover[0].mean(), cover[1].mean(), (cover[0] | cover[1]).mean(), view
     return out
 

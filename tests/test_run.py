@@ -98,6 +98,12 @@ def test_run_makes_ten_folders_and_reports_two_failures(first_run, panos):
         assert r["photo_edges"] == (json.loads(res.read_text())["photo_edges"]
                                     if r["status"] == "ok" else None)
     assert f"failed: {panos / 'corrupt.jpg'}: not a readable image" in proc.stderr
+    low = sorted((r["photo_edges"], Path(r["input"]).name) for r in summary["items"]
+                 if r["photo_edges"] is not None and r["photo_edges"] < 0.5)
+    check = "check these plans first, the photo's edges confirm least of their walls: "
+    assert (check in proc.stderr) == bool(low)
+    if low:
+        assert f"{check}{low[0][1]} ({low[0][0]:.0%})" in proc.stderr
     assert "10 done, 0 skipped (done before), 2 failed" in proc.stderr
     assert "Traceback" not in proc.stderr
 

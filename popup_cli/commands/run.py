@@ -12,6 +12,29 @@ from popup_cli.commands.runner import say, stage
 from popup_cli.constants import MIN_AREA, VIEWS
 
 
+CHECK_BELOW = 0.5  # plans whose walls' view the photo's edges confirm less than this are named
+CHECK_MOST = 3  # ... at most this many, the least confirmed first
+
+
+def least_confirmed(items):
+    """The end-of-run line that names the plans to check first: the finished (or
+    skipped) items whose layout's ``photo_edges`` is under CHECK_BELOW, the lowest
+    CHECK_MOST of them, or None when there are none.
+
+    >>> least_confirmed([{"input": "a/hotel.png", "photo_edges": 0.19},
+    ...                  {"input": "b.jpg", "photo_edges": 0.66}, {"input": "c.jpg"}])
+    "check these plans first, the photo's edges confirm least of their walls: hotel.png (19%)"
+    """
+    from pathlib import Path
+
+    low = sorted((r["photo_edges"], Path(r["input"]).name) for r in items
+                 if isinstance(r.get("photo_edges"), float) and r["photo_edges"] < CHECK_BELOW)
+    if not low:
+        return None
+    return "check these plans first, the photo's edges confirm least of their walls: " + \
+        ", ".join(f"{name} ({share:.0%})" for share, name in low[:CHECK_MOST])
+
+
 def _progress_reporter(total_box):
     """on_start/on_result callbacks and a closer: a bar on a terminal, else one line each."""
     import sys
@@ -153,6 +176,9 @@ def run(
         say("run", f"{summary['ok']} done, {summary['skipped']} skipped (done before), "
                    f"{summary['failed']} failed in {summary['seconds']:.1f} s "
                    f"({rate:.1f} panoramas/min) → {Path(out_dir) / 'summary.json'}")
+        check = least_confirmed(summary["items"])
+        if check:
+            say("run", check)
         for rec in summary["items"]:
             if rec["status"] == "failed":
                 say("run", f"failed: {rec['input']}: {rec['error']}")
