@@ -2880,13 +2880,25 @@ def _unconfirmed(wall):
                for s in shares)
 
 
+def unconfirmed_walls(layout):
+    """Per wall of a layout whether neither its foot nor its ceiling edge is on the
+    photo's lines: its ``photo_edges`` both under EDGE_SUPPORT_MIN (False for a wall
+    without them, or with anything else there: a layout from a file is data).
+
+    >>> unconfirmed_walls({"walls": [{"photo_edges": {"floor": 0.0, "ceiling": 0.1}},
+    ...                              {"photo_edges": {"floor": 0.5, "ceiling": 0.0}}, {}]})
+    [True, False, False]
+    """
+    return [_unconfirmed(w) for w in layout["walls"]]
+
+
 def _dashed_walls(layout, px):
-    """The plan's dashed walls: per unconfirmed wall (:func:`_unconfirmed`) its ends in
-    plan pixels, pulled in by 6 so that the corners stay solid."""
+    """The plan's dashed walls: per unconfirmed wall (:func:`unconfirmed_walls`) its
+    ends in plan pixels, pulled in by 6 so that the corners stay solid."""
     poly = np.asarray(layout["polygon"], np.float64)
     out = []
-    for i, wall in enumerate(layout["walls"][:len(poly)]):
-        if not _unconfirmed(wall):
+    for i, doubt in enumerate(unconfirmed_walls(layout)[:len(poly)]):
+        if not doubt:
             continue
         a, b = np.asarray(px(poly[i]), float), np.asarray(px(poly[(i + 1) % len(poly)]), float)
         length = float(np.linalg.norm(b - a))
@@ -2908,7 +2920,7 @@ def plan_legend(layout):
     notes = (f'{len(layout["walls"])} walls, '
              f'{"right angles" if layout["manhattan"] else "general angles"}; unit: '
              f'{"m" if layout["metric"] else "camera heights"}')
-    if any(_unconfirmed(w) for w in layout["walls"]):
+    if any(unconfirmed_walls(layout)):
         notes += "; dashed: no floor or ceiling edge in the photo"
     return legend, notes
 

@@ -152,14 +152,18 @@ def _draw_rows(img, rows, colour, max_jump=None):
 
 
 LAYOUT_COLOUR = (255, 200, 40)  # the room layout drawn over the photo and the view from above
+LAYOUT_DASH = 6  # columns: the dashes of a wall the photo's lines do not confirm
 
 
 def _layout_lines(img, layout):
     """A copy of ``img`` (an equirectangular panel) with the room layout drawn on it in
     LAYOUT_COLOUR, as the camera sees the shell: where each wall meets the floor and the
-    ceiling, and the vertical edge at each corner the camera sees (a corner hidden
-    behind a nearer wall is not drawn). Checked with :func:`check_layout` first."""
-    from popup_cli.layout import _reach, check_layout
+    ceiling (dashed for a wall the photo's edges do not confirm,
+    :func:`~popup_cli.layout.unconfirmed_walls`, as on the plan), and the vertical edge at
+    each corner
+    the camera sees (a corner hidden behind a nearer wall is not drawn). Checked with
+    :func:`check_layout` first."""
+    from popup_cli.layout import _column_lon, _reach, check_layout, unconfirmed_walls
     from popup_cli.polygon import ray_distance
     from popup_cli.sphere import lonlat2pixel
     check_layout(layout)
@@ -169,9 +173,22 @@ def _layout_lines(img, layout):
     poly = np.asarray(layout["polygon"], float)  # the ratios below need no unit scale
     fy, cy = -float(layout["floor_y"]), float(layout["ceiling_y"])
     reach = _reach(poly, w)
+    doubt = np.array(unconfirmed_walls(layout)[:len(poly)] + [False] * (len(poly) -
+                                                                      len(layout["walls"])))
+    if doubt.any():  # each column's wall: the one its ray's point on the shell lies on
+        lon = _column_lon(w)
+        hit = reach[:, None] * np.stack([np.sin(lon), -np.cos(lon)], 1)
+        a, b = poly, np.roll(poly, -1, axis=0)
+        t = np.clip(np.einsum("cwk,wk->cw", hit[:, None] - a[None], b - a) /
+                    np.maximum(((b - a) ** 2).sum(1), 1e-12), 0, 1)
+        off = np.linalg.norm(hit[:, None] - (a[None] + t[..., None] * (b - a)[None]), axis=2)
+        col_doubt = doubt[np.argmin(off, axis=1)]
+    else:
+        col_doubt = np.zeros(w, bool)
+    gap = col_doubt & (np.arange(w) // LAYOUT_DASH % 2 == 1)
     for height in (-fy, cy):
-        _draw_rows(out, lonlat2pixel(0.0, np.arctan2(height, reach), h, w)[0],
-                   LAYOUT_COLOUR, max_jump=2)
+        rows = lonlat2pixel(0.0, np.arctan2(height, reach), h, w)[0]
+        _draw_rows(out, np.where(gap, np.nan, rows), LAYOUT_COLOUR, max_jump=2)
     dist = np.hypot(poly[:, 0], poly[:, 1])
     u = poly / np.maximum(dist, 1e-12)[:, None]
     seen = ray_distance(poly, u, margin=-1e-6) >= dist * (1 - 1e-6)

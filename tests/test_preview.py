@@ -192,3 +192,34 @@ def test_the_room_layout_is_drawn_on_the_photo(fitted):
     _, j = pixel(np.arctan2(-1, -3), 0.0)
     assert drawn[40:, j].sum() <= 4
     assert drawn[40:].sum() < 6 * 512  # the floor and ceiling lines, the corners: no more
+
+
+def test_a_wall_the_photo_does_not_confirm_is_drawn_dashed_on_the_photo(fitted):
+    """The L of the test above with ``photo_edges`` on every wall: all drawn solid; with
+    the wall x = 1 (seen from 45° to 135°) unconfirmed (both shares under
+    EDGE_SUPPORT_MIN) its floor and ceiling edges are drawn in dashes of LAYOUT_DASH
+    columns, the other walls as before."""
+    import copy
+
+    from popup_cli.preview import LAYOUT_COLOUR, LAYOUT_DASH
+    poly = [(-3, -1), (1, -1), (1, 1), (-1, 1), (-1, 3), (-3, 3)]
+    lay = _hand_layout(poly, -1.0, 1.5)
+    for wall in lay["walls"]:
+        wall["photo_edges"] = {"floor": 0.5, "ceiling": 0.0}
+
+    def drawn(layout):
+        b = Bundle(dict(fitted.arrays), {**fitted.meta, "layout": copy.deepcopy(layout)})
+        img = panel(preview_sheet(b, photo=False), 0, 0).astype(int)
+        return np.abs(img - LAYOUT_COLOUR).sum(-1) < 30
+
+    solid = drawn(lay)
+    lay["walls"][1]["photo_edges"] = {"floor": 0.0, "ceiling": 0.1}
+    dashed = drawn(lay)
+    cols = np.arange(330, 440)  # inside the wall's view, away from its corners
+    below = slice(140, 256)  # its floor edge: 45° down at 90°, under the horizon
+    share_solid = solid[below, cols].any(0).mean()
+    share_dashed = dashed[below, cols].any(0).mean()
+    assert share_solid > 0.95 and 0.35 < share_dashed < 0.65, (share_solid, share_dashed)
+    gaps = ~dashed[below, cols].any(0)
+    assert np.diff(np.flatnonzero(np.diff(gaps.astype(int)))).min() >= LAYOUT_DASH - 1
+    assert (solid[:, :300] == dashed[:, :300]).all()  # the other walls as they were
