@@ -585,7 +585,10 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         was fitted; without one the ceiling's height comes from the pixels looking
         steeply up, or is 1.6 camera heights above the camera when none do),
         ``"unit_scale"`` (= scale) and, for the fallback polygon,
-        ``"evidence": "columns"``.
+        ``"evidence": "columns"``; with ``rgb``, ``"photo_edges"`` on each wall
+        (``{"floor": f, "ceiling": c}``, the shares of its view that the image's lines
+        confirm, :func:`edge_support`) and on the room (the share of all its walls'
+        view with either).
 
     Raises
     ------
