@@ -17,7 +17,9 @@ def layout(
         "--json", help="Write meta['layout'] (DESIGN.md §8) as JSON here.",
         show_default=False)] = None,
     plan: Annotated[Optional[str], typer.Option(
-        "--plan", help="Write the floor plan here: .svg or .png.", show_default=False)] = None,
+        "--plan", help="Write the floor plan here: .svg or .png (walls that neither their "
+        "foot nor their ceiling edge in the photo confirms are dashed).",
+        show_default=False)] = None,
     camera_height: Annotated[Optional[float], typer.Option(
         "--camera-height", help="Metres from the floor to the camera: lengths in metres "
                                 "(else in camera heights).", show_default=False)] = None,
