@@ -324,3 +324,20 @@ def test_a_stopped_pools_sentinels_fail_quietly(capsys):
         assert "not a sentinel" in capsys.readouterr().err
     finally:
         pool.shutdown()
+
+
+def test_a_tampered_result_is_redone_or_echoed_only_as_numbers(tmp_path):
+    """A folder whose result.json is not a JSON object is not finished (it is made
+    again, no crash); a finished one's photo_edges reaches the summary only as a share
+    in [0, 1] (NaN, a string or 7 become null)."""
+    from popup_cli.batch.task import _input_stamp, is_done, skipped_record
+    pano = tmp_path / "p.png"
+    pano.write_bytes(b"not read here")
+    folder = tmp_path / "out" / "p"
+    folder.mkdir(parents=True)
+    (folder / "result.json").write_text("[1, 2]")
+    assert is_done(pano, folder) is None and skipped_record(pano, folder) is None
+    for value, want in (("NaN", None), ('"0.5"', None), ("7", None), ("0.25", 0.25)):
+        stamp = json.dumps({"status": "ok", "n_planes": 3, **_input_stamp(pano)})
+        (folder / "result.json").write_text(stamp[:-1] + f', "photo_edges": {value}}}')
+        assert skipped_record(pano, folder)["photo_edges"] == want, value

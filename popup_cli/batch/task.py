@@ -87,8 +87,9 @@ def is_done(path, folder):
         stamp = _input_stamp(path)
     except (OSError, ValueError):
         return None
-    if res.get("status") != "ok" or any(res.get(k) != v for k, v in stamp.items()):
-        return None
+    if not isinstance(res, dict) or res.get("status") != "ok" or \
+            any(res.get(k) != v for k, v in stamp.items()):
+        return None  # (a result.json that is not an object is not a finished output)
     return res
 
 
@@ -100,7 +101,7 @@ def skipped_record(path, folder):
     seen = prev.get("photo_edges")
     return {"input": str(path), "output": str(folder), "status": "skipped", "error": None,
             "seconds": 0.0, "n_planes": prev.get("n_planes"),
-            "photo_edges": seen if isinstance(seen, float) else None}
+            "photo_edges": seen if isinstance(seen, float) and 0 <= seen <= 1 else None}
 
 
 _DASK_THREADS = {}  # Dask worker address -> its thread budget (asked once per process)
