@@ -70,6 +70,18 @@ class Model:
             self.contract = json.loads(meta[CONTRACT_KEY])
         except json.JSONDecodeError:
             raise InputError(f"{path}: its 'popup_contract' metadata is not JSON") from None
+        if not isinstance(self.contract, dict):
+            raise InputError(f"{path}: its 'popup_contract' metadata is not a JSON object "
+                             f"(DESIGN.md §4)")
+        for key, kind, what in (("name", str, "a string"), ("input", str, "a string"),
+                                ("n_channels", int, "an integer"),
+                                ("channels", list, "a list of strings"),
+                                ("outputs", list, "a list of strings")):
+            v = self.contract.get(key)
+            if v is not None and (not isinstance(v, kind) or isinstance(v, bool) or (
+                    kind is list and not all(isinstance(s, str) for s in v))):
+                raise InputError(f"{path}: its popup_contract's {key!r} must be {what} "
+                                 f"(DESIGN.md §4)")
         self.path = path
         self.name = self.contract.get("name", path.stem)
         self._check()

@@ -214,7 +214,8 @@ def test_predict_on_a_terminal_writes_beside_the_input(tiny_run, tmp_path):
     assert "hall.popup.npz" in proc.stderr.decode()
 
 
-@pytest.mark.parametrize("case", ["bad model", "not 2:1", "corrupt jpeg", "no contract"])
+@pytest.mark.parametrize("case", ["bad model", "not 2:1", "corrupt jpeg", "no contract",
+                                  "contract not an object", "contract field of a wrong type"])
 def test_predict_errors(case, tmp_path, tiny_run):
     import cv2
     good = tmp_path / "pano.png"
@@ -237,9 +238,16 @@ def test_predict_errors(case, tmp_path, tiny_run):
             "image", TensorProto.FLOAT, [1, 5, 8, 16])], [helper.make_tensor_value_info(
                 "depth", TensorProto.FLOAT, [1, 5, 8, 16])])
         # (at the opset popup exports: onnx's newest can be ahead of onnxruntime's)
-        onnx.save(helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)]),
-                  str(tmp_path / "plain.onnx"))
-        args, msg = [good, "--model", tmp_path / "plain.onnx"], "states no popup contract"
+        model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+        msg = "states no popup contract"
+        if case == "contract not an object":  # JSON, but a list (was: AttributeError)
+            helper.set_model_props(model, {"popup_contract": "[1, 2]"})
+            msg = "its 'popup_contract' metadata is not a JSON object"
+        elif case == "contract field of a wrong type":  # (was: TypeError)
+            helper.set_model_props(model, {"popup_contract": '{"name": "x", "channels": 5}'})
+            msg = "its popup_contract's 'channels' must be a list of strings"
+        onnx.save(model, str(tmp_path / "plain.onnx"))
+        args = [good, "--model", tmp_path / "plain.onnx"]
     root, _ = tiny_run
     model = tmp_path / "ok.onnx"
     if case in ("not 2:1", "corrupt jpeg"):
