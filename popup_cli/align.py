@@ -613,7 +613,9 @@ def rotate_bundle(bundle, rotation):
     a = bundle.arrays
     if bundle.meta.get("segments") is not None:  # the image's line segments turn with it
         bundle.meta["segments"] = segments_meta(bundle_segments(bundle.meta) @ rot.T)
-    boundary = bundle.meta.pop("layout_boundary", None)
+    from popup_cli.predict import layout_boundary
+    boundary = layout_boundary(bundle.meta)
+    bundle.meta.pop("layout_boundary", None)
     bundle.meta.pop("layout", None)
     a.pop("layout_depth", None)
     if boundary and np.allclose(rot[1], [0.0, 1.0, 0.0], atol=1e-9) and \

@@ -2654,12 +2654,13 @@ def layout_bundle(bundle, *, camera_height=None, mode="auto", outline="lines", c
     (False, 1.0, 8)
     """
     from popup_cli.align import bundle_segments
+    from popup_cli.predict import layout_boundary
 
     depth, labels, planes = bundle.require("depth", "labels", "planes", stage="layout")
     use_edges = bool(edges and "rgb" in bundle.arrays)
     if columns not in COLUMNS:
         raise InputError(f"columns must be one of {', '.join(COLUMNS)}, got {columns!r}")
-    boundary = bundle.meta.get("layout_boundary")
+    boundary = layout_boundary(bundle.meta)
     if columns in ("boundary", "both") and not boundary:
         raise InputError("the bundle has no per-column room boundary (its model has no "
                          "'layout' output): use --columns depth")

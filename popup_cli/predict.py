@@ -300,6 +300,38 @@ def _predict(model, rgb, *, size=None, run_size=None, normals="network", views=N
     return out
 
 
+BOUNDARY_MAX_COLUMNS = 65536  # a bundle's per-column room boundary holds at most this many
+
+
+def layout_boundary(meta):
+    """The network's per-column room boundary of a bundle's ``meta``
+    (``meta["layout_boundary"]``: ``floor_lat`` and, optionally, ``ceiling_lat``, lists of
+    latitudes in radians, one per column; NaN where a column has none), checked: the same
+    dict with both as lists of floats (``ceiling_lat`` None when absent), or None when
+    the bundle has none. Raises
+    InputError when it is anything else (a bundle is data, not trusted).
+
+    >>> layout_boundary({"layout_boundary": {"floor_lat": [-0.5, -0.4], "model": "m"}})
+    {'floor_lat': [-0.5, -0.4], 'model': 'm', 'ceiling_lat': None}
+    """
+    shell = meta.get("layout_boundary")
+    if shell is None:
+        return None
+
+    def lats(v):
+        return isinstance(v, list) and 2 <= len(v) <= BOUNDARY_MAX_COLUMNS and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and
+            not abs(float(x)) > np.pi / 2 for x in v)  # (NaN: a column without one)
+    floor = shell.get("floor_lat") if isinstance(shell, dict) else None
+    ceiling = shell.get("ceiling_lat") if isinstance(shell, dict) else None
+    if not lats(floor) or not (ceiling is None or lats(ceiling) and len(ceiling) == len(floor)):
+        raise InputError('the bundle\'s meta "layout_boundary" is not {"floor_lat": [...], '
+                         '"ceiling_lat": [...]}: per column a latitude in radians, within '
+                         f'±π/2, 2 to {BOUNDARY_MAX_COLUMNS} columns, both of one length')
+    return {**shell, "floor_lat": [float(x) for x in floor],
+            "ceiling_lat": None if ceiling is None else [float(x) for x in ceiling]}
+
+
 def resample_columns(values, w):
     """(K, w0) per-column values (column centres) at ``w`` columns: linear, wrapping."""
     values = np.asarray(values, np.float64)

@@ -125,10 +125,8 @@ def _shell_lines(img, shell):
     from popup_cli.sphere import lonlat2pixel
     h, w = img.shape[:2]
     out = img.copy()
-    lat = np.stack([np.asarray(shell.get("floor_lat", []), float),
-                    np.asarray(shell.get("ceiling_lat", []), float)])
-    if lat.shape[1] < 2:
-        return out
+    lat = np.asarray([shell["floor_lat"]] + ([shell["ceiling_lat"]] if shell["ceiling_lat"]
+                                             else []), float)
     lat = resample_columns(lat, w)
     for row, colour in zip(lat, ((230, 40, 40), (40, 220, 40))):
         _draw_rows(out, lonlat2pixel(0.0, row, h, w)[0], colour)
@@ -303,7 +301,8 @@ def preview_sheet(bundle, *, width=PANEL_W, photo=True, mesh=None, threads=0):
         return img
 
     first = base
-    shell = bundle.meta.get("layout_boundary")
+    from popup_cli.predict import layout_boundary
+    shell = layout_boundary(bundle.meta)
     if shell:  # the network's room shell per column: where the walls meet floor, ceiling
         first = _shell_lines(base, shell)
     layout = bundle.meta.get("layout")

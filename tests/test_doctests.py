@@ -9,7 +9,7 @@ import pytest
 
 MODULES = ["popup_cli.segment", "popup_cli.fit", "popup_cli.mesh", "popup_cli.align",
            "popup_cli.layout", "popup_cli.derive", "popup_cli.bundle", "popup_cli.sphere",
-           "popup_cli.polygon", "popup_cli.commands.run"]
+           "popup_cli.polygon", "popup_cli.commands.run", "popup_cli.predict"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -804,6 +804,39 @@ def test_columns_switch_back_to_the_depth_and_say_when_there_is_no_boundary(tmp_
     assert not (tmp_path / "o.npz").exists()
 
 
+BAD_BOUNDARY = ('the bundle\'s meta "layout_boundary" is not {"floor_lat": [...], '
+                '"ceiling_lat": [...]}: per column a latitude in radians, within ±π/2, 2 to '
+                '65536 columns, both of one length')
+
+
+@pytest.mark.parametrize("bad", [[1, 2], {"floor_lat": "abc"}, {"ceiling_lat": [0.1, 0.2]},
+                                 {"floor_lat": [-0.3, None]}, {"floor_lat": [-0.3, 2.0]},
+                                 {"floor_lat": [-0.3, -0.2], "ceiling_lat": [0.3]},
+                                 {"floor_lat": [-0.3, -0.2], "ceiling_lat": [True, 0.3]}])
+def test_a_malformed_room_boundary_is_one_line_in_layout_preview_and_align(tmp_path, bad):
+    """The network's room boundary of a bundle from a file is data: anything but
+    per-column latitudes (lists of numbers within ±π/2, of one length) is one line and
+    exit 2 in popup layout and preview (they raised ValueError, TypeError or
+    AttributeError: internal errors, exit 1), and writes nothing; turning the bundle
+    (popup align, an unaligned room's walls frame) says the same."""
+    from popup_cli.align import rotate_bundle
+    from popup_cli.errors import InputError
+    b = analytic_room(64, seed=0)
+    b.meta["layout_boundary"] = bad
+    path = tmp_path / "room.npz"
+    path.write_bytes(bundle_to_bytes(b))
+    for args in (["layout", path, "-o", tmp_path / "o.npz"],
+                 ["preview", path, "-o", tmp_path / "o.png"]):
+        proc = run_popup(*args)
+        assert proc.returncode == 2, (args, proc.stderr)
+        assert proc.stderr.strip() == f"popup {args[0]}: error: {BAD_BOUNDARY}", proc.stderr
+    assert not (tmp_path / "o.npz").exists() and not (tmp_path / "o.png").exists()
+    turn = np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]])
+    with pytest.raises(InputError) as err:
+        rotate_bundle(b, turn)
+    assert str(err.value) == BAD_BOUNDARY
+
+
 def test_rotating_a_bundle_drops_what_held_in_its_old_frame_or_turns_it():
     from popup_cli.align import rotate_bundle
     b = analytic_room(64, seed=0)
