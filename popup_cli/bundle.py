@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import struct
 import tokenize
 import zipfile
@@ -137,6 +138,40 @@ def _check_meta(meta):
         except (KeyError, TypeError, ValueError, InputError):
             raise InputError("bundle meta['align'] must be an object with a 3×3 rotation "
                              "(DESIGN.md §7)") from None
+    _check_meta_records(meta)
+
+
+def _number(v, low=0.0):
+    """Whether v is a finite number (not a bool) of at least ``low``."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and \
+        math.isfinite(v) and v >= low
+
+
+def _check_meta_records(meta):
+    """The records later stages read from a bundle's meta, when present: fit's plane
+    statistics (``planes``), its scale (``scale``), the model (``model``) and the
+    source's name (``source``) — data from a file, checked before any stage uses them."""
+    if "planes" in meta:
+        stats = meta["planes"]
+        if not isinstance(stats, list) or not all(
+                isinstance(s, dict) and isinstance(s.get("label"), int) and
+                not isinstance(s.get("label"), bool) and s["label"] >= 1 and
+                all(s.get(k) is None or _number(s[k]) for k in
+                    ("area", "n_pixels", "n_inliers", "rms_m", "segment")) for s in stats):
+            raise InputError("bundle meta['planes'] must be a list of plane records: each an "
+                             "object with an integer 'label' ≥ 1 and 'area', 'n_pixels', "
+                             "'n_inliers', 'rms_m', 'segment' numbers ≥ 0 or null")
+    if "scale" in meta and meta["scale"] is not None:
+        sc = meta["scale"]
+        if not isinstance(sc, dict) or not _number(sc.get("factor"), 1e-12) or \
+                not _number(sc.get("camera_height_m"), 1e-12):
+            raise InputError("bundle meta['scale'] must be an object with a positive "
+                             "'factor' and 'camera_height_m' (popup fit --camera-height)")
+    if "model" in meta and not (isinstance(meta["model"], dict) and
+                                isinstance(meta["model"].get("name", ""), str)):
+        raise InputError("bundle meta['model'] must be an object with a string 'name'")
+    if "source" in meta and not isinstance(meta["source"], (str, type(None))):
+        raise InputError("bundle meta['source'] must be a string (the input's file name)")
 
 
 def validate_arrays(arrays):

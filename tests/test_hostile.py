@@ -166,6 +166,15 @@ def d(tmp_path_factory):
     _npz(d / "no_meta.npz", {"depth": base["depth"]})
     _npz(d / "no_rgb.npz", {"meta": meta_array(), "depth": base["depth"]})
     _npz(d / "meta_not_json.npz", {"meta": np.array("{nope"), "depth": base["depth"]})
+    fitted_meta = {k: v for k, v in fitted.items() if k != "meta"}
+    for name, extra in (("planes_stats_text", {"planes": "abc"}),
+                        ("planes_stats_area_text", {"planes": [{"label": 1, "area": "x"}]}),
+                        ("planes_stats_no_label", {"planes": [{"area": 0.1}]}),
+                        ("scale_text", {"scale": "big"}),
+                        ("scale_negative", {"scale": {"factor": -1, "camera_height_m": 1.6}}),
+                        ("model_text", {"model": "popup-small"}),
+                        ("source_number", {"source": 7})):
+        _npz(d / f"{name}.npz", {**fitted_meta, "meta": meta_array(**extra)})
     _npz(d / "shape_mismatch.npz", {"meta": meta_array(), "depth": base["depth"],
                                     "boundary": np.zeros((8, 16), np.float32)})
     _npz(d / "not_2to1.npz", {"meta": meta_array(), "depth": np.ones((8, 8), np.float32)})
@@ -324,6 +333,23 @@ CASES = [
     ("no meta", ["segment", "{d}/no_meta.npz", "-o", "{out}"], 2, r"has no 'meta'"),
     ("meta not JSON", ["segment", "{d}/meta_not_json.npz", "-o", "{out}"], 2,
      r"not valid JSON"),
+    # meta records later stages read (were internal errors: TypeError, ValueError,
+    # AttributeError, KeyError)
+    ("plane stats a string", ["layout", "{d}/planes_stats_text.npz", "-o", "{out}"], 2,
+     r"meta\['planes'\] must be a list of plane records"),
+    ("plane area a string", ["export", "{d}/planes_stats_area_text.npz", "-o", "{out}"], 2,
+     r"meta\['planes'\] must be a list of plane records"),
+    ("plane record without label", ["export", "{d}/planes_stats_no_label.npz", "-o",
+                                    "{out}"], 2,
+     r"integer 'label' ≥ 1"),
+    ("scale a string", ["preview", "{d}/scale_text.npz", "-o", "{out}"], 2,
+     r"meta\['scale'\] must be an object with a positive 'factor'"),
+    ("scale negative", ["layout", "{d}/scale_negative.npz", "-o", "{out}"], 2,
+     r"meta\['scale'\] must be an object with a positive 'factor'"),
+    ("model a string", ["preview", "{d}/model_text.npz", "-o", "{out}"], 2,
+     r"meta\['model'\] must be an object with a string 'name'"),
+    ("source a number", ["preview", "{d}/source_number.npz", "-o", "{out}"], 2,
+     r"meta\['source'\] must be a string"),
     ("maps of two sizes", ["segment", "{d}/shape_mismatch.npz", "-o", "{out}"], 2,
      r"other maps are"),
     ("bundle not 2:1", ["segment", "{d}/not_2to1.npz", "-o", "{out}"], 2, r"W = 2H"),
