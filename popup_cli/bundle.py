@@ -172,6 +172,19 @@ def _check_meta_records(meta):
         raise InputError("bundle meta['model'] must be an object with a string 'name'")
     if "source" in meta and not isinstance(meta["source"], (str, type(None))):
         raise InputError("bundle meta['source'] must be a string (the input's file name)")
+    if "synth" in meta:  # popup synth's truth, which train's layout targets read
+        s = meta["synth"]
+        plan = s.get("floor_plan") if isinstance(s, dict) else None
+        if not isinstance(s, dict) or plan is not None and not (
+                isinstance(plan, list) and 3 <= len(plan) <= 10_000 and
+                all(isinstance(p, list) and len(p) == 2 and all(_number(v, -math.inf)
+                                                                for v in p) for p in plan)) \
+                or not all(s.get(k) is None or _number(s[k], -math.inf)
+                           for k in ("camera_height", "ceiling_y")) \
+                or not all(s.get(k) is None or isinstance(s[k], str) for k in ("rooms", "ceiling")):
+            raise InputError("bundle meta['synth'] must be an object: 'floor_plan' a list of "
+                             "at least 3 [x, z] numbers, 'camera_height' and 'ceiling_y' "
+                             "numbers, 'rooms' and 'ceiling' strings (popup synth)")
 
 
 def validate_arrays(arrays):

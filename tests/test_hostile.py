@@ -175,6 +175,9 @@ def d(tmp_path_factory):
                         ("model_text", {"model": "popup-small"}),
                         ("source_number", {"source": 7})):
         _npz(d / f"{name}.npz", {**fitted_meta, "meta": meta_array(**extra)})
+    (d / "data_badsynth").mkdir()
+    _npz(d / "data_badsynth" / "scene.npz", {**base, "meta": meta_array(
+        synth={"floor_plan": "abc", "camera_height": 1.5})})
     _npz(d / "shape_mismatch.npz", {"meta": meta_array(), "depth": base["depth"],
                                     "boundary": np.zeros((8, 16), np.float32)})
     _npz(d / "not_2to1.npz", {"meta": meta_array(), "depth": np.ones((8, 8), np.float32)})
@@ -361,6 +364,9 @@ CASES = [
      r"row 1 has d = -1; .* must be > 0"),
     ("train --data missing", ["train", "--data", "{d}/nope", "--out", "{d}/run_new"], 2,
      r"no such folder of training bundles"),
+    ("train synth meta malformed", ["train", "--data", "{d}/data_badsynth", "--out",
+                                    "{d}/run_new", "--val-count", "0"], 2,
+     r"meta\['synth'\] must be an object: 'floor_plan' a list"),
     ("train --data empty", ["train", "--data", "{d}/data_empty", "--out", "{d}/run_new"], 2,
      r"no bundles"),
     ("predict --model missing", ["predict", "{d}/square.png", "--model", "{d}/nope.onnx",
@@ -485,7 +491,8 @@ def test_hostile(case, d, outcomes):
         pytest.skip("needs torch (the train extra)")
     proc, out, work = results[name]
     err = proc.stderr.decode("utf-8", "replace")
-    lines = [ln for ln in err.splitlines() if ln.strip()]
+    lines = [ln for ln in err.splitlines()  # (train's progress line before it reads the data
+             if ln.strip() and not ln.startswith("popup train: loading ")]  # is not an error)
     assert proc.returncode == code, err
     assert len(lines) == 1, err
     assert re.match(r"popup( [a-z-]+)?: error: ", lines[0]), lines[0]

@@ -194,7 +194,6 @@ def train(cfg, *, resume=False, log=print):
                          f"(make one with popup synth)")
     if not any(Path(cfg.data).glob("*.npz")):
         raise InputError(f"no bundles (*.npz) in {cfg.data} (make some with popup synth)")
-    out.mkdir(parents=True, exist_ok=True)
     h, w = cfg.size
     if h % STRIDE or w != 2 * h:
         raise InputError(f"training size must be HxW with W = 2H and H divisible by {STRIDE}, "
@@ -212,6 +211,8 @@ def train(cfg, *, resume=False, log=print):
         f"at {h}x{w} ({device}, {threads} threads)")
     train_data = load_folder(cfg.data, (h, w), train_names, cfg.layout_rooms)
     val_data = load_folder(cfg.data, (h, w), val_names, cfg.layout_rooms) if val_names else None
+    out.mkdir(parents=True, exist_ok=True)  # (only once the data are read: a bad bundle
+    # leaves no empty run folder behind)
     net = PlaneAwareNet(width=cfg.width, channels=CHANNEL_MODES[cfg.channels],
                         layout=cfg.layout).to(device)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
