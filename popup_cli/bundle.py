@@ -142,9 +142,14 @@ def _check_meta(meta):
 
 
 def _number(v, low=0.0):
-    """Whether v is a finite number (not a bool) of at least ``low``."""
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and \
-        math.isfinite(v) and v >= low
+    """Whether v is a finite number (not a bool) of at least ``low`` (a JSON integer too
+    large for a float is not)."""
+    if not isinstance(v, (int, float)) or isinstance(v, bool):
+        return False
+    try:
+        return math.isfinite(float(v)) and v >= low
+    except OverflowError:
+        return False
 
 
 def _check_meta_records(meta):
@@ -156,11 +161,12 @@ def _check_meta_records(meta):
         if not isinstance(stats, list) or not all(
                 isinstance(s, dict) and isinstance(s.get("label"), int) and
                 not isinstance(s.get("label"), bool) and s["label"] >= 1 and
+                ("area" not in s or _number(s["area"])) and
                 all(s.get(k) is None or _number(s[k]) for k in
-                    ("area", "n_pixels", "n_inliers", "rms_m", "segment")) for s in stats):
+                    ("n_pixels", "n_inliers", "rms_m", "segment")) for s in stats):
             raise InputError("bundle meta['planes'] must be a list of plane records: each an "
-                             "object with an integer 'label' ≥ 1 and 'area', 'n_pixels', "
-                             "'n_inliers', 'rms_m', 'segment' numbers ≥ 0 or null")
+                             "object with an integer 'label' ≥ 1, an 'area' number ≥ 0 and "
+                             "'n_pixels', 'n_inliers', 'rms_m', 'segment' numbers ≥ 0 or null")
     if "scale" in meta and meta["scale"] is not None:
         sc = meta["scale"]
         if not isinstance(sc, dict) or not _number(sc.get("factor"), 1e-12) or \

@@ -73,13 +73,22 @@ class Model:
         if not isinstance(self.contract, dict):
             raise InputError(f"{path}: its 'popup_contract' metadata is not a JSON object "
                              f"(DESIGN.md §4)")
-        for key, kind, what in (("name", str, "a string"), ("input", str, "a string"),
-                                ("n_channels", int, "an integer"),
-                                ("channels", list, "a list of strings"),
-                                ("outputs", list, "a list of strings")):
-            v = self.contract.get(key)
-            if v is not None and (not isinstance(v, kind) or isinstance(v, bool) or (
-                    kind is list and not all(isinstance(s, str) for s in v))):
+        def count(v, top=65536):  # a positive integer (not a bool) up to top
+            return isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= top
+
+        def strings(v):
+            return isinstance(v, list) and all(isinstance(s, str) for s in v)
+        for key, ok, what in (
+                ("name", lambda v: isinstance(v, str), "a string"),
+                ("input", lambda v: isinstance(v, str), "a string"),
+                ("n_channels", lambda v: count(v, 64), "an integer from 1 to 64"),
+                ("channels", strings, "a list of strings"),
+                ("outputs", strings, "a list of strings"),
+                ("normals_frame", lambda v: isinstance(v, str), "a string"),
+                ("stride", lambda v: count(v, 4096), "an integer from 1 to 4096"),
+                ("train_size", lambda v: isinstance(v, list) and len(v) == 2 and
+                 all(count(x, 16384) for x in v), "[H, W], two integers from 1 to 16384")):
+            if key in self.contract and not ok(self.contract[key]):  # (null too)
                 raise InputError(f"{path}: its popup_contract's {key!r} must be {what} "
                                  f"(DESIGN.md §4)")
         self.path = path
@@ -318,10 +327,16 @@ def layout_boundary(meta):
     if shell is None:
         return None
 
+    def lat(x):  # (NaN: a column without one; an integer too large for a float: not one)
+        try:
+            return isinstance(x, (int, float)) and not isinstance(x, bool) and \
+                not abs(float(x)) > np.pi / 2
+        except OverflowError:
+            return False
+
     def lats(v):
-        return isinstance(v, list) and 2 <= len(v) <= BOUNDARY_MAX_COLUMNS and all(
-            isinstance(x, (int, float)) and not isinstance(x, bool) and
-            not abs(float(x)) > np.pi / 2 for x in v)  # (NaN: a column without one)
+        return isinstance(v, list) and 2 <= len(v) <= BOUNDARY_MAX_COLUMNS and \
+            all(lat(x) for x in v)
     floor = shell.get("floor_lat") if isinstance(shell, dict) else None
     ceiling = shell.get("ceiling_lat") if isinstance(shell, dict) else None
     if not lats(floor) or not (ceiling is None or lats(ceiling) and len(ceiling) == len(floor)):

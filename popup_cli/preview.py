@@ -76,6 +76,8 @@ def _scale_bar(img, hi, cmap="turbo", unit="m"):
     """Draw a colour bar 0..hi with labelled ticks along the panel's bottom."""
     h, w = img.shape[:2]
     x0, x1, y0 = 40, w - 40, h - 34
+    if x1 - x0 < 40 or y0 < 8:
+        return  # a panel too small for a bar (--width under ~130)
     ramp = np.linspace(0, hi, x1 - x0)[None, :].repeat(10, 0)
     box = (slice(y0 - 4, h - 2), slice(x0 - 30, x1 + 30))
     img[box] = (img[box] * 0.3).astype(np.uint8)

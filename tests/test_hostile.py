@@ -170,6 +170,11 @@ def d(tmp_path_factory):
     for name, extra in (("planes_stats_text", {"planes": "abc"}),
                         ("planes_stats_area_text", {"planes": [{"label": 1, "area": "x"}]}),
                         ("planes_stats_no_label", {"planes": [{"area": 0.1}]}),
+                        ("planes_stats_area_null", {"planes": [{"label": 1, "area": None}]}),
+                        ("scale_huge", {"scale": {"factor": 10 ** 400,
+                                                  "camera_height_m": 1.6}}),
+                        ("boundary_huge", {"layout_boundary": {
+                            "floor_lat": [10 ** 400, -0.5], "ceiling_lat": None}}),
                         ("scale_text", {"scale": "big"}),
                         ("scale_negative", {"scale": {"factor": -1, "camera_height_m": 1.6}}),
                         ("model_text", {"model": "popup-small"}),
@@ -345,6 +350,12 @@ CASES = [
     ("plane record without label", ["export", "{d}/planes_stats_no_label.npz", "-o",
                                     "{out}"], 2,
      r"integer 'label' ≥ 1"),
+    ("plane area null", ["layout", "{d}/planes_stats_area_null.npz", "-o", "{out}"], 2,
+     r"an 'area' number ≥ 0"),  # (was: NaN weights, a wrong layout)
+    ("scale a huge integer", ["layout", "{d}/scale_huge.npz", "-o", "{out}"], 2,
+     r"meta\['scale'\] must be an object with a positive 'factor'"),  # (was: OverflowError)
+    ("boundary a huge integer", ["layout", "{d}/boundary_huge.npz", "-o", "{out}"], 2,
+     r'meta "layout_boundary" is not'),  # (was: OverflowError)
     ("scale a string", ["preview", "{d}/scale_text.npz", "-o", "{out}"], 2,
      r"meta\['scale'\] must be an object with a positive 'factor'"),
     ("scale negative", ["layout", "{d}/scale_negative.npz", "-o", "{out}"], 2,

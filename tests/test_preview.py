@@ -79,6 +79,13 @@ def test_partial_bundles_say_what_is_missing():
     assert (panel(sheet, 2, 0, 128) != BG).any(axis=2).mean() > 0.5  # meshed from depth
 
 
+def test_the_narrowest_width_has_no_scale_bar(fitted):
+    """--width 64, the option's least: panels too small for the depth's scale bar leave
+    it out (its ramp had a negative length: an internal error for every bundle)."""
+    sheet = preview_sheet(fitted, width=64)
+    assert sheet.shape[1] == 3 * 64 and sheet.shape[0] > TITLE_H
+
+
 @pytest.mark.parametrize("v, want", [(4.3, 5), (0.7, 1), (12, 20), (2.1, 2.5), (5, 5),
                                      (0, 1)])
 def test_scale_bar_ends_on_a_round_number(v, want):

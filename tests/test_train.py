@@ -215,7 +215,9 @@ def test_predict_on_a_terminal_writes_beside_the_input(tiny_run, tmp_path):
 
 
 @pytest.mark.parametrize("case", ["bad model", "not 2:1", "corrupt jpeg", "no contract",
-                                  "contract not an object", "contract field of a wrong type"])
+                                  "contract not an object", "contract field of a wrong type",
+                                  "contract channels null", "contract stride zero",
+                                  "contract train_size one number"])
 def test_predict_errors(case, tmp_path, tiny_run):
     import cv2
     good = tmp_path / "pano.png"
@@ -246,6 +248,15 @@ def test_predict_errors(case, tmp_path, tiny_run):
         elif case == "contract field of a wrong type":  # (was: TypeError)
             helper.set_model_props(model, {"popup_contract": '{"name": "x", "channels": 5}'})
             msg = "its popup_contract's 'channels' must be a list of strings"
+        elif case == "contract channels null":  # (was: TypeError from set(None))
+            helper.set_model_props(model, {"popup_contract": '{"name": "x", "channels": null}'})
+            msg = "its popup_contract's 'channels' must be a list of strings"
+        elif case == "contract stride zero":  # (was: ZeroDivisionError in check_sizes)
+            helper.set_model_props(model, {"popup_contract": '{"name": "x", "stride": 0}'})
+            msg = "its popup_contract's 'stride' must be an integer from 1 to 4096"
+        elif case == "contract train_size one number":  # (was: ValueError unpacking it)
+            helper.set_model_props(model, {"popup_contract": '{"name": "x", "train_size": [256]}'})
+            msg = "its popup_contract's 'train_size' must be [H, W], two integers"
         onnx.save(model, str(tmp_path / "plain.onnx"))
         args = [good, "--model", tmp_path / "plain.onnx"]
     root, _ = tiny_run
