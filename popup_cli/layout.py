@@ -2464,12 +2464,20 @@ def edge_support(poly, edges, fy, cy):
         for floor in (True, False):
             idx = np.flatnonzero((edges["normal"] @ u > math.cos(math.radians(
                 EDGE_SUPPORT_DIR_DEG))) & (edges["floor"] == floor))
-            off = (samples[:, None] - edges["lon"][idx][None, :] + math.pi) % (2 * math.pi) \
-                - math.pi
+            if "ends" in edges:  # the longitudes a line covers: its ends' arc (its span
+                # is its great circle's angle, less than that off the horizon)
+                arcs = [_arc(a, b) for a, b in edges["ends"][idx]]
+                a0 = np.array([s for s, _ in arcs]).reshape(1, -1)
+                ln = np.array([v for _, v in arcs]).reshape(1, -1)
+                inside = (samples[:, None] - a0) % (2 * math.pi) <= ln
+            else:  # (lines given by their middle and span alone)
+                off = (samples[:, None] - edges["lon"][idx][None, :] + math.pi) % \
+                    (2 * math.pi) - math.pi
+                inside = np.abs(off) <= edges["span"][idx][None, :] / 2
             with np.errstate(divide="ignore", invalid="ignore"):
                 line = dist[idx][None, :] / (rays @ edges["normal"][idx].T)
                 near = np.abs(np.log(line / wall[:, None])) < tol
-            cover.append(((np.abs(off) <= edges["span"][idx][None, :] / 2) & near).any(1))
+            cover.append((inside & near).any(1))
         out[i] = cover[0].mean(), cover[1].mean(), (cover[0] | cover[1]).mean(), view
     return out
 

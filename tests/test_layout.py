@@ -1341,12 +1341,13 @@ def _ceiling_line_errors(e, plan, cy):
 
 def test_edge_support_says_which_walls_the_photos_edges_confirm():
     """popup synth home room 12 (a rectangle, flat ceiling; exact heights): on its true
-    plan each wall has its ceiling edge in the image's lines along more than half of its
-    view (measured 0.68-0.84) and one wall, behind furniture, little of its foot (0.11);
-    the wall x = 2.17 moved 10 % out has neither (its lines lie 9 % in front of it, past
-    EDGE_SUPPORT_TOL; only a short ceiling-side line 2 % beyond it, 5.5° long, gives it
-    0.075), the others keep theirs; in an L the wall the camera sees from behind, past
-    the inner corner, counts no view."""
+    plan each wall has its ceiling edge in the image's lines along nearly all of its view
+    (measured 0.92-0.98: a line covers the longitudes between its ends, more than its
+    great circle's angle off the horizon, which gave 0.68-0.84) and one wall, behind
+    furniture, little of its foot (0.15); the wall x = 2.17 moved 10 % out has neither
+    (its lines lie 9 % in front of it, past EDGE_SUPPORT_TOL; only a short ceiling-side
+    line 2 % beyond it gives it 0.08), the others keep theirs; in an L the wall the
+    camera sees from behind, past the inner corner, counts no view."""
     from popup_cli.layout import edge_support, image_edges
     from popup_cli.synth import synth_scene
     b = synth_scene(31, 12, size=(256, 512), rooms="home")
@@ -1354,13 +1355,13 @@ def test_edge_support_says_which_walls_the_photos_edges_confirm():
     plan = np.array(s["floor_plan"])
     e = image_edges(b["rgb"])
     got = edge_support(plan, e, s["camera_height"], s["ceiling_y"])
-    assert (got[:, 1] > 0.5).all() and got[:, 0].min() < 0.2 < got[:, 0].max(), got
+    assert (got[:, 1] > 0.9).all() and got[:, 0].min() < 0.2 < got[:, 0].max(), got
     assert np.all(got[:, 2] >= np.maximum(got[:, 0], got[:, 1]))
     assert np.degrees(got[:, 3]).sum() == pytest.approx(360.0, abs=1.5)
     moved = plan.copy()
     moved[1:3, 0] *= 1.1
     after = edge_support(moved, e, s["camera_height"], s["ceiling_y"])
-    assert after[1, 2] < 0.1 and (after[[0, 2, 3], 1] > 0.5).all(), after
+    assert after[1, 2] < 0.1 and (after[[0, 2, 3], 1] > 0.85).all(), after
     ell = np.array([[-1, -1], [1, -1], [1, 1], [3, 1], [3, 3], [-1, 3]], float)
     lines = {"normal": np.array([[0.0, 1.0]]), "k": np.array([1.0]), "floor": np.array([False]),
              "lon": np.array([math.atan2(2.0, -1.0)]), "span": np.radians([20.0])}
