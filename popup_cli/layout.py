@@ -2423,9 +2423,10 @@ def edge_support(poly, edges, fy, cy):
     (taken at the ceiling) within EDGE_SUPPORT_TOL of its distance along that ray.
 
     Returns (N, 4) floats: the floor's share, the ceiling's, either's, and the wall's
-    view in radians (0, and shares 0, for a wall the camera sees edge-on or from
-    behind). A wall whose shares are both small is where the layout rests on the
-    network's depth alone.
+    view in radians, both over the rays along which the camera sees it (a nearer wall
+    of the outline hides it nowhere there; view 0, and shares 0, for a wall the camera
+    sees edge-on, from behind or not at all). A wall whose shares are both small is
+    where the layout rests on the network's depth alone.
 
     Examples
     --------
@@ -2460,6 +2461,10 @@ def edge_support(poly, edges, fy, cy):
         rays = np.stack([np.sin(samples), -np.cos(samples)], 1)  # plan directions (x, z)
         with np.errstate(divide="ignore", invalid="ignore"):
             wall = d0 / (rays @ u)  # the wall's distance along each sample's ray
+        seen = wall <= ray_distance(poly, rays) * (1 + 1e-6)  # no nearer wall in front
+        if not seen.any():
+            continue
+        samples, rays, wall, view = samples[seen], rays[seen], wall[seen], view * seen.mean()
         cover = []
         for floor in (True, False):
             idx = np.flatnonzero((edges["normal"] @ u > math.cos(math.radians(

@@ -1347,7 +1347,8 @@ def test_edge_support_says_which_walls_the_photos_edges_confirm():
     furniture, little of its foot (0.15); the wall x = 2.17 moved 10 % out has neither
     (its lines lie 9 % in front of it, past EDGE_SUPPORT_TOL; only a short ceiling-side
     line 2 % beyond it gives it 0.08), the others keep theirs; in an L the wall the
-    camera sees from behind, past the inner corner, counts no view."""
+    camera sees from behind, past the inner corner, and the one wholly behind a nearer
+    wall count no view."""
     from popup_cli.layout import edge_support, image_edges
     from popup_cli.synth import synth_scene
     b = synth_scene(31, 12, size=(256, 512), rooms="home")
@@ -1367,6 +1368,9 @@ def test_edge_support_says_which_walls_the_photos_edges_confirm():
              "lon": np.array([math.atan2(2.0, -1.0)]), "span": np.radians([20.0])}
     behind = edge_support(ell, lines, 1.0, 1.0)
     assert behind[2, 3] == 0 and behind[2, 1] == 0 and behind[:, 3].sum() > 0
+    # the wall x = 3 faces the camera but lies wholly behind x = 1: it has no view (it
+    # had 26.6°, and the walls' views summed to 387°)
+    assert behind[3, 3] == 0 and np.degrees(behind[:, 3].sum()) == pytest.approx(360, abs=1)
 
 
 def test_the_layout_and_its_plan_say_which_walls_the_photo_confirms(tmp_path):
