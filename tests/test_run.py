@@ -205,8 +205,10 @@ def test_interrupted_summary_counts_folders_finished_in_flight(first_run, panos)
     records = [None, None]
     made = (out / "room_00" / "result.json").stat().st_mtime
     _finished_in_flight(records, started, since=made - 1)
-    assert records[0]["status"] == "ok" and records[0]["n_planes"] == json.loads(
-        (out / "room_00" / "result.json").read_text())["n_planes"]
+    res = json.loads((out / "room_00" / "result.json").read_text())
+    assert records[0]["status"] == "ok" and records[0]["n_planes"] == res["n_planes"]
+    # (its layout's share too, as every other record of the summary has it)
+    assert records[0]["photo_edges"] == res.get("photo_edges")
     assert records[1] is None
     # a folder finished before this run started (--overwrite redoing it) is not counted
     records = [None, None]
@@ -290,6 +292,7 @@ def test_duplicates_run_once_and_clashing_names_fail(panos, tmp_path):
     assert [r["status"] for r in summary["items"]] == ["ok", "failed"]
     assert summary["items"][1]["error"] == \
         f"output folder room_00/ is already made from {panos / 'room_00.png'}"
+    assert summary["items"][1]["photo_edges"] is None  # (the summary's keys on every record)
     assert "popup run: 2 panoramas" in proc.stderr
 
 

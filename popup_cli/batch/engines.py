@@ -53,7 +53,7 @@ def _tasks(inputs, out_dir, records, opts, started):
             records[index] = {"input": item.path, "output": folder, "status": "failed",
                               "error": f"output folder {item.rel}/ is already made from "
                                        f"{seen_rel[item.rel]}", "seconds": 0.0,
-                              "n_planes": None}
+                              "n_planes": None, "photo_edges": None}
             yield index, None, None
             continue
         seen_rel[item.rel] = item.path
@@ -72,7 +72,7 @@ def _finished_in_flight(records, started, since):
     was written by this run: after ``since``, a ``time.time()``; with ``--overwrite``
     an older finished folder is not this run's work), so that summary.json tells
     what is on disk."""
-    from popup_cli.batch.task import RESULT_NAME, is_done
+    from popup_cli.batch.task import RESULT_NAME, finished_share, is_done
     for index, (path, folder) in started.items():
         if records[index] is None:
             prev = is_done(path, folder)
@@ -84,7 +84,8 @@ def _finished_in_flight(records, started, since):
                 records[index] = {"input": str(path), "output": str(folder),
                                   "status": "ok", "error": None,
                                   "seconds": prev.get("seconds", 0.0),
-                                  "n_planes": prev.get("n_planes")}
+                                  "n_planes": prev.get("n_planes"),
+                                  "photo_edges": finished_share(prev)}
 
 
 def _worker_stop(signum, frame):

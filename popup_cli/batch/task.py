@@ -93,15 +93,21 @@ def is_done(path, folder):
     return res
 
 
+def finished_share(prev):
+    """A finished output's ``photo_edges`` from its result.json (``prev``, a dict), for
+    the summary: a share in [0, 1], else None (a result.json is data)."""
+    seen = prev.get("photo_edges")
+    return seen if isinstance(seen, float) and 0 <= seen <= 1 else None
+
+
 def skipped_record(path, folder):
     """The record of a panorama whose output is finished already, else None."""
     prev = is_done(path, folder)
     if prev is None:
         return None
-    seen = prev.get("photo_edges")
     return {"input": str(path), "output": str(folder), "status": "skipped", "error": None,
             "seconds": 0.0, "n_planes": prev.get("n_planes"),
-            "photo_edges": seen if isinstance(seen, float) and 0 <= seen <= 1 else None}
+            "photo_edges": finished_share(prev)}
 
 
 _DASK_THREADS = {}  # Dask worker address -> its thread budget (asked once per process)
