@@ -98,7 +98,8 @@ def test_run_makes_ten_folders_and_reports_two_failures(first_run, panos):
         assert r["photo_edges"] == (json.loads(res.read_text())["photo_edges"]
                                     if r["status"] == "ok" else None)
     assert f"failed: {panos / 'corrupt.jpg'}: not a readable image" in proc.stderr
-    low = sorted((r["photo_edges"], Path(r["input"]).name) for r in summary["items"]
+    low = sorted((r["photo_edges"], str(Path(r["output"]) / "plan.svg"))
+                 for r in summary["items"]
                  if r["photo_edges"] is not None and r["photo_edges"] < 0.5)
     check = "check these plans first, the photo's edges confirm least of their walls: "
     assert (check in proc.stderr) == bool(low)

@@ -19,15 +19,17 @@ CHECK_MOST = 3  # ... at most this many, the least confirmed first
 def least_confirmed(items):
     """The end-of-run line that names the plans to check first: the finished (or
     skipped) items whose layout's ``photo_edges`` is under CHECK_BELOW, the lowest
-    CHECK_MOST of them, or None when there are none.
+    CHECK_MOST of them, each by its plan's path (two photos of one name in two folders
+    are told apart), or None when there are none.
 
-    >>> least_confirmed([{"input": "a/hotel.png", "photo_edges": 0.19},
-    ...                  {"input": "b.jpg", "photo_edges": 0.66}, {"input": "c.jpg"}])
-    "check these plans first, the photo's edges confirm least of their walls: hotel.png (19%)"
+    >>> least_confirmed([{"input": "a/hotel.png", "output": "out/a/hotel", "photo_edges": 0.19},
+    ...                  {"input": "b.jpg", "output": "out/b", "photo_edges": 0.66},
+    ...                  {"input": "c.jpg", "output": "out/c"}])
+    "check these plans first, the photo's edges confirm least of their walls: out/a/hotel/plan.svg (19%)"
     """
     from pathlib import Path
 
-    low = sorted((r["photo_edges"], Path(r["input"]).name) for r in items
+    low = sorted((r["photo_edges"], str(Path(r["output"]) / "plan.svg")) for r in items
                  if isinstance(r.get("photo_edges"), float) and r["photo_edges"] < CHECK_BELOW)
     if not low:
         return None
