@@ -206,13 +206,14 @@ def bundle_segments(meta):
     """The line segments of ``meta["segments"]`` as (N, 2, 3) unit end rays, or None
     when the bundle has none. Raises InputError when they are not N rows of six finite
     numbers (N up to SEGMENTS_MAX)."""
+    from popup_cli.bundle import is_number
+
     seg = meta.get("segments")
     if seg is None:
         return None
     ends = seg.get("ends") if isinstance(seg, dict) else None
     if not isinstance(ends, list) or len(ends) > SEGMENTS_MAX or \
-            not all(isinstance(r, list) and len(r) == 6 and
-                    all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in r)
+            not all(isinstance(r, list) and len(r) == 6 and all(is_number(v) for v in r)
                     for r in ends):
         raise InputError(f'the bundle\'s meta "segments" is not {{"ends": [[x0, y0, z0, '
                          f'x1, y1, z1], ...]}} with at most {SEGMENTS_MAX} rows')

@@ -141,9 +141,13 @@ def _check_meta(meta):
     _check_meta_records(meta)
 
 
-def _number(v, low=0.0):
+def is_number(v, low=-math.inf):
     """Whether v is a finite number (not a bool) of at least ``low`` (a JSON integer too
-    large for a float is not)."""
+    large for a float is not): the test of a number read from a bundle's meta.
+
+    >>> [is_number(v) for v in (1, 2.5, True, float("nan"), 10 ** 400, "3", None)]
+    [True, True, False, False, False, False, False]
+    """
     if not isinstance(v, (int, float)) or isinstance(v, bool):
         return False
     try:
@@ -161,16 +165,16 @@ def _check_meta_records(meta):
         if not isinstance(stats, list) or not all(
                 isinstance(s, dict) and isinstance(s.get("label"), int) and
                 not isinstance(s.get("label"), bool) and s["label"] >= 1 and
-                ("area" not in s or _number(s["area"])) and
-                all(s.get(k) is None or _number(s[k]) for k in
+                ("area" not in s or is_number(s["area"], 0.0)) and
+                all(s.get(k) is None or is_number(s[k], 0.0) for k in
                     ("n_pixels", "n_inliers", "rms_m", "segment")) for s in stats):
             raise InputError("bundle meta['planes'] must be a list of plane records: each an "
                              "object with an integer 'label' ≥ 1, an 'area' number ≥ 0 and "
                              "'n_pixels', 'n_inliers', 'rms_m', 'segment' numbers ≥ 0 or null")
     if "scale" in meta and meta["scale"] is not None:
         sc = meta["scale"]
-        if not isinstance(sc, dict) or not _number(sc.get("factor"), 1e-12) or \
-                not _number(sc.get("camera_height_m"), 1e-12):
+        if not isinstance(sc, dict) or not is_number(sc.get("factor"), 1e-12) or \
+                not is_number(sc.get("camera_height_m"), 1e-12):
             raise InputError("bundle meta['scale'] must be an object with a positive "
                              "'factor' and 'camera_height_m' (popup fit --camera-height)")
     if "model" in meta and not (isinstance(meta["model"], dict) and
@@ -183,9 +187,9 @@ def _check_meta_records(meta):
         plan = s.get("floor_plan") if isinstance(s, dict) else None
         if not isinstance(s, dict) or plan is not None and not (
                 isinstance(plan, list) and 3 <= len(plan) <= 10_000 and
-                all(isinstance(p, list) and len(p) == 2 and all(_number(v, -math.inf)
+                all(isinstance(p, list) and len(p) == 2 and all(is_number(v)
                                                                 for v in p) for p in plan)) \
-                or not all(s.get(k) is None or _number(s[k], -math.inf)
+                or not all(s.get(k) is None or is_number(s[k])
                            for k in ("camera_height", "ceiling_y")) \
                 or not all(s.get(k) is None or isinstance(s[k], str) for k in ("rooms", "ceiling")):
             raise InputError("bundle meta['synth'] must be an object: 'floor_plan' a list of "

@@ -2525,7 +2525,7 @@ def check_layout(layout):
                            for w in walls], np.float64)
     except KeyError as exc:
         raise bad(f"it has no {exc}") from None
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # (an integer too large for a float)
         raise bad("its polygon, floor_y, ceiling_y, unit_scale or walls are not the "
                   "numbers DESIGN.md §8 gives them") from None
     if len(poly) < 3 or len(poly) > 10_000 or not np.isfinite(poly).all():
@@ -2892,9 +2892,10 @@ def _unconfirmed(wall):
     seen = wall.get("photo_edges") if isinstance(wall, dict) else None
     if not isinstance(seen, dict):
         return False
+    from popup_cli.bundle import is_number
+
     shares = [seen.get(k) for k in ("floor", "ceiling")]
-    return all(isinstance(s, (int, float)) and not isinstance(s, bool) and s < EDGE_SUPPORT_MIN
-               for s in shares)
+    return all(is_number(s) and s < EDGE_SUPPORT_MIN for s in shares)
 
 
 def unconfirmed_walls(layout):

@@ -327,12 +327,10 @@ def layout_boundary(meta):
     if shell is None:
         return None
 
-    def lat(x):  # (NaN: a column without one; an integer too large for a float: not one)
-        try:
-            return isinstance(x, (int, float)) and not isinstance(x, bool) and \
-                not abs(float(x)) > np.pi / 2
-        except OverflowError:
-            return False
+    from popup_cli.bundle import is_number
+
+    def lat(x):  # a latitude within ±π/2, or NaN (a column without one)
+        return is_number(x, -np.pi / 2) and x <= np.pi / 2 or isinstance(x, float) and x != x
 
     def lats(v):
         return isinstance(v, list) and 2 <= len(v) <= BOUNDARY_MAX_COLUMNS and \

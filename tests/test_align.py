@@ -120,7 +120,8 @@ def test_line_segments_turn_with_the_bundle_and_are_checked():
                      ({"ends": [[1, 0, 0, "0", 1, 0]]}, shape),
                      ({"ends": [[1, 0, 0, 0, True, 0]]}, shape),
                      ({"ends": [[2, 0, 0, 0, 1, 0]]}, unit),
-                     ({"ends": [[float("nan"), 0, 0, 0, 1, 0]]}, unit)):
+                     ({"ends": [[float("nan"), 0, 0, 0, 1, 0]]}, shape),
+                     ({"ends": [[10 ** 400, 0, 0, 0, 1, 0]]}, shape)):  # (was OverflowError)
         with pytest.raises(InputError, match=f"^{re.escape(why)}$"):
             bundle_segments({"segments": bad})
 

@@ -141,7 +141,10 @@ def d(tmp_path_factory):
                                                "walls": [{"normal": [1, 0], "d": 2}] * 4}),
                       ("layout_string_floor", {"polygon": [[-2, -2], [2, -2], [2, 2]],
                                                "floor_y": "-1", "ceiling_y": 1.5,
-                                               "walls": [{"normal": [0, 0, 1], "d": 2}] * 3})):
+                                               "walls": [{"normal": [0, 0, 1], "d": 2}] * 3}),
+                      ("layout_huge_corner", {"polygon": [[10 ** 400, -2], [2, -2], [2, 2]],
+                                              "floor_y": -1, "ceiling_y": 1.5,
+                                              "walls": [{"normal": [0, 0, 1], "d": 2}] * 3})):
         _npz(d / f"{name}.npz", {**fitted, "layout_depth": shell,
                                  "meta": meta_array(layout=lay)})
     for name, al in (("align_string", "up"), ("align_not_rotation",
@@ -173,6 +176,7 @@ def d(tmp_path_factory):
                         ("planes_stats_area_null", {"planes": [{"label": 1, "area": None}]}),
                         ("scale_huge", {"scale": {"factor": 10 ** 400,
                                                   "camera_height_m": 1.6}}),
+                        ("segments_huge", {"segments": {"ends": [[10 ** 400, 0, 0, 0, 0, 1]]}}),
                         ("boundary_huge", {"layout_boundary": {
                             "floor_lat": [10 ** 400, -0.5], "ceiling_lat": None}}),
                         ("scale_text", {"scale": "big"}),
@@ -457,6 +461,11 @@ CASES = [
     ("mesh --onto-shell walls of 2-d normals", ["mesh", "{d}/layout_flat_normals.npz",
                                                 "--onto-shell", "0.1", "-o", "{out}"], 2,
      r"'walls' must hold one vertical wall per corner, each a unit normal"),
+    ("mesh --shell a corner a huge integer", ["mesh", "{d}/layout_huge_corner.npz", "--shell",
+                                              "-o", "{out}"], 2,
+     r"are not the numbers DESIGN.md §8 gives them"),  # (was: OverflowError)
+    ("layout segments a huge integer", ["layout", "{d}/segments_huge.npz", "-o", "{out}"], 2,
+     r'meta "segments" is not'),  # (was: OverflowError)
     ("mesh --shell floor_y a string", ["mesh", "{d}/layout_string_floor.npz", "--shell",
                                        "-o", "{out}"], 2,
      r"are not the numbers DESIGN.md §8 gives them"),
