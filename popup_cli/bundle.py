@@ -135,7 +135,7 @@ def _check_meta(meta):
             dirs = np.asarray(al.get("wall_directions_deg", []), np.float64)
             if dirs.ndim != 1 or not np.isfinite(dirs).all():
                 raise ValueError
-        except (KeyError, TypeError, ValueError, InputError):
+        except (KeyError, TypeError, ValueError, OverflowError, InputError):
             raise InputError("bundle meta['align'] must be an object with a 3×3 rotation "
                              "(DESIGN.md §7)") from None
     _check_meta_records(meta)

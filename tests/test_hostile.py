@@ -148,7 +148,8 @@ def d(tmp_path_factory):
         _npz(d / f"{name}.npz", {**fitted, "layout_depth": shell,
                                  "meta": meta_array(layout=lay)})
     for name, al in (("align_string", "up"), ("align_not_rotation",
-                                             {"rotation": [[2, 0, 0], [0, 1, 0], [0, 0, 1]]})):
+                                             {"rotation": [[2, 0, 0], [0, 1, 0], [0, 0, 1]]}),
+                     ("align_huge", {"rotation": [[10 ** 400, 0, 0], [0, 1, 0], [0, 0, 1]]})):
         _npz(d / f"{name}.npz", {**fitted, "meta": meta_array(align=al)})
     _npz(d / "huge_header.npz", {"meta": meta_array(),
                                  "depth": ({"descr": "<f4", "fortran_order": False,
@@ -456,6 +457,8 @@ CASES = [
     ("mesh --texture align not an object", ["mesh", "{d}/align_string.npz", "--texture",
                                             str(ROOT / "examples" / "room.png"), "-o", "{out}"],
      2, r"^popup mesh: error: bundle meta\['align'\] must be an object with a 3×3 rotation"),
+    ("layout align a huge integer", ["layout", "{d}/align_huge.npz", "-o", "{out}"],
+     2, r"meta\['align'\] must be an object with a 3×3 rotation"),  # (was: OverflowError)
     ("layout align not a rotation", ["layout", "{d}/align_not_rotation.npz", "-o", "{out}"],
      2, r"meta\['align'\] must be an object with a 3×3 rotation \(DESIGN.md §7\)$"),
     ("mesh --onto-shell walls of 2-d normals", ["mesh", "{d}/layout_flat_normals.npz",
