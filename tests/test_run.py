@@ -333,7 +333,7 @@ def test_a_stopped_pools_sentinels_fail_quietly(capsys):
 def test_a_tampered_result_is_redone_or_echoed_only_as_numbers(tmp_path):
     """A folder whose result.json is not a JSON object is not finished (it is made
     again, no crash); a finished one's photo_edges reaches the summary only as a share
-    in [0, 1] (NaN, a string or 7 become null)."""
+    in [0, 1] (NaN, a string or 7 become null), its plane count only as an integer."""
     from popup_cli.batch.task import _input_stamp, is_done, skipped_record
     pano = tmp_path / "p.png"
     pano.write_bytes(b"not read here")
@@ -345,3 +345,7 @@ def test_a_tampered_result_is_redone_or_echoed_only_as_numbers(tmp_path):
         stamp = json.dumps({"status": "ok", "n_planes": 3, **_input_stamp(pano)})
         (folder / "result.json").write_text(stamp[:-1] + f', "photo_edges": {value}}}')
         assert skipped_record(pano, folder)["photo_edges"] == want, value
+    for value, want in (('"3"', None), ("1e400", None), ("-2", None), ("true", None), ("3", 3)):
+        stamp = json.dumps({"status": "ok", **_input_stamp(pano)})
+        (folder / "result.json").write_text(stamp[:-1] + f', "n_planes": {value}}}')
+        assert skipped_record(pano, folder)["n_planes"] == want, value

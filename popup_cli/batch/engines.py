@@ -72,7 +72,7 @@ def _finished_in_flight(records, started, since):
     was written by this run: after ``since``, a ``time.time()``; with ``--overwrite``
     an older finished folder is not this run's work), so that summary.json tells
     what is on disk."""
-    from popup_cli.batch.task import RESULT_NAME, finished_share, is_done
+    from popup_cli.batch.task import RESULT_NAME, finished_numbers, is_done
     for index, (path, folder) in started.items():
         if records[index] is None:
             prev = is_done(path, folder)
@@ -82,10 +82,7 @@ def _finished_in_flight(records, started, since):
                 fresh = False
             if prev is not None and fresh:
                 records[index] = {"input": str(path), "output": str(folder),
-                                  "status": "ok", "error": None,
-                                  "seconds": prev.get("seconds", 0.0),
-                                  "n_planes": prev.get("n_planes"),
-                                  "photo_edges": finished_share(prev)}
+                                  "status": "ok", "error": None, **finished_numbers(prev)}
 
 
 def _worker_stop(signum, frame):

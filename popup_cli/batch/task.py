@@ -93,11 +93,16 @@ def is_done(path, folder):
     return res
 
 
-def finished_share(prev):
-    """A finished output's ``photo_edges`` from its result.json (``prev``, a dict), for
-    the summary: a share in [0, 1], else None (a result.json is data)."""
-    seen = prev.get("photo_edges")
-    return seen if isinstance(seen, float) and 0 <= seen <= 1 else None
+def finished_numbers(prev):
+    """A finished output's numbers from its result.json (``prev``, a dict), for the
+    summary, each of the type the summary gives it or left out (a result.json is data):
+    ``n_planes`` an integer ≥ 0 or None, ``seconds`` a number ≥ 0 or 0.0,
+    ``photo_edges`` a share in [0, 1] or None."""
+    from popup_cli.bundle import is_number
+    n, sec, seen = (prev.get(k) for k in ("n_planes", "seconds", "photo_edges"))
+    return {"n_planes": n if isinstance(n, int) and is_number(n, 0) else None,
+            "seconds": float(sec) if is_number(sec, 0) else 0.0,
+            "photo_edges": seen if isinstance(seen, float) and 0 <= seen <= 1 else None}
 
 
 def skipped_record(path, folder):
@@ -106,8 +111,7 @@ def skipped_record(path, folder):
     if prev is None:
         return None
     return {"input": str(path), "output": str(folder), "status": "skipped", "error": None,
-            "seconds": 0.0, "n_planes": prev.get("n_planes"),
-            "photo_edges": finished_share(prev)}
+            **finished_numbers(prev), "seconds": 0.0}
 
 
 _DASK_THREADS = {}  # Dask worker address -> its thread budget (asked once per process)
