@@ -1472,13 +1472,22 @@ def _arc(lon_a, lon_b):
     return (lon_b, 2 * math.pi - view) if view > math.pi else (lon_a, view)
 
 
+def _arcs(ends):
+    """:func:`_arc` of each row of ``ends`` (N, 2) end longitudes: (N,) starts and (N,)
+    lengths, the longitudes each line covers."""
+    ends = np.asarray(ends, np.float64).reshape(-1, 2)
+    view = (ends[:, 1] - ends[:, 0]) % (2 * math.pi)
+    wide = view > math.pi
+    return np.where(wide, ends[:, 1], ends[:, 0]), np.where(wide, 2 * math.pi - view, view)
+
+
 def _covered(ends, lon_a, view):
     """The share of the arc from ``lon_a`` over ``view`` radians that the lines with
     end longitudes ``ends`` (N, 2) cover (their union, on a grid of 1/2°)."""
     if not len(ends):
         return 0.0
     grid = lon_a + np.linspace(0.0, view, max(2, int(math.degrees(view) * 2) + 1))
-    start, s = (np.array(x)[:, None] for x in zip(*(_arc(a, b) for a, b in ends)))
+    start, s = (x[:, None] for x in _arcs(ends))
     return float(((grid[None, :] - start) % (2 * math.pi) <= s).any(0).mean())
 
 
@@ -2434,7 +2443,7 @@ def edge_support(poly, edges, fy, cy):
     >>> poly = np.array([[-2.0, -3.0], [2.0, -3.0], [2.0, 1.0], [-2.0, 1.0]])
     >>> mid = np.array([[0.0, -1.0]])  # one ceiling line along the wall at z = -3, ±20°
     >>> edges = {"normal": mid, "k": np.array([3.0]), "floor": np.array([False]),
-    ...          "lon": np.array([0.0]), "span": np.radians([40.0])}
+    ...          "ends": np.radians([[-20.0, 20.0]])}
     >>> s = edge_support(poly, edges, 1.0, 1.0)
     >>> round(float(s[0, 1]), 2), float(s[0, 0]), round(float(np.degrees(s[0, 3])), 1)
     (0.59, 0.0, 67.4)
@@ -2442,6 +2451,9 @@ def edge_support(poly, edges, fy, cy):
     n = len(poly)
     out = np.zeros((n, 4))
     dist = edges["k"] * np.where(edges["floor"], fy, cy)
+    # the longitudes each line covers, between its ends (its span is its great circle's
+    # angle, less than that off the horizon)
+    line_start, line_len = _arcs(edges["ends"])
     tol = math.log1p(EDGE_SUPPORT_TOL)
     lon = np.arctan2(poly[:, 0], -poly[:, 1])
     nxt = np.roll(poly, -1, axis=0)
@@ -2469,16 +2481,8 @@ def edge_support(poly, edges, fy, cy):
         for floor in (True, False):
             idx = np.flatnonzero((edges["normal"] @ u > math.cos(math.radians(
                 EDGE_SUPPORT_DIR_DEG))) & (edges["floor"] == floor))
-            if "ends" in edges:  # the longitudes a line covers: its ends' arc (its span
-                # is its great circle's angle, less than that off the horizon)
-                arcs = [_arc(a, b) for a, b in edges["ends"][idx]]
-                a0 = np.array([s for s, _ in arcs]).reshape(1, -1)
-                ln = np.array([v for _, v in arcs]).reshape(1, -1)
-                inside = (samples[:, None] - a0) % (2 * math.pi) <= ln
-            else:  # (lines given by their middle and span alone)
-                off = (samples[:, None] - edges["lon"][idx][None, :] + math.pi) % \
-                    (2 * math.pi) - math.pi
-                inside = np.abs(off) <= edges["span"][idx][None, :] / 2
+            inside = (samples[:, None] - line_start[idx][None, :]) % (2 * math.pi) <= \
+                line_len[idx][None, :]
             with np.errstate(divide="ignore", invalid="ignore"):
                 line = dist[idx][None, :] / (rays @ edges["normal"][idx].T)
                 near = np.abs(np.log(line / wall[:, None])) < tol

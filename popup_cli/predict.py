@@ -73,8 +73,10 @@ class Model:
         if not isinstance(self.contract, dict):
             raise InputError(f"{path}: its 'popup_contract' metadata is not a JSON object "
                              f"(DESIGN.md §4)")
+        from popup_cli.bundle import is_number
+
         def count(v, top=65536):  # a positive integer (not a bool) up to top
-            return isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= top
+            return isinstance(v, int) and is_number(v, 1) and v <= top
 
         def strings(v):
             return isinstance(v, list) and all(isinstance(s, str) for s in v)

@@ -1365,7 +1365,7 @@ def test_edge_support_says_which_walls_the_photos_edges_confirm():
     assert after[1, 2] < 0.1 and (after[[0, 2, 3], 1] > 0.85).all(), after
     ell = np.array([[-1, -1], [1, -1], [1, 1], [3, 1], [3, 3], [-1, 3]], float)
     lines = {"normal": np.array([[0.0, 1.0]]), "k": np.array([1.0]), "floor": np.array([False]),
-             "lon": np.array([math.atan2(2.0, -1.0)]), "span": np.radians([20.0])}
+             "ends": math.atan2(2.0, -1.0) + np.radians([[-10.0, 10.0]])}
     behind = edge_support(ell, lines, 1.0, 1.0)
     assert behind[2, 3] == 0 and behind[2, 1] == 0 and behind[:, 3].sum() > 0
     # the wall x = 3 faces the camera but lies wholly behind x = 1: it has no view (it
