@@ -23,7 +23,7 @@ import argparse
 import numpy as np
 
 
-def one(bundle, camera_height, true, align=False, outline="lines", edges=True):
+def one(bundle, camera_height, true, align=False, outline="lines", edges=True, photo=None):
     from popup_cli.errors import PopupError
     from popup_cli.fit import fit_bundle
     from popup_cli.layout import layout_bundle, polygon_iou
@@ -33,7 +33,13 @@ def one(bundle, camera_height, true, align=False, outline="lines", edges=True):
     bundle.arrays.pop("planes", None)
     if align:  # as predict does: level the panorama, find its Manhattan frame
         from popup_cli.align import align_bundle
-        info = align_bundle(bundle)
+        if photo is None:
+            info = align_bundle(bundle)
+        else:  # predict's: the photo's own alignment (AlignInfo), found at its full width
+            info = photo
+            if info.aligned:
+                align_bundle(bundle, rotation=info.rotation)
+                bundle.meta["align"] = info.meta()
         if info.aligned:  # the plan in the aligned frame (a yaw of the true one)
             r = np.asarray(bundle.meta["align"]["rotation"])
             t3 = np.c_[true[:, 0], np.zeros(len(true)), true[:, 1]] @ r.T
@@ -78,7 +84,9 @@ def main(argv=None):
     ap.add_argument("--segments", action="store_true",
                     help="the image's line segments from the room rendered at twice the size "
                     "(1024 columns for 256x512), as predict keeps those it finds on a photo "
-                    "(meta['segments']), instead of those of the bundle's own RGB")
+                    "(meta['segments']), instead of those of the bundle's own RGB; with "
+                    "--align, the alignment found on that render too, as predict aligns the "
+                    "photo before it shrinks it")
     ap.add_argument("--no-edges", dest="edges", action="store_false",
                     help="layout --no-edges: the walls from the depth's distances alone")
     args = ap.parse_args(argv)
@@ -97,13 +105,14 @@ def main(argv=None):
         s = b.meta["synth"]
         true = np.array(s["floor_plan"])
         nb = add_network_errors(synth_scene(args.seed, i, size=size, rooms=args.rooms), seed=i)
+        photo = None
         if args.segments:
-            from popup_cli.align import line_normals, segments_meta
-            photo = synth_scene(args.seed, i, size=(2 * size[0], 2 * size[1]), rooms=args.rooms)
-            b.meta["segments"] = nb.meta["segments"] = segments_meta(
-                line_normals(photo["rgb"])[2])
-        ex = one(b, s["camera_height"], true, args.align, args.outline, args.edges)
-        nl = one(nb, s["camera_height"], true, args.align, args.outline, args.edges)
+            from popup_cli.align import find_alignment, segments_meta
+            render = synth_scene(args.seed, i, size=(2 * size[0], 2 * size[1]), rooms=args.rooms)
+            photo = find_alignment(render["rgb"])  # its segments: line_normals' at 1024
+            b.meta["segments"] = nb.meta["segments"] = segments_meta(photo.segments)
+        ex = one(b, s["camera_height"], true, args.align, args.outline, args.edges, photo)
+        nl = one(nb, s["camera_height"], true, args.align, args.outline, args.edges, photo)
         res["exact"].append(ex[0])
         res["network-like"].append(nl[0])
         if ex[4] is not None:

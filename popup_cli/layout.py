@@ -1381,16 +1381,26 @@ def _wall_lines(edges, u, d0, lon_a, lon_b, fy, cy, dir_deg=EDGE_DIR_DEG, far=No
     return np.flatnonzero(inside & along & near)
 
 
+EDGE_FOOT_FRONT = 1.08  # no floor-side lines confirm a ceiling edge: a long foot up to this
+# factor in front of it places the wall (the ceiling plane too high; 1: never) ...
+EDGE_FOOT_FRONT_MIN = 0.05  # ... where more than EDGE_TOL and this (camera heights) in front
+
+
 def _edge_offset(edges, idx, fy, cy, view, foot=False, far_rise=True):
     """The distance of a wall from its image edges (lines ``idx`` along it, seen over
     ``view`` radians), or None: the distance of its ceiling lines (taken at cy; those
     within EDGE_TOL of each other, spanning EDGE_CEILING_SHARE of the view) that its
     floor-side lines (taken at −fy) confirm at that distance or up to EDGE_FLOOR_RISE
     beyond, as a wall's foot and the top of its baseboard lie; the pair with the most
-    span of both, each at least EDGE_MIN_DEG. None when no ceiling edge has them (a
-    floor edge hidden by furniture, no ceiling line, a soffit in front of the wall):
-    :func:`_foot_offset`, else the depth's distance stays. With ``foot``, also the
-    nearest of the confirming floor-side lines' distances."""
+    span of both, each at least EDGE_MIN_DEG. Else, where a long foot (its lines
+    within EDGE_TOL of the farthest, spanning EDGE_FOOT_SHARE of the view) lies in front
+    of such a ceiling edge by more than EDGE_TOL and EDGE_FOOT_FRONT_MIN camera heights,
+    up to EDGE_FOOT_FRONT, the foot's distance: the ceiling plane is that much too high
+    (a network's, a few per cent off), and a far wall's ceiling edge, taken at it, lies
+    that much beyond the wall, while its foot needs no ceiling height. None when
+    neither (a floor edge hidden by furniture, no ceiling line, a soffit in front of the
+    wall): :func:`_foot_offset`, else the depth's distance stays. With ``foot``, also
+    the nearest of the confirming floor-side lines' distances (the foot's own)."""
     if not len(idx):
         return (None, None) if foot else None
     flo = edges["floor"][idx]
@@ -1412,12 +1422,32 @@ def _edge_offset(edges, idx, fy, cy, view, foot=False, far_rise=True):
         if score[best] >= math.radians(EDGE_MIN_DEG):
             break
     else:
-        return (None, None) if foot else None
+        d = _foot_in_front(logd, flo, span, diff, agree, s_ceil >= EDGE_CEILING_SHARE * view,
+                           fy, view)
+        return (d, d) if foot else d
     m = agree[best]
     d = float(np.exp(np.average(logd[m], weights=span[m])))
     if not foot:
         return d
     return d, float(np.exp(logd[above[best] & flo].min()))
+
+
+def _foot_in_front(logd, flo, span, diff, agree, long_ceiling, fy, view):
+    """:func:`_edge_offset`'s foot in front of a ceiling edge (EDGE_FOOT_FRONT), or None:
+    over the ceiling lines in ``long_ceiling``, the farthest floor line in front of
+    one with those within EDGE_TOL of it spanning EDGE_FOOT_SHARE of ``view``."""
+    if EDGE_FOOT_FRONT <= 1:
+        return None
+    d = np.exp(logd)
+    front = (diff <= -EDGE_TOL) & (diff > -math.log(EDGE_FOOT_FRONT)) & \
+        (d[:, None] - d[None, :] > EDGE_FOOT_FRONT_MIN * fy) & flo[None, :] & \
+        (long_ceiling & ~flo)[:, None]
+    cluster = (agree & flo[None, :]).astype(float) @ span  # a floor line's, with those at it
+    feet = np.flatnonzero(front.any(0) & (cluster >= EDGE_FOOT_SHARE * view))
+    if not len(feet):
+        return None
+    m = agree[feet[np.argmax(logd[feet])]] & flo
+    return float(np.exp(np.average(logd[m], weights=span[m])))
 
 
 EDGE_CEILING_ALONE = 0.5  # a ceiling edge alone over this share of the view moves a wall (inf: no)

@@ -1018,6 +1018,28 @@ def test_a_ceiling_edge_is_confirmed_by_the_nearest_floor_side_lines_first():
         pytest.approx(2.4)
 
 
+def test_a_long_foot_in_front_of_a_ceiling_edge_places_the_wall():
+    """A network's ceiling plane 6 % too high puts a far wall's ceiling edge, taken at
+    it, 6 % beyond the wall, where no floor line confirms it (within EDGE_TOL, 2 %):
+    popup synth home room 7's far wall, 4.24 m away, its ceiling line at 4.37 and its
+    foot at 4.12. The long foot in front is the wall's (EDGE_FOOT_FRONT); a foot under
+    half the view, one over 8 % in front, one in front of a short ceiling line, or one
+    within 5 % of a camera height of it (a near wall's baseboard, LSD's scatter) is not."""
+    from popup_cli import layout as L
+    u, view, idx = (0.0, 1.0), math.radians(53), np.arange(2)
+    far = _edges([(u, 4.37, False, 0, 50), (u, 4.12, True, 0, 37)])
+    assert L._edge_offset(far, idx, 1.0, 1.5, view) == pytest.approx(4.12)
+    assert L._edge_offset(far, idx, 1.0, 1.5, view, True) == pytest.approx((4.12, 4.12))
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(L, "EDGE_FOOT_FRONT", 1.0)
+        assert L._edge_offset(far, idx, 1.0, 1.5, view) is None
+    for lines in ([(u, 4.37, False, 0, 50), (u, 4.12, True, 0, 20)],  # a short foot
+                  [(u, 4.37, False, 0, 50), (u, 3.95, True, 0, 37)],  # 10 % in front
+                  [(u, 4.37, False, 0, 10), (u, 4.12, True, 0, 37)],  # a short ceiling line
+                  [(u, 0.85, False, 0, 50), (u, 0.81, True, 0, 37)]):  # 0.04 in front
+        assert L._edge_offset(_edges(lines), idx, 1.0, 1.5, view) is None
+
+
 def test_an_occluding_corner_moves_onto_the_photos_vertical_edge():
     """An L room seen from its wide arm: the wall x = -1.08 of the narrow arm is hidden
     behind the inner corner (-1.08, 0.78), which the columns put at x = -1.04 (their
