@@ -1211,8 +1211,16 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
     if axes:
         poly = _drop_ramp_jogs(_drop_short_walls(poly, MIN_WALL * fy, notch_met), dist)
     if edges is not None and len(poly) >= 3 and point_in_polygon(poly, 0.0, 0.0):
-        poly = _merge_jogs(_fill_notches(poly, edges, fy, cy, notch_met), edges, fy, cy)
-        poly = _snap_occluding_corners(_fit_edges(poly, edges, fy, cy, dist), edges, fy, cy)
+        def onto_edges(c, ratios=None):
+            p = _merge_jogs(_fill_notches(poly, edges, fy, c, notch_met), edges, fy, c)
+            return _snap_occluding_corners(_fit_edges(p, edges, fy, c, dist, ratios), edges,
+                                           fy, c)
+        ratios = []
+        moved = onto_edges(cy, ratios)
+        if ratios and EDGE_FOOT_CEILING:  # feet in front of their ceiling edges: the
+            cy *= float(np.median(ratios))  # ceiling plane is high, by their factor
+            moved = onto_edges(cy)
+        poly = moved
         if EDGE_SLIVERS:  # a wall the edges' moves left a few centimetres long goes
             poly = _drop_slivers(poly, SLIVER * fy)
     if len(poly) < 3 or not point_in_polygon(poly, 0.0, 0.0):
@@ -1383,24 +1391,31 @@ def _wall_lines(edges, u, d0, lon_a, lon_b, fy, cy, dir_deg=EDGE_DIR_DEG, far=No
 
 EDGE_FOOT_FRONT = 1.08  # no floor-side lines confirm a ceiling edge: a long foot up to this
 # factor in front of it places the wall (the ceiling plane too high; 1: never) ...
-EDGE_FOOT_FRONT_MIN = 0.05  # ... where more than EDGE_TOL and this (camera heights) in front
+EDGE_FOOT_FRONT_MIN = 0.05  # ... where more than EDGE_TOL and this (camera heights) in front,
+EDGE_FOOT_FRONT_VIEW = 30.0  # ... along a wall seen over this many degrees (a short wall's
+# view is easily a piece of furniture's foot)
+EDGE_FOOT_CEILING = True  # such feet set the ceiling's height: the plane's times the median of
+# their distances over their ceiling edges', the edges then fitted again (False: the plane's)
 
 
-def _edge_offset(edges, idx, fy, cy, view, foot=False, far_rise=True):
+def _edge_offset(edges, idx, fy, cy, view, foot=False, far_rise=True, ratios=None):
     """The distance of a wall from its image edges (lines ``idx`` along it, seen over
     ``view`` radians), or None: the distance of its ceiling lines (taken at cy; those
     within EDGE_TOL of each other, spanning EDGE_CEILING_SHARE of the view) that its
     floor-side lines (taken at −fy) confirm at that distance or up to EDGE_FLOOR_RISE
     beyond, as a wall's foot and the top of its baseboard lie; the pair with the most
-    span of both, each at least EDGE_MIN_DEG. Else, where a long foot (its lines
-    within EDGE_TOL of the farthest, spanning EDGE_FOOT_SHARE of the view) lies in front
+    span of both, each at least EDGE_MIN_DEG. Else, along a wall seen over
+    EDGE_FOOT_FRONT_VIEW, where a long foot (its lines within EDGE_TOL of the farthest,
+    spanning EDGE_FOOT_SHARE of the view) lies in front
     of such a ceiling edge by more than EDGE_TOL and EDGE_FOOT_FRONT_MIN camera heights,
     up to EDGE_FOOT_FRONT, the foot's distance: the ceiling plane is that much too high
     (a network's, a few per cent off), and a far wall's ceiling edge, taken at it, lies
     that much beyond the wall, while its foot needs no ceiling height. None when
     neither (a floor edge hidden by furniture, no ceiling line, a soffit in front of the
     wall): :func:`_foot_offset`, else the depth's distance stays. With ``foot``, also
-    the nearest of the confirming floor-side lines' distances (the foot's own)."""
+    the nearest of the confirming floor-side lines' distances (the foot's own). A foot
+    in front appends its distance over its ceiling edge's to ``ratios`` (a list) when
+    given: the factor the ceiling's height is off by."""
     if not len(idx):
         return (None, None) if foot else None
     flo = edges["floor"][idx]
@@ -1422,8 +1437,11 @@ def _edge_offset(edges, idx, fy, cy, view, foot=False, far_rise=True):
         if score[best] >= math.radians(EDGE_MIN_DEG):
             break
     else:
-        d = _foot_in_front(logd, flo, span, diff, agree, s_ceil >= EDGE_CEILING_SHARE * view,
-                           fy, view)
+        got = _foot_in_front(logd, flo, span, diff, agree, s_ceil >= EDGE_CEILING_SHARE * view,
+                             fy, view)
+        d = None if got is None else got[0]
+        if got is not None and ratios is not None:
+            ratios.append(got[1])
         return (d, d) if foot else d
     m = agree[best]
     d = float(np.exp(np.average(logd[m], weights=span[m])))
@@ -1435,8 +1453,11 @@ def _edge_offset(edges, idx, fy, cy, view, foot=False, far_rise=True):
 def _foot_in_front(logd, flo, span, diff, agree, long_ceiling, fy, view):
     """:func:`_edge_offset`'s foot in front of a ceiling edge (EDGE_FOOT_FRONT), or None:
     over the ceiling lines in ``long_ceiling``, the farthest floor line in front of
-    one with those within EDGE_TOL of it spanning EDGE_FOOT_SHARE of ``view``."""
-    if EDGE_FOOT_FRONT <= 1:
+    one with those within EDGE_TOL of it spanning EDGE_FOOT_SHARE of ``view`` (at least
+    EDGE_FOOT_FRONT_VIEW). Returns
+    its distance (theirs, span-weighted) and that over the distance of the nearest
+    ceiling edge it is in front of (its cluster's)."""
+    if EDGE_FOOT_FRONT <= 1 or view < math.radians(EDGE_FOOT_FRONT_VIEW):
         return None
     d = np.exp(logd)
     front = (diff <= -EDGE_TOL) & (diff > -math.log(EDGE_FOOT_FRONT)) & \
@@ -1446,8 +1467,12 @@ def _foot_in_front(logd, flo, span, diff, agree, long_ceiling, fy, view):
     feet = np.flatnonzero(front.any(0) & (cluster >= EDGE_FOOT_SHARE * view))
     if not len(feet):
         return None
-    m = agree[feet[np.argmax(logd[feet])]] & flo
-    return float(np.exp(np.average(logd[m], weights=span[m])))
+    j = feet[np.argmax(logd[feet])]
+    m = agree[j] & flo
+    d_foot = float(np.exp(np.average(logd[m], weights=span[m])))
+    c = np.flatnonzero(front[:, j])
+    c = agree[c[np.argmin(logd[c])]] & ~flo
+    return d_foot, d_foot / float(np.exp(np.average(logd[c], weights=span[c])))
 
 
 EDGE_CEILING_ALONE = 0.5  # a ceiling edge alone over this share of the view moves a wall (inf: no)
@@ -1695,7 +1720,7 @@ def _explains(measured, f, line):
     return rms(*line) <= rms(u, d0) + EDGE_TURN_RMS
 
 
-def _fit_edges(poly, edges, fy, cy, measured=None):
+def _fit_edges(poly, edges, fy, cy, measured=None, ratios=None):
     """The outline with each wall moved onto the image's floor and ceiling edges along
     it (:func:`_edge_offset`), or without a ceiling edge onto its foot when that is
     more than EDGE_FOOT_KEEP off (:func:`_foot_offset`), the widest walls in view first.
@@ -1709,7 +1734,9 @@ def _fit_edges(poly, edges, fy, cy, measured=None):
     places a soft ceiling edge a row off (4 % at 256x512). A free wall whose own
     direction finds no edge may turn onto its lines (:func:`_turned_frame`); a wall with
     neither pair nor foot moves onto a long ceiling edge alone (:func:`_ceiling_alone`);
-    both only where the columns' distances ``measured`` allow (:func:`_explains`)."""
+    both only where the columns' distances ``measured`` allow (:func:`_explains`).
+    ``ratios``: a list that gets the ceiling's factor from each foot seen in front of
+    its ceiling edge (:func:`_edge_offset`)."""
     poly = np.asarray(poly, float)
     n = len(poly)
     if edges is None or not len(edges["k"]) or n < 3:
@@ -1732,12 +1759,13 @@ def _fit_edges(poly, edges, fy, cy, measured=None):
         if not meets(u):
             continue
         idx = _wall_lines(edges, *f, fy, cy)
-        (d_new, d_foot), keep = _edge_offset(edges, idx, fy, cy, views[i], True), EDGE_KEEP
+        (d_new, d_foot), keep = _edge_offset(edges, idx, fy, cy, views[i], True,
+                                             ratios=ratios), EDGE_KEEP
         turned = _turned_frame(edges, f, (a + b) / 2, fy, cy, views[i]) if d_new is None \
             else None
         if turned is not None:  # a free wall a few degrees off its edges' direction
             idx2 = _wall_lines(edges, *turned, fy, cy)
-            d2, foot2 = _edge_offset(edges, idx2, fy, cy, views[i], True)
+            d2, foot2 = _edge_offset(edges, idx2, fy, cy, views[i], True, ratios=ratios)
             if d2 is None:  # (_explains below judges the ceiling edge alone too)
                 d2 = _ceiling_alone(edges, idx2, turned[1], cy, views[i])
             if d2 is not None and meets(turned[0]) and _explains(measured, f, (turned[0], d2)):
@@ -1757,7 +1785,7 @@ def _fit_edges(poly, edges, fy, cy, measured=None):
             # nothing in the window, and no long floor line there (a floor line cannot be
             # seen beyond a wall: long ones near the depth's distance are its foot)
             wide = _wall_lines(edges, *f, fy, cy, far=EDGE_WINDOW_WIDE)
-            d_new = _edge_offset(edges, wide, fy, cy, views[i], far_rise=False)
+            d_new = _edge_offset(edges, wide, fy, cy, views[i], far_rise=False, ratios=ratios)
             keep = EDGE_KEEP
         if d_new is None or abs(d_new - f[1]) <= keep * f[1]:
             continue  # (within the lines' own scatter the wall stays where it is)

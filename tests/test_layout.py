@@ -1022,14 +1022,20 @@ def test_a_long_foot_in_front_of_a_ceiling_edge_places_the_wall():
     """A network's ceiling plane 6 % too high puts a far wall's ceiling edge, taken at
     it, 6 % beyond the wall, where no floor line confirms it (within EDGE_TOL, 2 %):
     popup synth home room 7's far wall, 4.24 m away, its ceiling line at 4.37 and its
-    foot at 4.12. The long foot in front is the wall's (EDGE_FOOT_FRONT); a foot under
-    half the view, one over 8 % in front, one in front of a short ceiling line, or one
-    within 5 % of a camera height of it (a near wall's baseboard, LSD's scatter) is not."""
+    foot at 4.12. The long foot in front is the wall's (EDGE_FOOT_FRONT), and its
+    distance over the ceiling edge's is the factor the ceiling is off by; a foot under
+    half the view, one over 8 % in front, one in front of a short ceiling line, one
+    within 5 % of a camera height of it (a near wall's baseboard, LSD's scatter), or one
+    along a wall seen over less than 30° (a piece of furniture's foot) is not."""
     from popup_cli import layout as L
     u, view, idx = (0.0, 1.0), math.radians(53), np.arange(2)
     far = _edges([(u, 4.37, False, 0, 50), (u, 4.12, True, 0, 37)])
     assert L._edge_offset(far, idx, 1.0, 1.5, view) == pytest.approx(4.12)
     assert L._edge_offset(far, idx, 1.0, 1.5, view, True) == pytest.approx((4.12, 4.12))
+    ratios = []
+    assert L._edge_offset(far, idx, 1.0, 1.5, view, ratios=ratios) == pytest.approx(4.12)
+    assert ratios == [pytest.approx(4.12 / 4.37)]
+    assert L._edge_offset(far, idx, 1.0, 1.5, math.radians(25)) is None
     with pytest.MonkeyPatch.context() as m:
         m.setattr(L, "EDGE_FOOT_FRONT", 1.0)
         assert L._edge_offset(far, idx, 1.0, 1.5, view) is None
@@ -1038,6 +1044,45 @@ def test_a_long_foot_in_front_of_a_ceiling_edge_places_the_wall():
                   [(u, 4.37, False, 0, 10), (u, 4.12, True, 0, 37)],  # a short ceiling line
                   [(u, 0.85, False, 0, 50), (u, 0.81, True, 0, 37)]):  # 0.04 in front
         assert L._edge_offset(_edges(lines), idx, 1.0, 1.5, view) is None
+
+
+def test_a_far_walls_foot_in_front_of_its_ceiling_edge_sets_the_ceilings_height(monkeypatch):
+    """popup synth home room 7 of seed 31 from network-like maps, aligned and with the
+    line segments of the room seen at 1024 columns, as predict does on a photo
+    (benchmarks/bench_layout_synth.py --align --segments): the fitted ceiling plane is
+    6.6 % high, so the far wall's ceiling edge, taken at it, lies 6 % beyond its foot,
+    where no floor line confirms it, and the wall stayed at the depth's distance (2D IoU
+    0.875). Its foot places it (EDGE_FOOT_FRONT: 0.920) and sets the ceiling's height
+    (EDGE_FOOT_CEILING), within 1 %, which moves the other walls' ceiling edges too
+    (0.974)."""
+    import popup_cli.layout as L
+    from popup_cli.align import align_bundle, find_alignment, segments_meta
+    from popup_cli.analytic import add_network_errors
+    from popup_cli.synth import synth_scene
+    photo = find_alignment(synth_scene(31, 7, size=(512, 1024), rooms="home")["rgb"])
+    assert photo.aligned
+
+    def chain():
+        b = add_network_errors(synth_scene(31, 7, size=(256, 512), rooms="home"), seed=7)
+        s = b.meta["synth"]
+        b.arrays.pop("planes")
+        b.meta["segments"] = segments_meta(photo.segments)
+        align_bundle(b, rotation=photo.rotation)  # (turns the segments too)
+        b.meta["align"] = photo.meta()
+        true = np.array(s["floor_plan"])
+        true = (np.c_[true[:, 0], np.zeros(len(true)), true[:, 1]] @ photo.rotation.T)[:, [0, 2]]
+        segment_bundle(b)
+        fit_bundle(b, rng=0)
+        lay = layout_bundle(b, camera_height=s["camera_height"])
+        return polygon_iou(np.array(lay["polygon"]), true), lay["ceiling_y"] / s["ceiling_y"]
+
+    iou, ceiling = chain()
+    assert iou >= 0.96 and abs(ceiling - 1) < 0.01, (iou, ceiling)
+    monkeypatch.setattr(L, "EDGE_FOOT_CEILING", False)
+    iou_foot, ceiling = chain()
+    assert iou_foot < iou - 0.03 and ceiling > 1.05, (iou_foot, ceiling)
+    monkeypatch.setattr(L, "EDGE_FOOT_FRONT", 1.0)
+    assert chain()[0] < iou_foot - 0.03
 
 
 def test_an_occluding_corner_moves_onto_the_photos_vertical_edge():
