@@ -1171,7 +1171,9 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
     HIDDEN_WEIGHT in the outline (their distances are lower bounds: the walls on either
     side run on to meet behind them); ``ceiling_met``: the ceiling's reach where a wall
     is seen meeting it (NaN elsewhere), for the rules on notches (NOTCH_MET); ``edges``:
-    the image's lines (:func:`image_edges`), which the walls move onto."""
+    the image's lines (:func:`image_edges`), which the walls move onto; where some
+    walls' feet lie in front of their ceiling edges (EDGE_FOOT_CEILING), the ceiling's
+    height ``cy`` is scaled by their factor and the walls move onto the edges again."""
     if mode == "manhattan":
         directions, free = [0.0, 90.0], math.inf
     elif mode == "auto" and manhattan_frame and wall_directions is not None and \
@@ -1454,9 +1456,8 @@ def _foot_in_front(logd, flo, span, diff, agree, long_ceiling, fy, view):
     """:func:`_edge_offset`'s foot in front of a ceiling edge (EDGE_FOOT_FRONT), or None:
     over the ceiling lines in ``long_ceiling``, the farthest floor line in front of
     one with those within EDGE_TOL of it spanning EDGE_FOOT_SHARE of ``view`` (at least
-    EDGE_FOOT_FRONT_VIEW). Returns
-    its distance (theirs, span-weighted) and that over the distance of the nearest
-    ceiling edge it is in front of (its cluster's)."""
+    EDGE_FOOT_FRONT_VIEW). Returns its distance (theirs, span-weighted) and that over
+    the distance of the nearest ceiling edge it is in front of (its cluster's)."""
     if EDGE_FOOT_FRONT <= 1 or view < math.radians(EDGE_FOOT_FRONT_VIEW):
         return None
     d = np.exp(logd)
