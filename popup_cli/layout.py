@@ -583,7 +583,9 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         corners), ``walls``, ``manhattan``, ``area``, ``perimeter``, in the
         output units; plus ``mode``, ``ceiling_seen`` (whether a ceiling plane
         was fitted; without one the ceiling's height comes from the pixels looking
-        steeply up, or is 1.6 camera heights above the camera when none do),
+        steeply up, or is 1.6 camera heights above the camera when none do; the
+        columns' outline may scale it by the factor of walls' feet seen in front of
+        their ceiling edges, EDGE_FOOT_CEILING),
         ``"unit_scale"`` (= scale) and, for the fallback polygon,
         ``"evidence": "columns"``; with ``rgb``, ``"photo_edges"`` on each wall
         (``{"floor": f, "ceiling": c}``, the shares of its view that the image's lines
@@ -1736,12 +1738,14 @@ def _fit_edges(poly, edges, fy, cy, measured=None, ratios=None):
     direction finds no edge may turn onto its lines (:func:`_turned_frame`); a wall with
     neither pair nor foot moves onto a long ceiling edge alone (:func:`_ceiling_alone`);
     both only where the columns' distances ``measured`` allow (:func:`_explains`).
-    ``ratios``: a list that gets the ceiling's factor from each foot seen in front of
-    its ceiling edge (:func:`_edge_offset`)."""
+    ``ratios``: a list that gets the ceiling's factor from each wall that a foot seen in
+    front of its ceiling edge (:func:`_edge_offset`) places or keeps (not from a turned
+    wall's lines, nor from the wide window's)."""
     poly = np.asarray(poly, float)
     n = len(poly)
     if edges is None or not len(edges["k"]) or n < 3:
         return poly
+    ratios = [] if ratios is None else ratios
     lon = np.arctan2(poly[:, 0], -poly[:, 1])
     views = [_arc(lon[i], lon[(i + 1) % n])[1] for i in range(n)]
     sin_min = math.sin(math.radians(EDGE_NEIGHBOUR_DEG))
@@ -1760,19 +1764,22 @@ def _fit_edges(poly, edges, fy, cy, measured=None, ratios=None):
         if not meets(u):
             continue
         idx = _wall_lines(edges, *f, fy, cy)
+        front = []  # the ceiling's factor from this wall's foot in front (_edge_offset),
+        # counted once the wall stays or moves onto that foot
         (d_new, d_foot), keep = _edge_offset(edges, idx, fy, cy, views[i], True,
-                                             ratios=ratios), EDGE_KEEP
+                                             ratios=front), EDGE_KEEP
         turned = _turned_frame(edges, f, (a + b) / 2, fy, cy, views[i]) if d_new is None \
             else None
         if turned is not None:  # a free wall a few degrees off its edges' direction
             idx2 = _wall_lines(edges, *turned, fy, cy)
-            d2, foot2 = _edge_offset(edges, idx2, fy, cy, views[i], True, ratios=ratios)
+            d2, foot2 = _edge_offset(edges, idx2, fy, cy, views[i], True)
             if d2 is None:  # (_explains below judges the ceiling edge alone too)
                 d2 = _ceiling_alone(edges, idx2, turned[1], cy, views[i])
             if d2 is not None and meets(turned[0]) and _explains(measured, f, (turned[0], d2)):
                 f, u, d_new, d_foot, keep = turned, turned[0], d2, foot2, -1.0
         if keep >= 0 and d_new is not None and d_foot <= (1 + EDGE_BRACKET) * d_new and \
                 d_new * (1 - keep) <= f[1] <= d_foot * (1 + keep):
+            ratios.extend(front)
             continue  # between its ceiling edge and its foot, both near: it stays
         if d_new is None:
             d_new, keep = _foot_offset(edges, idx, fy, views[i]), EDGE_FOOT_KEEP
@@ -1786,9 +1793,10 @@ def _fit_edges(poly, edges, fy, cy, measured=None, ratios=None):
             # nothing in the window, and no long floor line there (a floor line cannot be
             # seen beyond a wall: long ones near the depth's distance are its foot)
             wide = _wall_lines(edges, *f, fy, cy, far=EDGE_WINDOW_WIDE)
-            d_new = _edge_offset(edges, wide, fy, cy, views[i], far_rise=False, ratios=ratios)
+            d_new = _edge_offset(edges, wide, fy, cy, views[i], far_rise=False)
             keep = EDGE_KEEP
         if d_new is None or abs(d_new - f[1]) <= keep * f[1]:
+            ratios.extend(front)
             continue  # (within the lines' own scatter the wall stays where it is)
         line = (u, -d_new)
         pa, pb = _intersect(prev, line), _intersect(line, nxt)
@@ -1802,6 +1810,7 @@ def _fit_edges(poly, edges, fy, cy, measured=None, ratios=None):
                 not point_in_polygon(cand, 0.0, 0.0):
             continue
         poly = cand
+        ratios.extend(front)
     return poly
 
 

@@ -1021,12 +1021,13 @@ def test_a_ceiling_edge_is_confirmed_by_the_nearest_floor_side_lines_first():
 def test_a_long_foot_in_front_of_a_ceiling_edge_places_the_wall():
     """A network's ceiling plane 6 % too high puts a far wall's ceiling edge, taken at
     it, 6 % beyond the wall, where no floor line confirms it (within EDGE_TOL, 2 %):
-    popup synth home room 7's far wall, 4.24 m away, its ceiling line at 4.37 and its
-    foot at 4.12. The long foot in front is the wall's (EDGE_FOOT_FRONT), and its
-    distance over the ceiling edge's is the factor the ceiling is off by; a foot under
-    half the view, one over 8 % in front, one in front of a short ceiling line, one
-    within 5 % of a camera height of it (a near wall's baseboard, LSD's scatter), or one
-    along a wall seen over less than 30° (a piece of furniture's foot) is not."""
+    popup synth home room 7's far wall, 4.09 away in the depth's units (4.24 m), its
+    foot at 4.12 and its ceiling line at 4.37. The long foot in front is the wall's
+    (EDGE_FOOT_FRONT), and its distance over the ceiling edge's is the factor the
+    ceiling is off by; a foot under half the view, one over 8 % in front, one in front
+    of a short ceiling line, one within 5 % of a camera height of it (a near wall's
+    baseboard, LSD's scatter), or one along a wall seen over less than 30° (a piece of
+    furniture's foot) is not."""
     from popup_cli import layout as L
     u, view, idx = (0.0, 1.0), math.radians(53), np.arange(2)
     far = _edges([(u, 4.37, False, 0, 50), (u, 4.12, True, 0, 37)])
