@@ -107,10 +107,12 @@ def main(argv=None):
         nb = add_network_errors(synth_scene(args.seed, i, size=size, rooms=args.rooms), seed=i)
         photo = None
         if args.segments:
-            from popup_cli.align import find_alignment, segments_meta
+            from popup_cli.align import find_alignment, line_normals, segments_meta
             render = synth_scene(args.seed, i, size=(2 * size[0], 2 * size[1]), rooms=args.rooms)
             photo = find_alignment(render["rgb"])  # its segments: line_normals' at 1024
-            b.meta["segments"] = nb.meta["segments"] = segments_meta(photo.segments)
+            segs = photo.segments if photo.segments is not None else \
+                line_normals(render["rgb"])[2]  # (too small to align: none searched)
+            b.meta["segments"] = nb.meta["segments"] = segments_meta(segs)
         ex = one(b, s["camera_height"], true, args.align, args.outline, args.edges, photo)
         nl = one(nb, s["camera_height"], true, args.align, args.outline, args.edges, photo)
         res["exact"].append(ex[0])
