@@ -1052,8 +1052,8 @@ def test_a_far_walls_foot_in_front_of_its_ceiling_edge_sets_the_ceilings_height(
     line segments of the room seen at 1024 columns, as predict does on a photo
     (benchmarks/bench_layout_synth.py --align --segments): the fitted ceiling plane is
     6.6 % high, so the far wall's ceiling edge, taken at it, lies 6 % beyond its foot,
-    where no floor line confirms it, and the wall stayed at the depth's distance (2D IoU
-    0.875). Its foot places it (EDGE_FOOT_FRONT: 0.920) and sets the ceiling's height
+    where no floor line confirms it, and the wall was put on that edge (2D IoU 0.875).
+    Its foot places it (EDGE_FOOT_FRONT: 0.920) and sets the ceiling's height
     (EDGE_FOOT_CEILING), within 1 %, which moves the other walls' ceiling edges too
     (0.974)."""
     import popup_cli.layout as L
