@@ -1410,9 +1410,9 @@ def _edge_offset(edges, idx, fy, cy, view, foot=False, far_rise=True, ratios=Non
     beyond, as a wall's foot and the top of its baseboard lie; the pair with the most
     span of both, each at least EDGE_MIN_DEG. Else, along a wall seen over
     EDGE_FOOT_FRONT_VIEW, where a long foot (its lines within EDGE_TOL of the farthest,
-    spanning EDGE_FOOT_SHARE of the view) lies in front
-    of such a ceiling edge by more than EDGE_TOL and EDGE_FOOT_FRONT_MIN camera heights,
-    up to EDGE_FOOT_FRONT, the foot's distance: the ceiling plane is that much too high
+    spanning EDGE_FOOT_SHARE of the view) lies in front of such a ceiling edge by more
+    than EDGE_TOL and EDGE_FOOT_FRONT_MIN camera heights, up to EDGE_FOOT_FRONT, the
+    foot's distance (:func:`_foot_in_front`): the ceiling plane is that much too high
     (a network's, a few per cent off), and a far wall's ceiling edge, taken at it, lies
     that much beyond the wall, while its foot needs no ceiling height. None when
     neither (a floor edge hidden by furniture, no ceiling line, a soffit in front of the
