@@ -1402,13 +1402,25 @@ EDGE_FOOT_CEILING = True  # such feet set the ceiling's height: the plane's time
 # their distances over their ceiling edges', the edges then fitted again (False: the plane's)
 
 
+EDGE_PAIR_FOOT = 1.04  # a wall whose floor-side lines confirm its ceiling edge goes onto the
+# nearest of them, its foot, where that lies up to this factor beyond the edge (1: onto the
+# ceiling edge, as before) ...
+EDGE_PAIR_FOOT_SHARE = 0.25  # ... and spans, with the lines within EDGE_TOL of it, this share
+# of the view (a baseboard's top lies 4-12 % beyond its foot; the ceiling edge, taken at the
+# ceiling plane, lies as far off as that plane, 2-4 % on a network's maps)
+
+
 def _edge_offset(edges, idx, fy, cy, view, foot=False, far_rise=True, ratios=None):
     """The distance of a wall from its image edges (lines ``idx`` along it, seen over
     ``view`` radians), or None: the distance of its ceiling lines (taken at cy; those
     within EDGE_TOL of each other, spanning EDGE_CEILING_SHARE of the view) that its
     floor-side lines (taken at −fy) confirm at that distance or up to EDGE_FLOOR_RISE
     beyond, as a wall's foot and the top of its baseboard lie; the pair with the most
-    span of both, each at least EDGE_MIN_DEG. Else, along a wall seen over
+    span of both, each at least EDGE_MIN_DEG. The nearest of those floor-side lines,
+    when it lies up to EDGE_PAIR_FOOT beyond the edge and spans EDGE_PAIR_FOOT_SHARE of
+    the view with those at it, is the wall's foot, and its distance is the wall's: taken
+    at the floor, it needs no ceiling height, while the ceiling edge lies as far off as
+    the ceiling plane (a network's, 2-4 % off). Else, along a wall seen over
     EDGE_FOOT_FRONT_VIEW, where a long foot (its lines within EDGE_TOL of the farthest,
     spanning EDGE_FOOT_SHARE of the view) lies in front of such a ceiling edge by more
     than EDGE_TOL and EDGE_FOOT_FRONT_MIN camera heights, up to EDGE_FOOT_FRONT, the
@@ -1449,6 +1461,13 @@ def _edge_offset(edges, idx, fy, cy, view, foot=False, far_rise=True, ratios=Non
         return (d, d) if foot else d
     m = agree[best]
     d = float(np.exp(np.average(logd[m], weights=span[m])))
+    if EDGE_PAIR_FOOT > 1:  # its foot, taken at the floor, needs no ceiling height
+        near = above[best] & flo & (logd < logd[best] + math.log(EDGE_PAIR_FOOT))
+        if near.any():
+            j = np.flatnonzero(near)[np.argmin(logd[near])]
+            m = agree[j] & flo
+            if span[m].sum() >= EDGE_PAIR_FOOT_SHARE * view:
+                d = float(np.exp(np.average(logd[m], weights=span[m])))
     if not foot:
         return d
     return d, float(np.exp(logd[above[best] & flo].min()))

@@ -1011,11 +1011,56 @@ def test_a_ceiling_edge_is_confirmed_by_the_nearest_floor_side_lines_first():
         m.setattr(L, "EDGE_FLOOR_RISE_FAR", 0.0)
         assert L._edge_offset(duct, idx, 1.0, 1.5, math.radians(90)) is None
     # a longer ceiling line that only the far rise confirms (a soffit's edge 17 % in
-    # front of the wall) loses to the one that the wall's own foot confirms
+    # front of the wall) loses to the one that the wall's own foot confirms, and the
+    # wall goes onto that foot (EDGE_PAIR_FOOT), or with the switch off onto the edge
     both = _edges([(u, 2.0, False, 0, 50), (u, 2.3, True, 0, 40),
                    (u, 2.4, False, 10, 30), (u, 2.46, True, 10, 30)])
     assert L._edge_offset(both, np.arange(4), 1.0, 1.5, math.radians(90)) == \
-        pytest.approx(2.4)
+        pytest.approx(2.46)
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(L, "EDGE_PAIR_FOOT", 1.0)
+        assert L._edge_offset(both, np.arange(4), 1.0, 1.5, math.radians(90)) == \
+            pytest.approx(2.4)
+
+
+def test_a_foot_that_confirms_a_ceiling_edge_places_the_wall():
+    """A network's ceiling plane 3 % low puts the ceiling edge, taken at it, 3 % in
+    front of the wall; the wall's foot, taken at the floor (the camera's height), does
+    not depend on it. The nearest long floor line that confirms the edge, up to
+    EDGE_PAIR_FOOT (4 %) beyond it, is the foot and places the wall (its lines within
+    EDGE_TOL of it, span-weighted); a baseboard's top beyond it is not the foot; a
+    floor line 6 % beyond (a baseboard's top alone), or one under EDGE_PAIR_FOOT_SHARE
+    of the view, leaves the wall on the ceiling edge, and so does the switch off."""
+    from popup_cli import layout as L
+    u, view = (0.0, 1.0), math.radians(90)
+    lines = [(u, 2.0, False, 0, 50), (u, 2.06, True, -20, 20), (u, 2.07, True, 20, 20),
+             (u, 2.2, True, 0, 60)]  # the ceiling edge, the foot in two pieces, the top
+    foot = math.exp((math.log(2.06) + math.log(2.07)) / 2)
+    edges, idx = _edges(lines), np.arange(4)
+    assert L._edge_offset(edges, idx, 1.0, 1.5, view) == pytest.approx(foot)
+    assert L._edge_offset(edges, idx, 1.0, 1.5, view, True) == pytest.approx((foot, 2.06))
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(L, "EDGE_PAIR_FOOT", 1.0)
+        assert L._edge_offset(edges, idx, 1.0, 1.5, view) == pytest.approx(2.0)
+    for rows in ([lines[0], lines[3], (u, 2.12, True, 0, 40)],  # 6 % beyond
+                 [lines[0], lines[3], (u, 2.06, True, 0, 15)]):  # a short foot
+        assert L._edge_offset(_edges(rows), np.arange(3), 1.0, 1.5, view) == \
+            pytest.approx(2.0)
+
+
+def test_a_foot_that_confirms_a_low_ceiling_edge_places_the_wall_on_a_synth_room(monkeypatch):
+    """popup synth home room 3 (an L room) from network-like maps, as predict makes
+    them (:func:`_network_like_chain`): the fitted ceiling plane is 2.8 % low, so the
+    walls on their ceiling edges came out 2-3 % too near (2D IoU 0.954, area 4.6 %
+    small). On their feet, which their ceiling edges' floor-side lines confirm
+    (EDGE_PAIR_FOOT), the area is within 3 % and the IoU 0.98."""
+    import popup_cli.layout as L
+    chain = _network_like_chain(3)
+    iou, ceiling, area = chain()
+    assert iou >= 0.975 and abs(area - 1) < 0.03 and ceiling < 0.98, (iou, ceiling, area)
+    monkeypatch.setattr(L, "EDGE_PAIR_FOOT", 1.0)
+    iou_edge, _, area_edge = chain()
+    assert iou_edge < iou - 0.015 and area_edge < 0.96, (iou_edge, area_edge)
 
 
 def test_a_long_foot_in_front_of_a_ceiling_edge_places_the_wall():
@@ -1047,24 +1092,21 @@ def test_a_long_foot_in_front_of_a_ceiling_edge_places_the_wall():
         assert L._edge_offset(_edges(lines), idx, 1.0, 1.5, view) is None
 
 
-def test_a_far_walls_foot_in_front_of_its_ceiling_edge_sets_the_ceilings_height(monkeypatch):
-    """popup synth home room 7 of seed 31 from network-like maps, aligned and with the
-    line segments of the room seen at 1024 columns, as predict does on a photo
-    (benchmarks/bench_layout_synth.py --align --segments): the fitted ceiling plane is
-    6.6 % high, so the far wall's ceiling edge, taken at it, lies 6 % beyond its foot,
-    where no floor line confirms it, and the wall was put on that edge (2D IoU 0.875).
-    Its foot places it (EDGE_FOOT_FRONT: 0.920) and sets the ceiling's height
-    (EDGE_FOOT_CEILING), within 1 %, which moves the other walls' ceiling edges too
-    (0.974)."""
-    import popup_cli.layout as L
+def _network_like_chain(room):
+    """popup synth home room ``room`` of seed 31 from network-like maps, aligned and
+    with the line segments of the room seen at 1024 columns, as predict does on a photo
+    (benchmarks/bench_layout_synth.py --align --segments). Returns a function that runs
+    segment, fit and layout (metric) and returns the 2D IoU against the true room, the
+    ceiling's height over the true one and the area over the true area."""
     from popup_cli.align import align_bundle, find_alignment, segments_meta
     from popup_cli.analytic import add_network_errors
+    from popup_cli.polygon import polygon_area
     from popup_cli.synth import synth_scene
-    photo = find_alignment(synth_scene(31, 7, size=(512, 1024), rooms="home")["rgb"])
+    photo = find_alignment(synth_scene(31, room, size=(512, 1024), rooms="home")["rgb"])
     assert photo.aligned
 
     def chain():
-        b = add_network_errors(synth_scene(31, 7, size=(256, 512), rooms="home"), seed=7)
+        b = add_network_errors(synth_scene(31, room, size=(256, 512), rooms="home"), seed=room)
         s = b.meta["synth"]
         b.arrays.pop("planes")
         b.meta["segments"] = segments_meta(photo.segments)
@@ -1075,12 +1117,26 @@ def test_a_far_walls_foot_in_front_of_its_ceiling_edge_sets_the_ceilings_height(
         segment_bundle(b)
         fit_bundle(b, rng=0)
         lay = layout_bundle(b, camera_height=s["camera_height"])
-        return polygon_iou(np.array(lay["polygon"]), true), lay["ceiling_y"] / s["ceiling_y"]
+        return (polygon_iou(np.array(lay["polygon"]), true), lay["ceiling_y"] / s["ceiling_y"],
+                lay["area"] / polygon_area(true))
+    return chain
 
-    iou, ceiling = chain()
+
+def test_a_far_walls_foot_in_front_of_its_ceiling_edge_sets_the_ceilings_height(monkeypatch):
+    """popup synth home room 7 of seed 31 from network-like maps, aligned and with the
+    line segments of the room seen at 1024 columns, as predict does on a photo
+    (benchmarks/bench_layout_synth.py --align --segments): the fitted ceiling plane is
+    6.6 % high, so the far wall's ceiling edge, taken at it, lies 6 % beyond its foot,
+    where no floor line confirms it, and the wall was put on that edge (2D IoU 0.875).
+    Its foot places it (EDGE_FOOT_FRONT: 0.920) and sets the ceiling's height
+    (EDGE_FOOT_CEILING), within 1 %, which moves the other walls' ceiling edges too
+    (0.974)."""
+    import popup_cli.layout as L
+    chain = _network_like_chain(7)
+    iou, ceiling = chain()[:2]
     assert iou >= 0.96 and abs(ceiling - 1) < 0.01, (iou, ceiling)
     monkeypatch.setattr(L, "EDGE_FOOT_CEILING", False)
-    iou_foot, ceiling = chain()
+    iou_foot, ceiling = chain()[:2]
     assert iou_foot < iou - 0.03 and ceiling > 1.05, (iou_foot, ceiling)
     monkeypatch.setattr(L, "EDGE_FOOT_FRONT", 1.0)
     assert chain()[0] < iou_foot - 0.03
@@ -1221,7 +1277,8 @@ def test_fit_edges_moves_a_wall_only_where_its_floor_and_ceiling_edges_agree():
 def test_fit_edges_looks_farther_where_nothing_is_seen_near_the_depths_wall():
     """A wall with no edge within EDGE_WINDOW (1.35×) of the depth's distance moves up
     to EDGE_WINDOW_WIDE (2×) farther onto a ceiling edge that its foot confirms (0001's
-    living-room wall: the network's depth 45 % short, its edges at 3.8 camera heights);
+    living-room wall: the network's depth 45 % short, its edges at 3.8 camera heights),
+    and there onto that foot, 4 % beyond the edge (EDGE_PAIR_FOOT);
     not where a long floor line lies near the depth's distance (a floor line cannot be
     seen beyond a wall: that is its foot, under a sloped ceiling whose edge is
     elsewhere), not onto a pair only the far floor-side rise confirms, nor with the
@@ -1231,7 +1288,11 @@ def test_fit_edges_looks_farther_where_nothing_is_seen_near_the_depths_wall():
     front = (0.0, -1.0)  # the wall at z = -1.5, seen from longitude -53° to 53°
     far = [(front, 2.6, False, 0, 40), (front, 2.7, True, 5, 30)]
     np.testing.assert_allclose(L._fit_edges(room, _edges(far), 1.0, 1.5)[:2],
-                               [[-2, -2.6], [2, -2.6]], atol=1e-9)
+                               [[-2, -2.7], [2, -2.7]], atol=1e-9)
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(L, "EDGE_PAIR_FOOT", 1.0)
+        np.testing.assert_allclose(L._fit_edges(room, _edges(far), 1.0, 1.5)[:2],
+                                   [[-2, -2.6], [2, -2.6]], atol=1e-9)
     for lines in (far + [(front, 1.5, True, 0, 60)],  # its foot is seen where it is
                   [(front, 2.6, False, 0, 40), (front, 3.05, True, 5, 30)]):  # 1.17 above
         np.testing.assert_array_equal(L._fit_edges(room, _edges(lines), 1.0, 1.5), room)
