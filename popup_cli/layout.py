@@ -1410,6 +1410,12 @@ EDGE_PAIR_FOOT_SHARE = 0.25  # ... and spans, with the lines within EDGE_TOL of 
 # ceiling plane, lies as far off as that plane, 2-4 % on a network's maps)
 
 
+def _mean_distance(logd, span, m):
+    """The distance of the lines ``m`` of an edge as one: the mean of their log distances
+    ``logd``, weighted by their ``span``."""
+    return float(np.exp(np.average(logd[m], weights=span[m])))
+
+
 def _edge_offset(edges, idx, fy, cy, view, foot=False, far_rise=True, ratios=None):
     """The distance of a wall from its image edges (lines ``idx`` along it, seen over
     ``view`` radians), or None: the distance of its ceiling lines (taken at cy; those
@@ -1460,14 +1466,14 @@ def _edge_offset(edges, idx, fy, cy, view, foot=False, far_rise=True, ratios=Non
             ratios.append(got[1])
         return (d, d) if foot else d
     m = agree[best]
-    d = float(np.exp(np.average(logd[m], weights=span[m])))
+    d = _mean_distance(logd, span, m)
     if EDGE_PAIR_FOOT > 1:  # its foot, taken at the floor, needs no ceiling height
         near = above[best] & flo & (logd < logd[best] + math.log(EDGE_PAIR_FOOT))
         if near.any():
             j = np.flatnonzero(near)[np.argmin(logd[near])]
             m = agree[j] & flo
             if span[m].sum() >= EDGE_PAIR_FOOT_SHARE * view:
-                d = float(np.exp(np.average(logd[m], weights=span[m])))
+                d = _mean_distance(logd, span, m)
     if not foot:
         return d
     return d, float(np.exp(logd[above[best] & flo].min()))
@@ -1491,10 +1497,10 @@ def _foot_in_front(logd, flo, span, diff, agree, long_ceiling, fy, view):
         return None
     j = feet[np.argmax(logd[feet])]
     m = agree[j] & flo
-    d_foot = float(np.exp(np.average(logd[m], weights=span[m])))
+    d_foot = _mean_distance(logd, span, m)
     c = np.flatnonzero(front[:, j])
     c = agree[c[np.argmin(logd[c])]] & ~flo
-    return d_foot, d_foot / float(np.exp(np.average(logd[c], weights=span[c])))
+    return d_foot, d_foot / _mean_distance(logd, span, c)
 
 
 EDGE_CEILING_ALONE = 0.5  # a ceiling edge alone over this share of the view moves a wall (inf: no)
@@ -1519,7 +1525,7 @@ def _ceiling_alone(edges, idx, d0, cy, view):
     if not ok.any():
         return None
     j = np.flatnonzero(ok)[np.argmax((agree @ span)[ok])]
-    return float(np.exp(np.average(logd[agree[j]], weights=span[agree[j]])))
+    return _mean_distance(logd, span, agree[j])
 
 
 def _foot_offset(edges, idx, fy, view):
@@ -1540,7 +1546,7 @@ def _foot_offset(edges, idx, fy, view):
     if not ok.any():
         return None
     i = np.flatnonzero(ok)[np.argmin(logd[ok])]
-    return float(np.exp(np.average(logd[agree[i]], weights=span[agree[i]])))
+    return _mean_distance(logd, span, agree[i])
 
 
 def _arc(lon_a, lon_b):
@@ -1631,7 +1637,7 @@ def _ceiling_cover(edges, u, d0, lon_a, lon_b, arcs, fy, cy, beyond=None):
             continue
         m = np.abs(logd - logd[j]) < EDGE_TOL
         if all(_covered(edges["ends"][idx[m]], *arc) >= EDGE_CEILING_SHARE for arc in arcs):
-            return float(np.exp(np.average(logd[m], weights=edges["span"][idx[m]])))
+            return _mean_distance(logd, edges["span"][idx], m)
     return None
 
 
