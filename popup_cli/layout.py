@@ -1422,11 +1422,12 @@ def _edge_offset(edges, idx, fy, cy, view, foot=False, far_rise=True, ratios=Non
     within EDGE_TOL of each other, spanning EDGE_CEILING_SHARE of the view) that its
     floor-side lines (taken at −fy) confirm at that distance or up to EDGE_FLOOR_RISE
     beyond, as a wall's foot and the top of its baseboard lie; the pair with the most
-    span of both, each at least EDGE_MIN_DEG. The nearest of those floor-side lines,
-    when it lies up to EDGE_PAIR_FOOT beyond the edge and spans EDGE_PAIR_FOOT_SHARE of
-    the view with those at it, is the wall's foot, and its distance is the wall's: taken
-    at the floor, it needs no ceiling height, while the ceiling edge lies as far off as
-    the ceiling plane (a network's, 2-4 % off). Else, along a wall seen over
+    span of both, each at least EDGE_MIN_DEG. The nearest of those floor-side lines
+    (from EDGE_TOL in front of the edge), when it lies at most EDGE_PAIR_FOOT beyond the
+    edge's distance and spans EDGE_PAIR_FOOT_SHARE of the view with the lines within
+    EDGE_TOL of it, is the wall's foot, and their distance (span-weighted) is the wall's:
+    taken at the floor, it needs no ceiling height, while the ceiling edge lies as far
+    off as the ceiling plane (a network's, 2-4 % off). Else, along a wall seen over
     EDGE_FOOT_FRONT_VIEW, where a long foot (its lines within EDGE_TOL of the farthest,
     spanning EDGE_FOOT_SHARE of the view) lies in front of such a ceiling edge by more
     than EDGE_TOL and EDGE_FOOT_FRONT_MIN camera heights, up to EDGE_FOOT_FRONT, the
@@ -1465,15 +1466,14 @@ def _edge_offset(edges, idx, fy, cy, view, foot=False, far_rise=True, ratios=Non
         if got is not None and ratios is not None:
             ratios.append(got[1])
         return (d, d) if foot else d
-    m = agree[best]
-    d = _mean_distance(logd, span, m)
+    d = _mean_distance(logd, span, agree[best])
     if EDGE_PAIR_FOOT > 1:  # its foot, taken at the floor, needs no ceiling height
-        near = above[best] & flo & (logd < logd[best] + math.log(EDGE_PAIR_FOOT))
+        near = above[best] & flo & (logd < math.log(d * EDGE_PAIR_FOOT))
         if near.any():
             j = np.flatnonzero(near)[np.argmin(logd[near])]
-            m = agree[j] & flo
-            if span[m].sum() >= EDGE_PAIR_FOOT_SHARE * view:
-                d = _mean_distance(logd, span, m)
+            feet = agree[j] & flo
+            if span[feet].sum() >= EDGE_PAIR_FOOT_SHARE * view:
+                d = _mean_distance(logd, span, feet)
     if not foot:
         return d
     return d, float(np.exp(logd[above[best] & flo].min()))
@@ -1759,7 +1759,9 @@ def _fit_edges(poly, edges, fy, cy, measured=None, ratios=None):
     with it; so did each wall's ceiling lines taken at the height of the ceiling plane
     over it, on a network's ceiling fitted as several planes). A wall that lies between its ceiling
     edge and a foot line at most EDGE_BRACKET beyond it stays: both bound it, and LSD
-    places a soft ceiling edge a row off (4 % at 256x512). A free wall whose own
+    places a soft ceiling edge a row off (4 % at 256x512); where the wall's distance is
+    its foot's (EDGE_PAIR_FOOT), that is between the foot's lines, within EDGE_KEEP of
+    them. A free wall whose own
     direction finds no edge may turn onto its lines (:func:`_turned_frame`); a wall with
     neither pair nor foot moves onto a long ceiling edge alone (:func:`_ceiling_alone`);
     both only where the columns' distances ``measured`` allow (:func:`_explains`).

@@ -1046,6 +1046,17 @@ def test_a_foot_that_confirms_a_ceiling_edge_places_the_wall():
                  [lines[0], lines[3], (u, 2.06, True, 0, 15)]):  # a short foot
         assert L._edge_offset(_edges(rows), np.arange(3), 1.0, 1.5, view) == \
             pytest.approx(2.0)
+    # of two long floor lines in the window the nearer is the foot (the farther one, 3 %
+    # beyond it, a low baseboard's top); the window runs from the edge's distance, its
+    # lines' span-weighted one, whichever of its lines comes first
+    two = [(u, 2.01, True, -20, 30), (u, 2.07, True, 20, 30)]
+    assert L._edge_offset(_edges([lines[0]] + two), np.arange(3), 1.0, 1.5, view) == \
+        pytest.approx(2.01)
+    for ceiling in ([(u, 2.0, False, -10, 50), (u, 2.035, False, 10, 50)],
+                    [(u, 2.035, False, 10, 50), (u, 2.0, False, -10, 50)]):
+        # (the edge at 2.0175: 2.09 lies 3.6 % beyond it, 4.5 % beyond its nearer line)
+        assert L._edge_offset(_edges(ceiling + [(u, 2.09, True, 0, 30)]), np.arange(3), 1.0,
+                              1.5, view) == pytest.approx(2.09)
 
 
 def test_a_foot_that_confirms_a_low_ceiling_edge_places_the_wall_on_a_synth_room(monkeypatch):
@@ -1130,7 +1141,8 @@ def test_a_far_walls_foot_in_front_of_its_ceiling_edge_sets_the_ceilings_height(
     where no floor line confirms it, and the wall was put on that edge (2D IoU 0.875).
     Its foot places it (EDGE_FOOT_FRONT: 0.920) and sets the ceiling's height
     (EDGE_FOOT_CEILING), within 1 %, which moves the other walls' ceiling edges too
-    (0.974)."""
+    (0.974; 0.972 since walls go onto the feet that confirm their ceiling edges,
+    EDGE_PAIR_FOOT)."""
     import popup_cli.layout as L
     chain = _network_like_chain(7)
     iou, ceiling = chain()[:2]
