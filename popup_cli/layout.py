@@ -568,7 +568,9 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         moves onto the image's floor and ceiling edges along it where both agree
         within EDGE_WINDOW of the depth's distance (:func:`_fit_edges`): the line
         segments are exact where the network's depth is not, and furniture in front
-        of a wall rarely hides its ceiling edge and its floor edge both.
+        of a wall rarely hides its ceiling edge and its floor edge both. A floor
+        line places its wall EDGE_FOOT_DEPTH camera heights behind it (a baseboard's
+        depth), where the lines were found at EDGE_FOOT_DEPTH_COLUMNS or more.
     segments : (N, 2, 3) float or None, optional
         The image's line segments as their end rays in the same frame
         (``meta["segments"]``, found by predict on the photo at up to 1024 columns,
@@ -585,7 +587,8 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         was fitted; without one the ceiling's height comes from the pixels looking
         steeply up, or is 1.6 camera heights above the camera when none do; the
         columns' outline may scale it by the factor of walls' feet seen in front of
-        their ceiling edges, EDGE_FOOT_CEILING),
+        their ceiling edges, or of those that confirm them, EDGE_FOOT_CEILING and
+        EDGE_PAIR_CEILING),
         ``"unit_scale"`` (= scale) and, for the fallback polygon,
         ``"evidence": "columns"``; with ``rgb``, ``"photo_edges"`` on each wall
         (``{"floor": f, "ceiling": c}``, the shares of its view that the image's lines
@@ -620,6 +623,10 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
     if cy is None:
         cy = 1.6 * fy  # no ceiling seen at all: a typical room, said in the result
     edges = image_edges(rgb, segments) if rgb is not None else None
+    if edges is not None and (segments is not None or
+                               np.shape(rgb)[1] >= EDGE_FOOT_DEPTH_COLUMNS):
+        # a floor line is a baseboard's foot: its wall lies behind it
+        edges["k"] = np.where(edges["floor"], edges["k"] + EDGE_FOOT_DEPTH, edges["k"])
     if boundary is not None and not fuse:
         dist, c_height = _boundary_distance(boundary, fy, w)
         out = _column_polygon(dist, fy, c_height if c_height else cy, scale, metric, mode,
@@ -1174,8 +1181,9 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
     side run on to meet behind them); ``ceiling_met``: the ceiling's reach where a wall
     is seen meeting it (NaN elsewhere), for the rules on notches (NOTCH_MET); ``edges``:
     the image's lines (:func:`image_edges`), which the walls move onto; where some
-    walls' feet lie in front of their ceiling edges (EDGE_FOOT_CEILING), the ceiling's
-    height ``cy`` is scaled by their factor and the walls move onto the edges again."""
+    walls' feet lie in front of their ceiling edges (EDGE_FOOT_CEILING), or at least
+    EDGE_PAIR_CEILING walls' feet confirm theirs, the ceiling's height ``cy`` is scaled
+    by the median of their factors and the walls move onto the edges again."""
     if mode == "manhattan":
         directions, free = [0.0, 90.0], math.inf
     elif mode == "auto" and manhattan_frame and wall_directions is not None and \
@@ -1221,8 +1229,14 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
                                            fy, c)
         ratios = []
         moved = onto_edges(cy, ratios)
-        if ratios and EDGE_FOOT_CEILING:  # feet in front of their ceiling edges: the
-            cy *= float(np.median(ratios))  # ceiling plane is high, by their factor
+        front = [r for r, in_front in ratios if in_front]
+        paired = [r for r, in_front in ratios if not in_front]
+        factors = front + (paired if EDGE_PAIR_CEILING and len(paired) >= EDGE_PAIR_CEILING
+                           and abs(math.log(np.median(paired))) >= math.log(EDGE_PAIR_CEILING_MIN)
+                           else [])
+        if factors and EDGE_FOOT_CEILING:  # feet in front of their ceiling edges, or
+            # enough of the feet that place walls: the ceiling plane is off by their factor
+            cy *= float(np.median(factors))
             moved = onto_edges(cy)
         poly = moved
         if EDGE_SLIVERS:  # a wall the edges' moves left a few centimetres long goes
@@ -1400,6 +1414,18 @@ EDGE_FOOT_FRONT_VIEW = 30.0  # ... along a wall seen over this many degrees (a s
 # view is easily a piece of furniture's foot)
 EDGE_FOOT_CEILING = True  # such feet set the ceiling's height: the plane's times the median of
 # their distances over their ceiling edges', the edges then fitted again (False: the plane's)
+EDGE_PAIR_CEILING = 3  # ... and so do the feet that confirm their walls' ceiling edges
+# (EDGE_PAIR_FOOT's window), where at least this many walls have one (0: never) ...
+EDGE_PAIR_CEILING_SHARE = 0.1  # ... spanning this share of the wall's view (also where too
+# short to place the wall; the median of all these factors and those of feet in front) ...
+EDGE_PAIR_CEILING_MIN = 1.01  # ... when their median is at least this factor off (nearer is
+# LSD's scatter; the walls then move onto the edges again, and a change of 0.2 % in the
+# ceiling's height moved an exact chamfer by 8 cm)
+EDGE_FOOT_DEPTH = 0.01  # a wall lies this far (camera heights) behind a floor line: its foot
+# is its baseboard's, which stands that far in front (1.5 cm at 1.5 m; 0: on the line) ...
+EDGE_FOOT_DEPTH_COLUMNS = 1024  # ... where the lines were found at this many columns (a
+# photo's segments, found at up to 1024, or LSD on an RGB this wide); at fewer, a far wall's
+# baseboard is a pixel or two tall and LSD's line at its foot lies up to a pixel beyond it
 
 
 EDGE_PAIR_FOOT = 1.04  # a wall whose floor-side lines confirm its ceiling edge goes onto the
@@ -1437,8 +1463,10 @@ def _edge_offset(edges, idx, fy, cy, view, foot=False, far_rise=True, ratios=Non
     neither (a floor edge hidden by furniture, no ceiling line, a soffit in front of the
     wall): :func:`_foot_offset`, else the depth's distance stays. With ``foot``, also
     the nearest of the confirming floor-side lines' distances (the foot's own). A foot
-    in front appends its distance over its ceiling edge's to ``ratios`` (a list) when
-    given: the factor the ceiling's height is off by."""
+    in front, or one that confirms the ceiling edge (EDGE_PAIR_FOOT's window) over
+    EDGE_PAIR_CEILING_SHARE of the view, appends (its distance over its ceiling edge's,
+    True when in front) to ``ratios`` (a list) when given: the factor the ceiling's
+    height is off by."""
     if not len(idx):
         return (None, None) if foot else None
     flo = edges["floor"][idx]
@@ -1464,7 +1492,7 @@ def _edge_offset(edges, idx, fy, cy, view, foot=False, far_rise=True, ratios=Non
                              fy, view)
         d = None if got is None else got[0]
         if got is not None and ratios is not None:
-            ratios.append(got[1])
+            ratios.append((got[1], True))
         return (d, d) if foot else d
     d = _mean_distance(logd, span, agree[best])
     if EDGE_PAIR_FOOT > 1:  # its foot, taken at the floor, needs no ceiling height
@@ -1472,8 +1500,11 @@ def _edge_offset(edges, idx, fy, cy, view, foot=False, far_rise=True, ratios=Non
         if near.any():
             j = np.flatnonzero(near)[np.argmin(logd[near])]
             feet = agree[j] & flo
+            d_foot = _mean_distance(logd, span, feet)
+            if ratios is not None and span[feet].sum() >= EDGE_PAIR_CEILING_SHARE * view:
+                ratios.append((d_foot / d, False))
             if span[feet].sum() >= EDGE_PAIR_FOOT_SHARE * view:
-                d = _mean_distance(logd, span, feet)
+                d = d_foot
     if not foot:
         return d
     return d, float(np.exp(logd[above[best] & flo].min()))
@@ -1754,10 +1785,11 @@ def _fit_edges(poly, edges, fy, cy, measured=None, ratios=None):
     more than EDGE_FOOT_KEEP off (:func:`_foot_offset`), the widest walls in view first.
     A wall moves only when its neighbours meet it at EDGE_NEIGHBOUR_DEG or more and the
     outline stays simple, around the camera, with every edge its own way round. The
-    ceiling's height stays the planes' (voted from the walls' floor/ceiling line pairs
+    ceiling's height stays ``cy`` here (voted from the walls' floor/ceiling line pairs
     it settled on a wrong pairing, 3 % low on a popup synth room, and moved the walls
     with it; so did each wall's ceiling lines taken at the height of the ceiling plane
-    over it, on a network's ceiling fitted as several planes). A wall that lies between its ceiling
+    over it, on a network's ceiling fitted as several planes); :func:`_column_polygon`
+    scales it by the median factor of the feet in ``ratios``. A wall that lies between its ceiling
     edge and a foot line at most EDGE_BRACKET beyond it stays: both bound it, and LSD
     places a soft ceiling edge a row off (4 % at 256x512); where the wall's distance is
     its foot's (EDGE_PAIR_FOOT), that is between the foot's lines, within EDGE_KEEP of
@@ -1765,9 +1797,9 @@ def _fit_edges(poly, edges, fy, cy, measured=None, ratios=None):
     direction finds no edge may turn onto its lines (:func:`_turned_frame`); a wall with
     neither pair nor foot moves onto a long ceiling edge alone (:func:`_ceiling_alone`);
     both only where the columns' distances ``measured`` allow (:func:`_explains`).
-    ``ratios``: a list that gets the ceiling's factor from each wall that a foot seen in
-    front of its ceiling edge (:func:`_edge_offset`) places or keeps (not from a turned
-    wall's lines, nor from the wide window's)."""
+    ``ratios``: a list that gets the ceiling's factor (:func:`_edge_offset`'s pairs) from
+    each wall that stays or moves whose foot lies in front of its ceiling edge or
+    confirms it (not from a turned wall's lines, nor from the wide window's)."""
     poly = np.asarray(poly, float)
     n = len(poly)
     if edges is None or not len(edges["k"]) or n < 3:

@@ -1059,16 +1059,65 @@ def test_a_foot_that_confirms_a_ceiling_edge_places_the_wall():
                               1.5, view) == pytest.approx(2.09)
 
 
+def test_the_feet_that_confirm_ceiling_edges_give_the_ceilings_factor():
+    """Each foot that confirms its wall's ceiling edge (EDGE_PAIR_FOOT's window) and
+    spans EDGE_PAIR_CEILING_SHARE of the view gives its distance over the edge's: the
+    factor the ceiling's height is off by (:func:`_column_polygon` scales it by their
+    median where EDGE_PAIR_CEILING of them do); marked False (a foot in front of its
+    ceiling edge, EDGE_FOOT_FRONT, is True). A shorter foot gives none, and still
+    confirms the edge."""
+    from popup_cli import layout as L
+    u, view = (0.0, 1.0), math.radians(100)
+    ratios = []
+    edges = _edges([(u, 2.0, False, 0, 50), (u, 2.05, True, 0, 12)])  # 12 % of the view
+    assert L._edge_offset(edges, np.arange(2), 1.0, 1.5, view, ratios=ratios) == \
+        pytest.approx(2.0)  # (under EDGE_PAIR_FOOT_SHARE: the wall stays on the edge)
+    assert ratios == [(pytest.approx(1.025), False)]
+    short = _edges([(u, 2.0, False, 0, 50), (u, 2.05, True, 0, 8)])
+    ratios.clear()
+    assert L._edge_offset(short, np.arange(2), 1.0, 1.5, view, ratios=ratios) == \
+        pytest.approx(2.0)
+    assert ratios == []
+
+
+def test_the_feet_that_place_walls_set_the_ceilings_height_on_a_synth_room(monkeypatch):
+    """popup synth home room 12 (a rectangle) from network-like maps, as predict makes
+    them (:func:`_network_like_chain`): the fitted ceiling plane is 2.2 % low, and two
+    walls whose feet furniture hides (12-13 % of their view seen) came out on their
+    ceiling edges, 2 % too near; the walls on their feet stood a baseboard's depth in
+    front (2 cm: 2.4 % of the near wall's 0.89 m). A wall lies EDGE_FOOT_DEPTH camera
+    heights behind its foot's line, and the feet with their ceiling edges set the
+    ceiling's height (EDGE_PAIR_CEILING): 2D IoU 0.965 -> 0.988, area within 1 %, the
+    ceiling's height too. Either alone does less (without the baseboard's depth the
+    feet say the ceiling is still 1.8 % low)."""
+    import popup_cli.layout as L
+    chain = _network_like_chain(12)
+    iou, ceiling, area = chain()
+    assert iou >= 0.985 and abs(ceiling - 1) < 0.015 and abs(area - 1) < 0.015, \
+        (iou, ceiling, area)
+    monkeypatch.setattr(L, "EDGE_PAIR_CEILING", 0)
+    iou_plane, ceiling_plane, area_plane = chain()
+    assert iou_plane < iou - 0.01 and ceiling_plane < 0.98 and area_plane < 0.98, \
+        (iou_plane, ceiling_plane, area_plane)
+    monkeypatch.setattr(L, "EDGE_PAIR_CEILING", 3)
+    monkeypatch.setattr(L, "EDGE_FOOT_DEPTH", 0.0)
+    iou_line, ceiling_line, area_line = chain()
+    assert iou_line < iou - 0.015 and ceiling_line < 0.985 and area_line < 0.975, \
+        (iou_line, ceiling_line, area_line)
+
+
 def test_a_foot_that_confirms_a_low_ceiling_edge_places_the_wall_on_a_synth_room(monkeypatch):
     """popup synth home room 3 (an L room) from network-like maps, as predict makes
     them (:func:`_network_like_chain`): the fitted ceiling plane is 2.8 % low, so the
     walls on their ceiling edges came out 2-3 % too near (2D IoU 0.954, area 4.6 %
     small). On their feet, which their ceiling edges' floor-side lines confirm
-    (EDGE_PAIR_FOOT), the area is within 3 % and the IoU 0.98."""
+    (EDGE_PAIR_FOOT), the area is within 3 % and the IoU 0.98; those feet also set the
+    ceiling's height (EDGE_PAIR_CEILING), within 1 %."""
     import popup_cli.layout as L
     chain = _network_like_chain(3)
     iou, ceiling, area = chain()
-    assert iou >= 0.975 and abs(area - 1) < 0.03 and ceiling < 0.98, (iou, ceiling, area)
+    assert iou >= 0.975 and abs(area - 1) < 0.03 and abs(ceiling - 1) < 0.01, \
+        (iou, ceiling, area)
     monkeypatch.setattr(L, "EDGE_PAIR_FOOT", 1.0)
     iou_edge, _, area_edge = chain()
     assert iou_edge < iou - 0.015 and area_edge < 0.96, (iou_edge, area_edge)
@@ -1091,7 +1140,7 @@ def test_a_long_foot_in_front_of_a_ceiling_edge_places_the_wall():
     assert L._edge_offset(far, idx, 1.0, 1.5, view, True) == pytest.approx((4.12, 4.12))
     ratios = []
     assert L._edge_offset(far, idx, 1.0, 1.5, view, ratios=ratios) == pytest.approx(4.12)
-    assert ratios == [pytest.approx(4.12 / 4.37)]
+    assert ratios == [(pytest.approx(4.12 / 4.37), True)]
     assert L._edge_offset(far, idx, 1.0, 1.5, math.radians(25)) is None
     with pytest.MonkeyPatch.context() as m:
         m.setattr(L, "EDGE_FOOT_FRONT", 1.0)
