@@ -570,7 +570,7 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
         segments are exact where the network's depth is not, and furniture in front
         of a wall rarely hides its ceiling edge and its floor edge both. A floor
         line places its wall EDGE_FOOT_DEPTH camera heights behind it (a baseboard's
-        depth), where the lines were found at EDGE_FOOT_DEPTH_COLUMNS or more.
+        depth), with ``segments`` or an ``rgb`` EDGE_FOOT_DEPTH_COLUMNS wide or more.
     segments : (N, 2, 3) float or None, optional
         The image's line segments as their end rays in the same frame
         (``meta["segments"]``, found by predict on the photo at up to 1024 columns,
@@ -1182,8 +1182,10 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
     is seen meeting it (NaN elsewhere), for the rules on notches (NOTCH_MET); ``edges``:
     the image's lines (:func:`image_edges`), which the walls move onto; where some
     walls' feet lie in front of their ceiling edges (EDGE_FOOT_CEILING), or at least
-    EDGE_PAIR_CEILING walls' feet confirm theirs, the ceiling's height ``cy`` is scaled
-    by the median of their factors and the walls move onto the edges again."""
+    EDGE_PAIR_CEILING walls' feet confirm theirs (each over EDGE_PAIR_CEILING_SHARE of
+    its view, their median EDGE_PAIR_CEILING_MIN or more off), the ceiling's height
+    ``cy`` is scaled by the median of their factors and the walls move onto the edges
+    again."""
     if mode == "manhattan":
         directions, free = [0.0, 90.0], math.inf
     elif mode == "auto" and manhattan_frame and wall_directions is not None and \
@@ -1269,7 +1271,8 @@ EDGE_NEIGHBOUR_DEG = 20.0  # a wall moves only between neighbours at least this 
 EDGE_FOOT_SHARE = 0.5  # no ceiling edge: a floor line this share of the view, with a line up to
 # EDGE_FLOOR_RISE beyond it (the top of its baseboard), is the wall's foot (inf: no foot alone) ...
 EDGE_FOOT_KEEP = 0.06  # ... where the wall is farther than this from it (a baseboard's own depth
-# and its shadow put the foot's line 1-3 % in front of the wall)
+# and its shadow put the foot's line 1-3 % in front of the wall; EDGE_FOOT_DEPTH takes a
+# typical baseboard's off)
 
 
 def image_edges(rgb, segments=None):
@@ -1280,7 +1283,8 @@ def image_edges(rgb, segments=None):
     of those LSD finds on ``rgb``. Returns a dict of arrays, one
     entry per segment wholly below or above the horizon: ``normal`` (N, 2) the plan
     normal of its line pointing away from the camera, ``k`` (N,) its distance from the
-    camera per unit of height (a line at height |y| lies k·|y| away in the plan),
+    camera per unit of height (a line at height |y| lies k·|y| away in the plan;
+    :func:`room_layout` adds EDGE_FOOT_DEPTH to the floor lines', their walls'),
     ``floor`` (N,) bool (below the horizon), ``lon`` (N,) the longitude of its middle,
     ``span`` (N,) its angular length in radians, ``ends`` (N, 2) the longitudes of its
     two ends; and the vertical segments (a room's corners, a door's jambs):
@@ -1415,7 +1419,8 @@ EDGE_FOOT_FRONT_VIEW = 30.0  # ... along a wall seen over this many degrees (a s
 EDGE_FOOT_CEILING = True  # such feet set the ceiling's height: the plane's times the median of
 # their distances over their ceiling edges', the edges then fitted again (False: the plane's)
 EDGE_PAIR_CEILING = 3  # ... and so do the feet that confirm their walls' ceiling edges
-# (EDGE_PAIR_FOOT's window), where at least this many walls have one (0: never) ...
+# (EDGE_PAIR_FOOT's window), where at least this many walls have one (0, or EDGE_PAIR_FOOT
+# = 1: never) ...
 EDGE_PAIR_CEILING_SHARE = 0.1  # ... spanning this share of the wall's view (also where too
 # short to place the wall; the median of all these factors and those of feet in front) ...
 EDGE_PAIR_CEILING_MIN = 1.01  # ... when their median is at least this factor off (nearer is
@@ -1423,9 +1428,10 @@ EDGE_PAIR_CEILING_MIN = 1.01  # ... when their median is at least this factor of
 # ceiling's height moved an exact chamfer by 8 cm)
 EDGE_FOOT_DEPTH = 0.01  # a wall lies this far (camera heights) behind a floor line: its foot
 # is its baseboard's, which stands that far in front (1.5 cm at 1.5 m; 0: on the line) ...
-EDGE_FOOT_DEPTH_COLUMNS = 1024  # ... where the lines were found at this many columns (a
-# photo's segments, found at up to 1024, or LSD on an RGB this wide); at fewer, a far wall's
-# baseboard is a pixel or two tall and LSD's line at its foot lies up to a pixel beyond it
+EDGE_FOOT_DEPTH_COLUMNS = 1024  # ... where LSD ran on an RGB this wide, or the lines are a
+# photo's segments (predict finds them at up to 1024 columns; the bundle does not record
+# how many, so a photo narrower than 1024 counts too); at fewer, a far wall's baseboard is
+# a pixel or two tall and LSD's line at its foot lies up to a pixel beyond it
 
 
 EDGE_PAIR_FOOT = 1.04  # a wall whose floor-side lines confirm its ceiling edge goes onto the

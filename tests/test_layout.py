@@ -1080,6 +1080,41 @@ def test_the_feet_that_confirm_ceiling_edges_give_the_ceilings_factor():
     assert ratios == []
 
 
+def test_a_floor_line_puts_its_wall_a_baseboards_depth_behind_it_where_lines_are_sharp(
+        monkeypatch):
+    """A floor line is a baseboard's foot: the layout takes its wall EDGE_FOOT_DEPTH
+    camera heights behind it (its k, the distance per unit of height, that much more)
+    where the lines are a photo's segments or LSD's on an RGB EDGE_FOOT_DEPTH_COLUMNS
+    wide or more; on a narrower RGB (here 512 columns) a far wall's baseboard is a pixel
+    or two tall and LSD's line already lies up to a pixel beyond its foot: no shift.
+    Ceiling lines never move."""
+    import popup_cli.layout as L
+    from popup_cli.align import line_normals, segments_meta
+    found, used = [], []
+    real_edges, real_support = L.image_edges, L.edge_support
+    monkeypatch.setattr(L, "image_edges", lambda *a: found.append(real_edges(*a)) or
+                        {k: v.copy() for k, v in found[-1].items()})
+    monkeypatch.setattr(L, "edge_support", lambda p, e, *a: used.append(e) or
+                        real_support(p, e, *a))
+
+    def shift(bundle):
+        found.clear(), used.clear()
+        layout_bundle(bundle)
+        before, after = found[-1], used[-1]
+        fl = before["floor"]
+        assert fl.any() and (~fl).any()
+        np.testing.assert_array_equal(after["k"][~fl], before["k"][~fl])
+        return np.unique(np.round(after["k"][fl] - before["k"][fl], 9))
+    b = analytic_room(256, seed=0)
+    assert b["rgb"].shape[1] == 512
+    assert shift(copy.deepcopy(b)).tolist() == [0.0]
+    with_segments = copy.deepcopy(b)
+    with_segments.meta["segments"] = segments_meta(line_normals(b["rgb"])[2])
+    assert shift(with_segments).tolist() == [L.EDGE_FOOT_DEPTH] == [0.01]
+    monkeypatch.setattr(L, "EDGE_FOOT_DEPTH_COLUMNS", 512)
+    assert shift(copy.deepcopy(b)).tolist() == [0.01]
+
+
 def test_the_feet_that_place_walls_set_the_ceilings_height_on_a_synth_room(monkeypatch):
     """popup synth home room 12 (a rectangle) from network-like maps, as predict makes
     them (:func:`_network_like_chain`): the fitted ceiling plane is 2.2 % low, and two
