@@ -1506,10 +1506,10 @@ def _edge_offset(edges, idx, fy, cy, view, foot=False, far_rise=True, ratios=Non
         if near.any():
             j = np.flatnonzero(near)[np.argmin(logd[near])]
             feet = agree[j] & flo
-            d_foot = _mean_distance(logd, span, feet)
-            if ratios is not None and span[feet].sum() >= EDGE_PAIR_CEILING_SHARE * view:
+            d_foot, s_feet = _mean_distance(logd, span, feet), span[feet].sum()
+            if ratios is not None and s_feet >= EDGE_PAIR_CEILING_SHARE * view:
                 ratios.append((d_foot / d, False))
-            if span[feet].sum() >= EDGE_PAIR_FOOT_SHARE * view:
+            if s_feet >= EDGE_PAIR_FOOT_SHARE * view:
                 d = d_foot
     if not foot:
         return d
