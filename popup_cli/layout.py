@@ -627,6 +627,7 @@ def room_layout(depth, labels, planes, *, areas=None, mode="auto", manhattan_fra
                                np.shape(rgb)[1] >= EDGE_FOOT_DEPTH_COLUMNS):
         # a floor line is a baseboard's foot: its wall lies behind it
         edges["k"] = np.where(edges["floor"], edges["k"] + EDGE_FOOT_DEPTH, edges["k"])
+        edges["sharp"] = True  # (and a corner's vertical edge is one to trust: _corner_feet)
     if boundary is not None and not fuse:
         dist, c_height = _boundary_distance(boundary, fy, w)
         out = _column_polygon(dist, fy, c_height if c_height else cy, scale, metric, mode,
@@ -1227,8 +1228,8 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
     if edges is not None and len(poly) >= 3 and point_in_polygon(poly, 0.0, 0.0):
         def onto_edges(c, ratios=None):
             p = _merge_jogs(_fill_notches(poly, edges, fy, c, notch_met), edges, fy, c)
-            return _snap_occluding_corners(_fit_edges(p, edges, fy, c, dist, ratios), edges,
-                                           fy, c)
+            p = _corner_feet(_fit_edges(p, edges, fy, c, dist, ratios), edges, fy, c)
+            return _snap_occluding_corners(p, edges, fy, c)
         ratios = []
         moved = onto_edges(cy, ratios)
         front = [r for r, in_front in ratios if in_front]
@@ -1322,6 +1323,30 @@ CORNER_SNAP_DEG = 1.5  # an occluding corner of the columns' outline moves onto 
 CORNER_SNAP_COVER = 0.5  # ... that covers this share of the wall's height seen at the corner
 
 
+def _vertical_edge(edges, lon, r, fy, cy, tol_deg):
+    """The image's vertical edge at a room corner seen at longitude ``lon``, ``r`` away
+    (the floor −fy, the ceiling cy): of the vertical segments within ``tol_deg`` of it,
+    grouped by longitude (lines that cross an edge split it), the group covering most
+    of the corner's height as seen. Returns (the share of that height it covers, its
+    cover-weighted longitude, the height its top reaches as a share of the corner's from
+    floor to ceiling), or None where no segment is near."""
+    low, high = -math.atan2(fy, r), math.atan2(cy, r)
+    rel = _angle_diff(edges["v_lon"], lon)
+    cover = np.maximum(np.minimum(edges["v_lat"][:, 1], high) -
+                       np.maximum(edges["v_lat"][:, 0], low), 0.0)
+    near_v = np.flatnonzero((np.abs(rel) <= math.radians(tol_deg)) & (cover > 0))
+    if not len(near_v):
+        return None
+    group = np.abs(rel[near_v][:, None] - rel[near_v][None, :]) < math.radians(VERTICAL_DEG / 2)
+    total = group @ cover[near_v]
+    k = int(np.argmax(total))
+    members = near_v[group[k]]
+    top = min(float(edges["v_lat"][members, 1].max()), high)
+    return float(total[k] / (high - low)), \
+        lon + float(np.average(rel[members], weights=cover[members])), \
+        (r * math.tan(top) + fy) / (cy + fy)
+
+
 def _snap_occluding_corners(poly, edges, fy, cy):
     """The columns' outline with each occluding corner (the nearer end of a wall the
     camera cannot see: a jog along a ray, or one seen from behind) moved along its
@@ -1350,22 +1375,10 @@ def _snap_occluding_corners(poly, edges, fy, cy):
         side = (near - 1) % n if near == i else (near + 1) % n  # its visible wall's far end
         beyond = (far + 1) % n if far == j else (far - 1) % n
         c, r = poly[near], float(np.hypot(*poly[near]))
-        low, high = -math.atan2(fy, r), math.atan2(cy, r)
-        rel = _angle_diff(edges["v_lon"], lon[near])
-        cover = np.maximum(np.minimum(edges["v_lat"][:, 1], high) -
-                           np.maximum(edges["v_lat"][:, 0], low), 0.0)
-        near_v = np.flatnonzero((np.abs(rel) <= math.radians(CORNER_SNAP_DEG)) & (cover > 0))
-        if not len(near_v):
+        got = _vertical_edge(edges, lon[near], r, fy, cy, CORNER_SNAP_DEG)
+        if got is None or got[0] < CORNER_SNAP_COVER:
             continue
-        # one edge is often several segments (split where lines cross it): grouped
-        group = np.abs(rel[near_v][:, None] - rel[near_v][None, :]) < \
-            math.radians(VERTICAL_DEG / 2)
-        total = group @ cover[near_v]
-        k = int(np.argmax(total))
-        if total[k] < CORNER_SNAP_COVER * (high - low):
-            continue
-        members = near_v[group[k]]
-        t = lon[near] + float(np.average(rel[members], weights=cover[members]))
+        t = got[1]
         near_line, far_line = _edge_line(poly[side], c), _edge_line(poly[far], poly[beyond])
         c2 = _ray_point(near_line, t)
         if c2 is None or np.hypot(*(c2 - c)) > 0.1 * r:
@@ -1381,6 +1394,86 @@ def _snap_occluding_corners(poly, edges, fy, cy):
         if is_simple(cand) and point_in_polygon(cand, 0.0, 0.0):
             poly = cand
             lon, step = steps(poly)
+    return poly
+
+
+CORNER_FOOT_DEG = 0.5  # a wall that no edge places moves onto a floor line along it where that
+# puts one of its corners within this of the image's vertical edge there (0: never) ...
+CORNER_FOOT_COVER = 0.5  # ... covering this share of the corner's height as seen
+CORNER_FOOT_TOP = 0.8  # ... and reaching this share of its height from the floor to the
+# ceiling (a door's jamb or a wardrobe's side stops short of the ceiling; 0: anywhere) ...
+CORNER_FOOT_NEARER = 1.2  # ... when the foot lies at most this factor nearer than the wall
+# (farther: up to EDGE_WINDOW; a foot far in front is furniture's: the hotel's wardrobe)
+
+
+def _corner_feet(poly, edges, fy, cy):
+    """The outline with each wall that the image's edges do not place (neither
+    :func:`_edge_offset` nor :func:`_foot_offset`: a far wall whose foot spans too
+    little of its view to tell it from a bench's, and no ceiling edge) moved onto a
+    floor line along it (a cluster of lines within EDGE_TOL spanning EDGE_MIN_DEG, in
+    :func:`_wall_lines`' window, at most CORNER_FOOT_NEARER nearer) where the corner it then makes with a neighbour lies
+    within CORNER_FOOT_DEG of a vertical edge covering CORNER_FOOT_COVER of the corner's
+    height as seen and reaching CORNER_FOOT_TOP of the way up to the ceiling
+    (:func:`_vertical_edge`): a foot and a room's corner agree, where a bench's foot
+    would need a room-high edge exactly at its end. A wall already on such a line, or with
+    a corner already on such an edge, stays; the longest lines first, the widest walls
+    in view first, each move keeping the outline simple, around the camera and every
+    edge its own way round. Only where the lines are sharp (``edges["sharp"]``: a
+    photo's segments, or LSD on EDGE_FOOT_DEPTH_COLUMNS): at 512 columns CORNER_FOOT_DEG
+    is under a pixel, and a neighbour a few per cent off (or a tall cupboard's edge) put
+    a wall that lay right on its depth onto a foot in front."""
+    poly = np.asarray(poly, float)
+    n = len(poly)
+    if CORNER_FOOT_DEG <= 0 or edges is None or not edges.get("sharp") or \
+            not len(edges.get("v_lon", ())) or n < 3:
+        return poly
+    sin_min = math.sin(math.radians(EDGE_NEIGHBOUR_DEG))
+
+    def on_edge(p):
+        got = _vertical_edge(edges, math.atan2(p[0], -p[1]), float(np.hypot(*p)), fy, cy,
+                             CORNER_FOOT_DEG)
+        return got is not None and got[0] >= CORNER_FOOT_COVER and got[2] >= CORNER_FOOT_TOP
+    lon = np.arctan2(poly[:, 0], -poly[:, 1])
+    views = [_arc(lon[i], lon[(i + 1) % n])[1] for i in range(n)]
+    for i in np.argsort(views)[::-1]:
+        f = _wall_frame(poly, i)
+        if f is None:
+            continue
+        u, d0 = f[0], f[1]
+        a, b = poly[i], poly[(i + 1) % n]
+        prev = _edge_line(poly[(i - 1) % n], a)
+        nxt = _edge_line(b, poly[(i + 2) % n])
+        if min(abs(prev[0][0] * u[1] - prev[0][1] * u[0]),
+               abs(nxt[0][0] * u[1] - nxt[0][1] * u[0])) < sin_min:
+            continue
+        idx = _wall_lines(edges, *f, fy, cy)
+        if _edge_offset(edges, idx, fy, cy, views[i]) is not None or \
+                _foot_offset(edges, idx, fy, views[i]) is not None or on_edge(a) or on_edge(b):
+            continue
+        idx = idx[edges["floor"][idx]]
+        logd, span = np.log(edges["k"][idx] * fy), edges["span"][idx]
+        agree = np.abs(logd[None, :] - logd[:, None]) < EDGE_TOL
+        cluster = agree.astype(float) @ span
+        if (cluster[np.abs(logd - math.log(d0)) < EDGE_TOL] >= math.radians(EDGE_MIN_DEG)).any():
+            continue  # on a foot already
+        for j in np.argsort(-cluster):
+            if cluster[j] < math.radians(EDGE_MIN_DEG):
+                break
+            d = _mean_distance(logd, span, agree[j])
+            if d * CORNER_FOOT_NEARER < d0:
+                continue
+            line = (u, -d)
+            pa, pb = _intersect(prev, line), _intersect(line, nxt)
+            if pa is None or pb is None or not (on_edge(pa) or on_edge(pb)):
+                continue
+            cand = poly.copy()
+            cand[i], cand[(i + 1) % n] = pa, pb
+            old_t = np.roll(poly, -1, 0) - poly
+            new_t = np.roll(cand, -1, 0) - cand
+            if (np.sum(old_t * new_t, 1) > 0).all() and is_simple(cand) and \
+                    point_in_polygon(cand, 0.0, 0.0):
+                poly = cand
+                break
     return poly
 
 

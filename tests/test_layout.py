@@ -1268,6 +1268,46 @@ def test_an_occluding_corner_moves_onto_the_photos_vertical_edge():
         np.testing.assert_array_equal(
             L._snap_occluding_corners(poly, edges(true, [0, 1, 2]), fy, cy), poly)
 
+def test_a_wall_moves_onto_a_short_foot_that_a_rooms_vertical_corner_confirms():
+    """A rectangle whose right wall the depth puts 10 % too far (x = 4.4): no ceiling
+    edge, and its foot (x = 4.0) spans 23 % of its view, too little to tell from a
+    bench's (EDGE_FOOT_SHARE). The image's vertical edge at the corner that foot makes
+    with the near wall, floor to ceiling, confirms it: the wall goes onto the foot
+    (:func:`_corner_feet`), also from 10 % too near, but not from 30 % too far. Without that edge, with it CORNER_FOOT_DEG away, covering a
+    third of the corner's height (a bench's end), or 70 % of its view from the floor up
+    but stopping at 69 % of its height (a door's jamb, under CORNER_FOOT_TOP), with lines
+    that are not sharp (LSD at 512 columns), or with the switch off, it stays."""
+    from popup_cli import layout as L
+    poly = np.array([[-1.0, -1.0], [4.4, -1.0], [4.4, 3.7], [-1.0, 3.7]])
+    fy, cy = 1.0, 1.5
+    foot = [((1.0, 0.0), 4.0, True, 95, 12)]
+    low, high = -math.atan2(fy, math.hypot(4, 1)), math.atan2(cy, math.hypot(4, 1))
+    true = math.atan2(4.0, 1.0)
+
+    def edges(lon, cover=1.0):
+        e = _edges(foot)
+        e["sharp"] = True  # (a photo's segments)
+        e["v_lon"] = np.array([lon])
+        e["v_lat"] = np.array([[low, low + cover * (high - low)]])
+        return e
+    got = L._corner_feet(poly, edges(true), fy, cy)
+    np.testing.assert_allclose(got, [[-1, -1], [4, -1], [4, 3.7], [-1, 3.7]], atol=1e-9)
+    near = poly * [[1, 1], [3.6 / 4.4, 1], [3.6 / 4.4, 1], [1, 1]]  # the depth 10 % short
+    got = L._corner_feet(near, edges(true), fy, cy)
+    np.testing.assert_allclose(got, [[-1, -1], [4, -1], [4, 3.7], [-1, 3.7]], atol=1e-9)
+    far = poly * [[1, 1], [5.2 / 4.4, 1], [5.2 / 4.4, 1], [1, 1]]  # 30 % long: a foot that
+    # far in front is furniture's (CORNER_FOOT_NEARER)
+    np.testing.assert_array_equal(L._corner_feet(far, edges(true), fy, cy), far)
+    no_edge, blunt = _edges(foot), edges(true)
+    no_edge["v_lon"], no_edge["v_lat"] = np.zeros(0), np.zeros((0, 2))
+    blunt["sharp"] = False  # (LSD at under EDGE_FOOT_DEPTH_COLUMNS)
+    for e in (no_edge, edges(true + math.radians(0.7)), edges(true, cover=1 / 3),
+              edges(true, cover=0.7), blunt):
+        np.testing.assert_array_equal(L._corner_feet(poly, e, fy, cy), poly)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(L, "CORNER_FOOT_DEG", 0.0)
+        np.testing.assert_array_equal(L._corner_feet(poly, edges(true), fy, cy), poly)
+
 
 def test_fill_notches_fills_a_corner_behind_furniture_under_the_ceiling_edge():
     """A notch at a corner of the column outline (a wardrobe standing there) goes where
