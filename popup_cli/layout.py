@@ -1411,17 +1411,17 @@ def _corner_feet(poly, edges, fy, cy):
     :func:`_edge_offset` nor :func:`_foot_offset`: a far wall whose foot spans too
     little of its view to tell it from a bench's, and no ceiling edge) moved onto a
     floor line along it (a cluster of lines within EDGE_TOL spanning EDGE_MIN_DEG, in
-    :func:`_wall_lines`' window, at most CORNER_FOOT_NEARER nearer) where the corner it then makes with a neighbour lies
-    within CORNER_FOOT_DEG of a vertical edge covering CORNER_FOOT_COVER of the corner's
-    height as seen and reaching CORNER_FOOT_TOP of the way up to the ceiling
-    (:func:`_vertical_edge`): a foot and a room's corner agree, where a bench's foot
-    would need a room-high edge exactly at its end. A wall already on such a line, or with
-    a corner already on such an edge, stays; the longest lines first, the widest walls
-    in view first, each move keeping the outline simple, around the camera and every
-    edge its own way round. Only where the lines are sharp (``edges["sharp"]``: a
-    photo's segments, or LSD on EDGE_FOOT_DEPTH_COLUMNS): at 512 columns CORNER_FOOT_DEG
-    is under a pixel, and a neighbour a few per cent off (or a tall cupboard's edge) put
-    a wall that lay right on its depth onto a foot in front."""
+    :func:`_wall_lines`' window, at most CORNER_FOOT_NEARER nearer) where the corner it
+    then makes with a neighbour lies within CORNER_FOOT_DEG of a vertical edge covering
+    CORNER_FOOT_COVER of the corner's height as seen and reaching CORNER_FOOT_TOP of the
+    way up to the ceiling (:func:`_vertical_edge`): a foot and a room's corner agree,
+    where a bench's foot would need a room-high edge exactly at its end. A wall already
+    on such a line, or with a corner already on such an edge, stays; the longest lines
+    first, the widest walls in view first, each move keeping the outline simple, around
+    the camera and every edge its own way round. Only where the lines are sharp
+    (``edges["sharp"]``: a photo's segments, or LSD on EDGE_FOOT_DEPTH_COLUMNS): at 512
+    columns CORNER_FOOT_DEG is under a pixel, and a neighbour a few per cent off (or a
+    tall cupboard's edge) put a wall that lay right on its depth onto a foot in front."""
     poly = np.asarray(poly, float)
     n = len(poly)
     if CORNER_FOOT_DEG <= 0 or edges is None or not edges.get("sharp") or \

@@ -1187,21 +1187,21 @@ def test_a_long_foot_in_front_of_a_ceiling_edge_places_the_wall():
         assert L._edge_offset(_edges(lines), idx, 1.0, 1.5, view) is None
 
 
-def _network_like_chain(room):
-    """popup synth home room ``room`` of seed 31 from network-like maps, aligned and
-    with the line segments of the room seen at 1024 columns, as predict does on a photo
-    (benchmarks/bench_layout_synth.py --align --segments). Returns a function that runs
-    segment, fit and layout (metric) and returns the 2D IoU against the true room, the
-    ceiling's height over the true one and the area over the true area."""
+def _network_like_chain(room, rooms="home"):
+    """popup synth home (or ``rooms``) room ``room`` of seed 31 from network-like maps,
+    aligned and with the line segments of the room seen at 1024 columns, as predict does
+    on a photo (benchmarks/bench_layout_synth.py --align --segments). Returns a function
+    that runs segment, fit and layout (metric) and returns the 2D IoU against the true
+    room, the ceiling's height over the true one and the area over the true area."""
     from popup_cli.align import align_bundle, find_alignment, segments_meta
     from popup_cli.analytic import add_network_errors
     from popup_cli.polygon import polygon_area
     from popup_cli.synth import synth_scene
-    photo = find_alignment(synth_scene(31, room, size=(512, 1024), rooms="home")["rgb"])
+    photo = find_alignment(synth_scene(31, room, size=(512, 1024), rooms=rooms)["rgb"])
     assert photo.aligned
 
     def chain():
-        b = add_network_errors(synth_scene(31, room, size=(256, 512), rooms="home"), seed=room)
+        b = add_network_errors(synth_scene(31, room, size=(256, 512), rooms=rooms), seed=room)
         s = b.meta["synth"]
         b.arrays.pop("planes")
         b.meta["segments"] = segments_meta(photo.segments)
@@ -1215,6 +1215,22 @@ def _network_like_chain(room):
         return (polygon_iou(np.array(lay["polygon"]), true), lay["ceiling_y"] / s["ceiling_y"],
                 lay["area"] / polygon_area(true))
     return chain
+
+
+def test_a_foot_and_a_vertical_corner_place_a_far_wall_on_a_synth_room(monkeypatch):
+    """popup synth large room 4 (a rectangle under a sloped ceiling: no ceiling edges)
+    from network-like maps, as predict makes them (:func:`_network_like_chain`): the
+    depth put its right wall 12 % far (2D IoU 0.898, area 10 % large), and its foot
+    spans a quarter of its view, too little alone. The corner that foot makes with the
+    near wall lies on the photo's vertical edge there, so the foot places the wall
+    (:func:`_corner_feet`), and the far corner then lies on its own edge too."""
+    import popup_cli.layout as L
+    chain = _network_like_chain(4, "large")
+    iou, _, area = chain()
+    assert iou >= 0.985 and abs(area - 1) < 0.015, (iou, area)
+    monkeypatch.setattr(L, "CORNER_FOOT_DEG", 0.0)
+    iou_off, _, area_off = chain()
+    assert iou_off < 0.91 and area_off > 1.08, (iou_off, area_off)
 
 
 def test_a_far_walls_foot_in_front_of_its_ceiling_edge_sets_the_ceilings_height(monkeypatch):
@@ -1268,15 +1284,18 @@ def test_an_occluding_corner_moves_onto_the_photos_vertical_edge():
         np.testing.assert_array_equal(
             L._snap_occluding_corners(poly, edges(true, [0, 1, 2]), fy, cy), poly)
 
+
 def test_a_wall_moves_onto_a_short_foot_that_a_rooms_vertical_corner_confirms():
     """A rectangle whose right wall the depth puts 10 % too far (x = 4.4): no ceiling
     edge, and its foot (x = 4.0) spans 23 % of its view, too little to tell from a
     bench's (EDGE_FOOT_SHARE). The image's vertical edge at the corner that foot makes
     with the near wall, floor to ceiling, confirms it: the wall goes onto the foot
-    (:func:`_corner_feet`), also from 10 % too near, but not from 30 % too far. Without that edge, with it CORNER_FOOT_DEG away, covering a
-    third of the corner's height (a bench's end), or 70 % of its view from the floor up
-    but stopping at 69 % of its height (a door's jamb, under CORNER_FOOT_TOP), with lines
-    that are not sharp (LSD at 512 columns), or with the switch off, it stays."""
+    (:func:`_corner_feet`), also from 10 % too near, but not from 30 % too far (a foot
+    that far in front is furniture's: CORNER_FOOT_NEARER). Without that edge, with it
+    CORNER_FOOT_DEG away, covering a third of the corner's height (a bench's end), or
+    70 % of its view from the floor up but stopping at 69 % of its height (a door's
+    jamb, under CORNER_FOOT_TOP), with lines that are not sharp (LSD at 512 columns), or
+    with the switch off, it stays."""
     from popup_cli import layout as L
     poly = np.array([[-1.0, -1.0], [4.4, -1.0], [4.4, 3.7], [-1.0, 3.7]])
     fy, cy = 1.0, 1.5
