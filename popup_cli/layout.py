@@ -1399,7 +1399,8 @@ def _snap_occluding_corners(poly, edges, fy, cy):
 
 CORNER_FOOT_DEG = 0.5  # a wall that no edge places moves onto a floor line along it where that
 # puts one of its corners within this of the image's vertical edge there (0: never) ...
-CORNER_FOOT_COVER = 0.5  # ... covering this share of the corner's height as seen
+CORNER_FOOT_COVER = 0.5  # ... covering this share of the corner's height as seen (its
+# segments' covers summed)
 CORNER_FOOT_TOP = 0.8  # ... and reaching this share of its height from the floor to the
 # ceiling (a door's jamb or a wardrobe's side stops short of the ceiling; 0: anywhere) ...
 CORNER_FOOT_NEARER = 1.2  # ... when the foot lies at most this factor nearer than the wall
@@ -1408,20 +1409,21 @@ CORNER_FOOT_NEARER = 1.2  # ... when the foot lies at most this factor nearer th
 
 def _corner_feet(poly, edges, fy, cy):
     """The outline with each wall that the image's edges do not place (neither
-    :func:`_edge_offset` nor :func:`_foot_offset`: a far wall whose foot spans too
-    little of its view to tell it from a bench's, and no ceiling edge) moved onto a
-    floor line along it (a cluster of lines within EDGE_TOL spanning EDGE_MIN_DEG, in
-    :func:`_wall_lines`' window, at most CORNER_FOOT_NEARER nearer) where the corner it
-    then makes with a neighbour lies within CORNER_FOOT_DEG of a vertical edge covering
-    CORNER_FOOT_COVER of the corner's height as seen and reaching CORNER_FOOT_TOP of the
-    way up to the ceiling (:func:`_vertical_edge`): a foot and a room's corner agree,
-    where a bench's foot would need a room-high edge exactly at its end. A wall already
-    on such a line, or with a corner already on such an edge, stays; the longest lines
-    first, the widest walls in view first, each move keeping the outline simple, around
-    the camera and every edge its own way round. Only where the lines are sharp
-    (``edges["sharp"]``: a photo's segments, or LSD on EDGE_FOOT_DEPTH_COLUMNS): at 512
-    columns CORNER_FOOT_DEG is under a pixel, and a neighbour a few per cent off (or a
-    tall cupboard's edge) put a wall that lay right on its depth onto a foot in front."""
+    :func:`_edge_offset` nor :func:`_foot_offset`, nor within EDGE_KEEP of a long ceiling
+    edge alone, :func:`_ceiling_alone`, or of the edges in EDGE_WINDOW_WIDE: a far wall
+    whose foot spans too little of its view to tell it from a bench's, and no ceiling edge)
+    moved onto a floor line along it (a cluster of lines within EDGE_TOL spanning
+    EDGE_MIN_DEG, in :func:`_wall_lines`' window, at most CORNER_FOOT_NEARER nearer) where
+    the corner it then makes with a neighbour lies within CORNER_FOOT_DEG of a vertical edge
+    covering CORNER_FOOT_COVER of the corner's height as seen and reaching CORNER_FOOT_TOP
+    of the way up to the ceiling (:func:`_vertical_edge`): a foot and a room's corner agree,
+    where a bench's foot would need a room-high edge exactly at its end. A wall already on
+    such a line, or with a corner already on such an edge, stays; the longest lines first,
+    the widest walls in view first, each move keeping the outline simple, around the camera
+    and every edge its own way round. Only where the lines are sharp (``edges["sharp"]``: a
+    photo's segments, or LSD on EDGE_FOOT_DEPTH_COLUMNS): at 512 columns CORNER_FOOT_DEG is
+    under a pixel, and a neighbour a few per cent off (or a tall cupboard's edge) put a wall
+    that lay right on its depth onto a foot in front."""
     poly = np.asarray(poly, float)
     n = len(poly)
     if CORNER_FOOT_DEG <= 0 or edges is None or not edges.get("sharp") or \
@@ -1440,6 +1442,7 @@ def _corner_feet(poly, edges, fy, cy):
         if f is None:
             continue
         u, d0 = f[0], f[1]
+        view = _arc(f[2], f[3])[1]  # (its neighbours' moves change it)
         a, b = poly[i], poly[(i + 1) % n]
         prev = _edge_line(poly[(i - 1) % n], a)
         nxt = _edge_line(b, poly[(i + 2) % n])
@@ -1447,9 +1450,14 @@ def _corner_feet(poly, edges, fy, cy):
                abs(nxt[0][0] * u[1] - nxt[0][1] * u[0])) < sin_min:
             continue
         idx = _wall_lines(edges, *f, fy, cy)
-        if _edge_offset(edges, idx, fy, cy, views[i]) is not None or \
-                _foot_offset(edges, idx, fy, views[i]) is not None or on_edge(a) or on_edge(b):
+        if _edge_offset(edges, idx, fy, cy, view) is not None or \
+                _foot_offset(edges, idx, fy, view) is not None or on_edge(a) or on_edge(b):
             continue
+        wide = _wall_lines(edges, *f, fy, cy, far=EDGE_WINDOW_WIDE)
+        if any(d is not None and abs(d - d0) <= EDGE_KEEP * d0 for d in
+               (_ceiling_alone(edges, idx, d0, cy, view),
+                _edge_offset(edges, wide, fy, cy, view, far_rise=False))):
+            continue  # where _fit_edges put it: a long ceiling edge alone, or the wide window
         idx = idx[edges["floor"][idx]]
         logd, span = np.log(edges["k"][idx] * fy), edges["span"][idx]
         agree = np.abs(logd[None, :] - logd[:, None]) < EDGE_TOL

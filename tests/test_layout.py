@@ -1290,29 +1290,34 @@ def test_a_wall_moves_onto_a_short_foot_that_a_rooms_vertical_corner_confirms():
     edge, and its foot (x = 4.0) spans 23 % of its view, too little to tell from a
     bench's (EDGE_FOOT_SHARE). The image's vertical edge at the corner that foot makes
     with the near wall, floor to ceiling, confirms it: the wall goes onto the foot
-    (:func:`_corner_feet`), also from 10 % too near, but not from 30 % too far (a foot
-    that far in front is furniture's: CORNER_FOOT_NEARER). Without that edge, with it
-    CORNER_FOOT_DEG away, covering a third of the corner's height (a bench's end), or
-    70 % of its view from the floor up but stopping at 69 % of its height (a door's
-    jamb, under CORNER_FOOT_TOP), with lines that are not sharp (LSD at 512 columns), or
-    with the switch off, it stays."""
+    (:func:`_corner_feet`), also from 10 % too near, or with the edge at the far corner,
+    but not from 30 % too far (a foot that far in front is furniture's:
+    CORNER_FOOT_NEARER). Without that edge, with it CORNER_FOOT_DEG away, covering a
+    third of the corner's height (a bench's end), 70 % of its view from the floor up but
+    stopping at 69 % of its height (a door's jamb, under CORNER_FOOT_TOP), or the top 45 %
+    (under CORNER_FOOT_COVER), with lines that are not sharp (LSD at 512 columns), with
+    a long ceiling edge alone at the wall, or with the switch off, it stays."""
     from popup_cli import layout as L
     poly = np.array([[-1.0, -1.0], [4.4, -1.0], [4.4, 3.7], [-1.0, 3.7]])
     fy, cy = 1.0, 1.5
     foot = [((1.0, 0.0), 4.0, True, 95, 12)]
-    low, high = -math.atan2(fy, math.hypot(4, 1)), math.atan2(cy, math.hypot(4, 1))
     true = math.atan2(4.0, 1.0)
 
-    def edges(lon, cover=1.0):
-        e = _edges(foot)
+    def edges(lon, cover=1.0, start=0.0, r=math.hypot(4, 1), lines=foot):
+        low, high = -math.atan2(fy, r), math.atan2(cy, r)
+        e = _edges(lines)
         e["sharp"] = True  # (a photo's segments)
         e["v_lon"] = np.array([lon])
-        e["v_lat"] = np.array([[low, low + cover * (high - low)]])
+        e["v_lat"] = np.array([[low + start * (high - low),
+                                low + (start + cover) * (high - low)]])
         return e
     got = L._corner_feet(poly, edges(true), fy, cy)
     np.testing.assert_allclose(got, [[-1, -1], [4, -1], [4, 3.7], [-1, 3.7]], atol=1e-9)
     near = poly * [[1, 1], [3.6 / 4.4, 1], [3.6 / 4.4, 1], [1, 1]]  # the depth 10 % short
     got = L._corner_feet(near, edges(true), fy, cy)
+    np.testing.assert_allclose(got, [[-1, -1], [4, -1], [4, 3.7], [-1, 3.7]], atol=1e-9)
+    far_corner = edges(math.atan2(4.0, -3.7), r=math.hypot(4.0, 3.7))  # the other end's
+    got = L._corner_feet(poly, far_corner, fy, cy)
     np.testing.assert_allclose(got, [[-1, -1], [4, -1], [4, 3.7], [-1, 3.7]], atol=1e-9)
     far = poly * [[1, 1], [5.2 / 4.4, 1], [5.2 / 4.4, 1], [1, 1]]  # 30 % long: a foot that
     # far in front is furniture's (CORNER_FOOT_NEARER)
@@ -1320,8 +1325,10 @@ def test_a_wall_moves_onto_a_short_foot_that_a_rooms_vertical_corner_confirms():
     no_edge, blunt = _edges(foot), edges(true)
     no_edge["v_lon"], no_edge["v_lat"] = np.zeros(0), np.zeros((0, 2))
     blunt["sharp"] = False  # (LSD at under EDGE_FOOT_DEPTH_COLUMNS)
+    ceiling_alone = edges(true, lines=foot + [((1.0, 0.0), 4.4, False, 100, 40)])
     for e in (no_edge, edges(true + math.radians(0.7)), edges(true, cover=1 / 3),
-              edges(true, cover=0.7), blunt):
+              edges(true, cover=0.7), edges(true, cover=0.45, start=0.55), blunt,
+              ceiling_alone):  # (a long ceiling edge alone at the wall: _fit_edges's)
         np.testing.assert_array_equal(L._corner_feet(poly, e, fy, cy), poly)
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(L, "CORNER_FOOT_DEG", 0.0)
