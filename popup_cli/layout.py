@@ -1272,8 +1272,10 @@ EDGE_NEIGHBOUR_DEG = 20.0  # a wall moves only between neighbours at least this 
 EDGE_FOOT_SHARE = 0.5  # no ceiling edge: a floor line this share of the view, with a line up to
 # EDGE_FLOOR_RISE beyond it (the top of its baseboard), is the wall's foot (inf: no foot alone) ...
 EDGE_FOOT_KEEP = 0.06  # ... where the wall is farther than this from it (a baseboard's own depth
-# and its shadow put the foot's line 1-3 % in front of the wall; EDGE_FOOT_DEPTH takes a
-# typical baseboard's off)
+# and its shadow put the foot's line 1-3 % in front of the wall) ...
+EDGE_FOOT_KEEP_SHARP = 0.02  # ... or this where the lines are sharp (edges["sharp"]: there
+# EDGE_FOOT_DEPTH takes a typical baseboard's depth off, and a wall 3-6 % beyond its foot
+# stood on its baseboard's top; EDGE_FOOT_KEEP: as before)
 
 
 def image_edges(rgb, segments=None):
@@ -1889,7 +1891,8 @@ def _explains(measured, f, line):
 def _fit_edges(poly, edges, fy, cy, measured=None, ratios=None):
     """The outline with each wall moved onto the image's floor and ceiling edges along
     it (:func:`_edge_offset`), or without a ceiling edge onto its foot when that is
-    more than EDGE_FOOT_KEEP off (:func:`_foot_offset`), the widest walls in view first.
+    more than EDGE_FOOT_KEEP off (EDGE_FOOT_KEEP_SHARP with sharp lines;
+    :func:`_foot_offset`), the widest walls in view first.
     A wall moves only when its neighbours meet it at EDGE_NEIGHBOUR_DEG or more and the
     outline stays simple, around the camera, with every edge its own way round. The
     ceiling's height stays ``cy`` here (voted from the walls' floor/ceiling line pairs
@@ -1948,7 +1951,8 @@ def _fit_edges(poly, edges, fy, cy, measured=None, ratios=None):
             ratios.extend(front)
             continue  # between its ceiling edge and its foot, both near: it stays
         if d_new is None:
-            d_new, keep = _foot_offset(edges, idx, fy, views[i]), EDGE_FOOT_KEEP
+            d_new = _foot_offset(edges, idx, fy, views[i])
+            keep = EDGE_FOOT_KEEP_SHARP if edges.get("sharp") else EDGE_FOOT_KEEP
         if d_new is None and keep >= 0:
             d_new = _ceiling_alone(edges, idx, f[1], cy, views[i])
             keep = EDGE_KEEP

@@ -1233,6 +1233,22 @@ def test_a_foot_and_a_vertical_corner_place_a_far_wall_on_a_synth_room(monkeypat
     assert iou_off < 0.91 and area_off > 1.08, (iou_off, area_off)
 
 
+def test_a_wall_on_its_baseboards_top_goes_onto_its_foot_where_lines_are_sharp(monkeypatch):
+    """popup synth home room 11 (an L under a sloped ceiling: no ceiling edges) from
+    network-like maps, as predict makes them (:func:`_network_like_chain`): the depth put
+    its right wall on its baseboard's top, 6 % beyond its foot, whose line spans 73 % of
+    its view. With the photo's sharp lines the foot's line lies at the wall
+    (EDGE_FOOT_DEPTH), so a wall more than EDGE_FOOT_KEEP_SHARP (2 %) off goes onto it:
+    2D IoU 0.951 -> 0.984, area 1.021 -> 0.985; at EDGE_FOOT_KEEP (6 %) it stayed."""
+    import popup_cli.layout as L
+    chain = _network_like_chain(11)
+    iou, _, area = chain()
+    assert iou >= 0.98 and abs(area - 1) < 0.02, (iou, area)
+    monkeypatch.setattr(L, "EDGE_FOOT_KEEP_SHARP", L.EDGE_FOOT_KEEP)
+    iou_keep, _, area_keep = chain()
+    assert iou_keep < 0.96 and area_keep > 1.015, (iou_keep, area_keep)
+
+
 def test_a_far_walls_foot_in_front_of_its_ceiling_edge_sets_the_ceilings_height(monkeypatch):
     """popup synth home room 7 of seed 31 from network-like maps, aligned and with the
     line segments of the room seen at 1024 columns, as predict does on a photo
