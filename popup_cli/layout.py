@@ -1271,6 +1271,8 @@ EDGE_MIN_LAT_DEG = 3.0  # floor lines below, ceiling lines above this latitude
 EDGE_NEIGHBOUR_DEG = 20.0  # a wall moves only between neighbours at least this far off
 EDGE_FOOT_SHARE = 0.5  # no ceiling edge: a floor line this share of the view, with a line up to
 # EDGE_FLOOR_RISE beyond it (the top of its baseboard), is the wall's foot (inf: no foot alone) ...
+EDGE_FOOT_SHARE_SHARP = 0.35  # ... or this share where the lines are sharp (edges["sharp"]:
+# their baseboard tops are found with them; EDGE_FOOT_SHARE: as before)
 EDGE_FOOT_KEEP = 0.06  # ... where the wall is farther than this from it (a baseboard's own depth
 # and its shadow put the foot's line 1-3 % in front of the wall) ...
 EDGE_FOOT_KEEP_SHARP = 0.02  # ... or this where the lines are sharp (edges["sharp"]: there
@@ -1671,10 +1673,10 @@ def _ceiling_alone(edges, idx, d0, cy, view):
 def _foot_offset(edges, idx, fy, view):
     """A wall's distance from its foot alone, where :func:`_edge_offset` finds no
     ceiling edge, or None: the nearest floor line among ``idx`` (taken at −fy, with
-    those within EDGE_TOL of it) spanning EDGE_FOOT_SHARE of ``view`` radians whose
-    baseboard top (floor lines EDGE_TOL to EDGE_FLOOR_RISE beyond) spans EDGE_MIN_DEG.
-    A floor edge alone is a bench's foot as often as a wall's; a long one with the
-    line of a baseboard above it is a wall's."""
+    those within EDGE_TOL of it) spanning EDGE_FOOT_SHARE of ``view`` radians
+    (EDGE_FOOT_SHARE_SHARP with sharp lines) whose baseboard top (floor lines EDGE_TOL
+    to EDGE_FLOOR_RISE beyond) spans EDGE_MIN_DEG. A floor edge alone is a bench's foot
+    as often as a wall's; a long one with the line of a baseboard above it is a wall's."""
     idx = idx[edges["floor"][idx]]
     if not len(idx):
         return None
@@ -1682,7 +1684,8 @@ def _foot_offset(edges, idx, fy, view):
     diff = logd[None, :] - logd[:, None]
     agree = np.abs(diff) < EDGE_TOL
     top = (diff >= EDGE_TOL) & (diff < math.log(EDGE_FLOOR_RISE))
-    ok = (agree @ span >= EDGE_FOOT_SHARE * view) & (top @ span >= math.radians(EDGE_MIN_DEG))
+    share = EDGE_FOOT_SHARE_SHARP if edges.get("sharp") else EDGE_FOOT_SHARE
+    ok = (agree @ span >= share * view) & (top @ span >= math.radians(EDGE_MIN_DEG))
     if not ok.any():
         return None
     i = np.flatnonzero(ok)[np.argmin(logd[ok])]

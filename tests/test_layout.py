@@ -1249,6 +1249,22 @@ def test_a_wall_on_its_baseboards_top_goes_onto_its_foot_where_lines_are_sharp(m
     assert iou_keep < 0.96 and area_keep > 1.015, (iou_keep, area_keep)
 
 
+def test_a_foot_over_a_third_of_its_view_places_a_wall_where_lines_are_sharp(monkeypatch):
+    """popup synth large room 23 (a rectangle with three chamfered corners) from
+    network-like maps, as predict makes them (:func:`_network_like_chain`): a side wall
+    with no ceiling edge stood 4 % beyond its foot, whose lines, with a baseboard's top
+    above them, span 35-38 % of its view. With the photo's sharp lines such a foot
+    places it (EDGE_FOOT_SHARE_SHARP): 2D IoU 0.895 -> 0.910, area 1.031 -> 1.014; with
+    half the view needed (EDGE_FOOT_SHARE) it stayed."""
+    import popup_cli.layout as L
+    chain = _network_like_chain(23, "large")
+    iou, _, area = chain()
+    assert iou >= 0.905 and abs(area - 1) < 0.02, (iou, area)
+    monkeypatch.setattr(L, "EDGE_FOOT_SHARE_SHARP", L.EDGE_FOOT_SHARE)
+    iou_half, _, area_half = chain()
+    assert iou_half < 0.9 and area_half > 1.025, (iou_half, area_half)
+
+
 def test_a_far_walls_foot_in_front_of_its_ceiling_edge_sets_the_ceilings_height(monkeypatch):
     """popup synth home room 7 of seed 31 from network-like maps, aligned and with the
     line segments of the room seen at 1024 columns, as predict does on a photo
