@@ -1401,7 +1401,7 @@ def _snap_occluding_corners(poly, edges, fy, cy):
     return poly
 
 
-CORNER_FOOT_DEG = 0.5  # a wall that no edge places moves onto a floor line along it where that
+CORNER_FOOT_DEG = 0.8  # a wall that no edge places moves onto a floor line along it where that
 # puts one of its corners within this of the image's vertical edge there (0: never) ...
 CORNER_FOOT_COVER = 0.5  # ... covering this share of the corner's height as seen (its
 # segments' covers summed)
@@ -1426,7 +1426,7 @@ def _corner_feet(poly, edges, fy, cy):
     the widest walls in view first, each move keeping the outline simple, around the camera
     and every edge its own way round. Only where the lines are sharp (``edges["sharp"]``: a
     photo's segments, or LSD on EDGE_FOOT_DEPTH_COLUMNS): at 512 columns CORNER_FOOT_DEG is
-    under a pixel, and a neighbour a few per cent off (or a tall cupboard's edge) put a wall
+    about a pixel, and a neighbour a few per cent off (or a tall cupboard's edge) put a wall
     that lay right on its depth onto a foot in front."""
     poly = np.asarray(poly, float)
     n = len(poly)

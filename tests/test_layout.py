@@ -1358,7 +1358,7 @@ def test_a_wall_moves_onto_a_short_foot_that_a_rooms_vertical_corner_confirms():
     no_edge["v_lon"], no_edge["v_lat"] = np.zeros(0), np.zeros((0, 2))
     blunt["sharp"] = False  # (LSD at under EDGE_FOOT_DEPTH_COLUMNS)
     ceiling_alone = edges(true, lines=foot + [((1.0, 0.0), 4.4, False, 100, 40)])
-    for e in (no_edge, edges(true + math.radians(0.7)), edges(true, cover=1 / 3),
+    for e in (no_edge, edges(true + math.radians(1.0)), edges(true, cover=1 / 3),
               edges(true, cover=0.7), edges(true, cover=0.45, start=0.55), blunt,
               ceiling_alone):  # (a long ceiling edge alone at the wall: _fit_edges's)
         np.testing.assert_array_equal(L._corner_feet(poly, e, fy, cy), poly)
