@@ -1217,52 +1217,40 @@ def _network_like_chain(room, rooms="home"):
     return chain
 
 
-def test_a_foot_and_a_vertical_corner_place_a_far_wall_on_a_synth_room(monkeypatch):
-    """popup synth large room 4 (a rectangle under a sloped ceiling: no ceiling edges)
-    from network-like maps, as predict makes them (:func:`_network_like_chain`): the
-    depth put its right wall 12 % far (2D IoU 0.898, area 10 % large), and its foot
-    spans a quarter of its view, too little alone. The corner that foot makes with the
-    near wall lies on the photo's vertical edge there, so the foot places the wall
-    (:func:`_corner_feet`), and the far corner then lies on its own edge too."""
+@pytest.mark.parametrize("room, rooms, switch, off, on, was", [
+    # large room 4, a rectangle under a sloped ceiling (no ceiling edges): the depth put
+    # its right wall 12 % far, and its foot spans a quarter of its view, too little
+    # alone; the corner that foot makes with the near wall lies on the photo's vertical
+    # edge there, so the foot places the wall (_corner_feet): 2D IoU 0.898 -> 0.990,
+    # area 1.102 -> 0.999
+    (4, "large", "CORNER_FOOT_DEG", 0.0, (0.985, 0.015), (0.91, 1.08)),
+    # home room 11, an L under a sloped ceiling: the depth put its right wall on its
+    # baseboard's top, 6 % beyond its foot, whose line spans 73 % of its view; with
+    # sharp lines the foot's line lies at the wall (EDGE_FOOT_DEPTH), so a wall more
+    # than EDGE_FOOT_KEEP_SHARP (2 %) off goes onto it: 0.951 -> 0.984, area 1.021 ->
+    # 0.985 (at EDGE_FOOT_KEEP, 6 %, it stayed)
+    (11, "home", "EDGE_FOOT_KEEP_SHARP", "EDGE_FOOT_KEEP", (0.98, 0.02), (0.96, 1.015)),
+    # large room 23, a rectangle with three chamfered corners: a side wall with no
+    # ceiling edge stood 4 % beyond its foot, whose lines, with a baseboard's top above
+    # them, span 35-38 % of its view; with sharp lines such a foot places it
+    # (EDGE_FOOT_SHARE_SHARP): 0.895 -> 0.910, area 1.031 -> 1.014 (with half the view
+    # needed, EDGE_FOOT_SHARE, it stayed)
+    (23, "large", "EDGE_FOOT_SHARE_SHARP", "EDGE_FOOT_SHARE", (0.905, 0.02), (0.9, 1.025)),
+])
+def test_a_foot_places_a_wall_that_the_depth_put_too_far_on_a_synth_room(
+        monkeypatch, room, rooms, switch, off, on, was):
+    """popup synth rooms from network-like maps, as predict makes them
+    (:func:`_network_like_chain`), whose walls the photo's sharp lines now place on
+    their feet (each case above): the 2D IoU and the area come out near the truth, and
+    with the rule's switch set back (``off``: a value, or the name of the old constant)
+    as they were, below ``was``'s IoU with the area over its bound."""
     import popup_cli.layout as L
-    chain = _network_like_chain(4, "large")
+    chain = _network_like_chain(room, rooms)
     iou, _, area = chain()
-    assert iou >= 0.985 and abs(area - 1) < 0.015, (iou, area)
-    monkeypatch.setattr(L, "CORNER_FOOT_DEG", 0.0)
+    assert iou >= on[0] and abs(area - 1) < on[1], (iou, area)
+    monkeypatch.setattr(L, switch, getattr(L, off) if isinstance(off, str) else off)
     iou_off, _, area_off = chain()
-    assert iou_off < 0.91 and area_off > 1.08, (iou_off, area_off)
-
-
-def test_a_wall_on_its_baseboards_top_goes_onto_its_foot_where_lines_are_sharp(monkeypatch):
-    """popup synth home room 11 (an L under a sloped ceiling: no ceiling edges) from
-    network-like maps, as predict makes them (:func:`_network_like_chain`): the depth put
-    its right wall on its baseboard's top, 6 % beyond its foot, whose line spans 73 % of
-    its view. With the photo's sharp lines the foot's line lies at the wall
-    (EDGE_FOOT_DEPTH), so a wall more than EDGE_FOOT_KEEP_SHARP (2 %) off goes onto it:
-    2D IoU 0.951 -> 0.984, area 1.021 -> 0.985; at EDGE_FOOT_KEEP (6 %) it stayed."""
-    import popup_cli.layout as L
-    chain = _network_like_chain(11)
-    iou, _, area = chain()
-    assert iou >= 0.98 and abs(area - 1) < 0.02, (iou, area)
-    monkeypatch.setattr(L, "EDGE_FOOT_KEEP_SHARP", L.EDGE_FOOT_KEEP)
-    iou_keep, _, area_keep = chain()
-    assert iou_keep < 0.96 and area_keep > 1.015, (iou_keep, area_keep)
-
-
-def test_a_foot_over_a_third_of_its_view_places_a_wall_where_lines_are_sharp(monkeypatch):
-    """popup synth large room 23 (a rectangle with three chamfered corners) from
-    network-like maps, as predict makes them (:func:`_network_like_chain`): a side wall
-    with no ceiling edge stood 4 % beyond its foot, whose lines, with a baseboard's top
-    above them, span 35-38 % of its view. With the photo's sharp lines such a foot
-    places it (EDGE_FOOT_SHARE_SHARP): 2D IoU 0.895 -> 0.910, area 1.031 -> 1.014; with
-    half the view needed (EDGE_FOOT_SHARE) it stayed."""
-    import popup_cli.layout as L
-    chain = _network_like_chain(23, "large")
-    iou, _, area = chain()
-    assert iou >= 0.905 and abs(area - 1) < 0.02, (iou, area)
-    monkeypatch.setattr(L, "EDGE_FOOT_SHARE_SHARP", L.EDGE_FOOT_SHARE)
-    iou_half, _, area_half = chain()
-    assert iou_half < 0.9 and area_half > 1.025, (iou_half, area_half)
+    assert iou_off < was[0] and area_off > was[1], (iou_off, area_off)
 
 
 def test_a_far_walls_foot_in_front_of_its_ceiling_edge_sets_the_ceilings_height(monkeypatch):
