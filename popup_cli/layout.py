@@ -1272,7 +1272,8 @@ EDGE_NEIGHBOUR_DEG = 20.0  # a wall moves only between neighbours at least this 
 EDGE_FOOT_SHARE = 0.5  # no ceiling edge: a floor line this share of the view, with a line up to
 # EDGE_FLOOR_RISE beyond it (the top of its baseboard), is the wall's foot (inf: no foot alone) ...
 EDGE_FOOT_SHARE_SHARP = 0.35  # ... or this share where the lines are sharp (edges["sharp"]:
-# their baseboard tops are found with them; EDGE_FOOT_SHARE: as before)
+# their baseboard tops are found with them; EDGE_FOOT_SHARE: as before; inf with it: no
+# foot alone)
 EDGE_FOOT_KEEP = 0.06  # ... where the wall is farther than this from it (a baseboard's own depth
 # and its shadow put the foot's line 1-3 % in front of the wall) ...
 EDGE_FOOT_KEEP_SHARP = 0.02  # ... or this where the lines are sharp (edges["sharp"]: there
