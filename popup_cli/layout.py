@@ -1402,6 +1402,32 @@ def _snap_occluding_corners(poly, edges, fy, cy):
     return poly
 
 
+def _meets(prev, nxt, u):
+    """Whether the neighbouring walls (lines ``prev`` and ``nxt``) meet a wall of plan
+    normal u at EDGE_NEIGHBOUR_DEG or more (a wall moves only between such)."""
+    return min(abs(prev[0][0] * u[1] - prev[0][1] * u[0]),
+               abs(nxt[0][0] * u[1] - nxt[0][1] * u[0])) >= \
+        math.sin(math.radians(EDGE_NEIGHBOUR_DEG))
+
+
+def _moved_wall(poly, i, prev, line, nxt):
+    """The outline with wall i on ``line`` (its corners where the neighbours ``prev`` and
+    ``nxt`` meet it), or None where they do not meet it, or the outline would not stay
+    simple, around the camera and every edge its own way round."""
+    pa, pb = _intersect(prev, line), _intersect(line, nxt)
+    if pa is None or pb is None:
+        return None
+    n = len(poly)
+    cand = poly.copy()
+    cand[i], cand[(i + 1) % n] = pa, pb
+    old_t = np.roll(poly, -1, 0) - poly
+    new_t = np.roll(cand, -1, 0) - cand
+    if (np.sum(old_t * new_t, 1) <= 0).any() or not is_simple(cand) or \
+            not point_in_polygon(cand, 0.0, 0.0):
+        return None
+    return cand
+
+
 CORNER_FOOT_DEG = 0.8  # a wall that no edge places moves onto a floor line along it where that
 # puts one of its corners within this of the image's vertical edge there (0: never) ...
 CORNER_FOOT_COVER = 0.5  # ... covering this share of the corner's height as seen (its
@@ -1434,7 +1460,6 @@ def _corner_feet(poly, edges, fy, cy):
     if CORNER_FOOT_DEG <= 0 or edges is None or not edges.get("sharp") or \
             not len(edges.get("v_lon", ())) or n < 3:
         return poly
-    sin_min = math.sin(math.radians(EDGE_NEIGHBOUR_DEG))
 
     def on_edge(p):
         got = _vertical_edge(edges, math.atan2(p[0], -p[1]), float(np.hypot(*p)), fy, cy,
@@ -1451,8 +1476,7 @@ def _corner_feet(poly, edges, fy, cy):
         a, b = poly[i], poly[(i + 1) % n]
         prev = _edge_line(poly[(i - 1) % n], a)
         nxt = _edge_line(b, poly[(i + 2) % n])
-        if min(abs(prev[0][0] * u[1] - prev[0][1] * u[0]),
-               abs(nxt[0][0] * u[1] - nxt[0][1] * u[0])) < sin_min:
+        if not _meets(prev, nxt, u):
             continue
         idx = _wall_lines(edges, *f, fy, cy)
         if _edge_offset(edges, idx, fy, cy, view) is not None or \
@@ -1475,16 +1499,8 @@ def _corner_feet(poly, edges, fy, cy):
             d = _mean_distance(logd, span, agree[j])
             if d * CORNER_FOOT_NEARER < d0:
                 continue
-            line = (u, -d)
-            pa, pb = _intersect(prev, line), _intersect(line, nxt)
-            if pa is None or pb is None or not (on_edge(pa) or on_edge(pb)):
-                continue
-            cand = poly.copy()
-            cand[i], cand[(i + 1) % n] = pa, pb
-            old_t = np.roll(poly, -1, 0) - poly
-            new_t = np.roll(cand, -1, 0) - cand
-            if (np.sum(old_t * new_t, 1) > 0).all() and is_simple(cand) and \
-                    point_in_polygon(cand, 0.0, 0.0):
+            cand = _moved_wall(poly, i, prev, (u, -d), nxt)
+            if cand is not None and (on_edge(cand[i]) or on_edge(cand[(i + 1) % n])):
                 poly = cand
                 break
     return poly
@@ -1921,7 +1937,6 @@ def _fit_edges(poly, edges, fy, cy, measured=None, ratios=None):
     ratios = [] if ratios is None else ratios
     lon = np.arctan2(poly[:, 0], -poly[:, 1])
     views = [_arc(lon[i], lon[(i + 1) % n])[1] for i in range(n)]
-    sin_min = math.sin(math.radians(EDGE_NEIGHBOUR_DEG))
     for i in np.argsort(views)[::-1]:
         f = _wall_frame(poly, i)
         if f is None:
@@ -1931,10 +1946,7 @@ def _fit_edges(poly, edges, fy, cy, measured=None, ratios=None):
         prev = _edge_line(poly[(i - 1) % n], a)
         nxt = _edge_line(b, poly[(i + 2) % n])
 
-        def meets(u):  # the neighbours meet a wall of normal u at EDGE_NEIGHBOUR_DEG or more
-            return min(abs(prev[0][0] * u[1] - prev[0][1] * u[0]),
-                       abs(nxt[0][0] * u[1] - nxt[0][1] * u[0])) >= sin_min
-        if not meets(u):
+        if not _meets(prev, nxt, u):
             continue
         idx = _wall_lines(edges, *f, fy, cy)
         front = []  # the ceiling's factor from this wall's foot in front (_edge_offset),
@@ -1948,7 +1960,7 @@ def _fit_edges(poly, edges, fy, cy, measured=None, ratios=None):
             d2, foot2 = _edge_offset(edges, idx2, fy, cy, views[i], True)
             if d2 is None:  # (_explains below judges the ceiling edge alone too)
                 d2 = _ceiling_alone(edges, idx2, turned[1], cy, views[i])
-            if d2 is not None and meets(turned[0]) and _explains(measured, f, (turned[0], d2)):
+            if d2 is not None and _meets(prev, nxt, turned[0]) and _explains(measured, f, (turned[0], d2)):
                 f, u, d_new, d_foot, keep = turned, turned[0], d2, foot2, -1.0
         if keep >= 0 and d_new is not None and d_foot <= (1 + EDGE_BRACKET) * d_new and \
                 d_new * (1 - keep) <= f[1] <= d_foot * (1 + keep):
@@ -1972,16 +1984,8 @@ def _fit_edges(poly, edges, fy, cy, measured=None, ratios=None):
         if d_new is None or abs(d_new - f[1]) <= keep * f[1]:
             ratios.extend(front)
             continue  # (within the lines' own scatter the wall stays where it is)
-        line = (u, -d_new)
-        pa, pb = _intersect(prev, line), _intersect(line, nxt)
-        if pa is None or pb is None:
-            continue
-        cand = poly.copy()
-        cand[i], cand[(i + 1) % n] = pa, pb
-        old_t = np.roll(poly, -1, 0) - poly
-        new_t = np.roll(cand, -1, 0) - cand
-        if (np.sum(old_t * new_t, 1) <= 0).any() or not is_simple(cand) or \
-                not point_in_polygon(cand, 0.0, 0.0):
+        cand = _moved_wall(poly, i, prev, (u, -d_new), nxt)
+        if cand is None:
             continue
         poly = cand
         ratios.extend(front)
