@@ -1127,16 +1127,16 @@ def test_the_feet_that_place_walls_set_the_ceilings_height_on_a_synth_room(monke
     feet say the ceiling is still 1.8 % low)."""
     import popup_cli.layout as L
     chain = _network_like_chain(12)
-    iou, ceiling, area = chain()
+    iou, ceiling, area = chain()[:3]
     assert iou >= 0.985 and abs(ceiling - 1) < 0.015 and abs(area - 1) < 0.015, \
         (iou, ceiling, area)
     monkeypatch.setattr(L, "EDGE_PAIR_CEILING", 0)
-    iou_plane, ceiling_plane, area_plane = chain()
+    iou_plane, ceiling_plane, area_plane = chain()[:3]
     assert iou_plane < iou - 0.01 and ceiling_plane < 0.98 and area_plane < 0.98, \
         (iou_plane, ceiling_plane, area_plane)
     monkeypatch.setattr(L, "EDGE_PAIR_CEILING", 3)
     monkeypatch.setattr(L, "EDGE_FOOT_DEPTH", 0.0)
-    iou_line, ceiling_line, area_line = chain()
+    iou_line, ceiling_line, area_line = chain()[:3]
     assert iou_line < iou - 0.015 and ceiling_line < 0.985 and area_line < 0.975, \
         (iou_line, ceiling_line, area_line)
 
@@ -1150,11 +1150,11 @@ def test_a_foot_that_confirms_a_low_ceiling_edge_places_the_wall_on_a_synth_room
     ceiling's height (EDGE_PAIR_CEILING), within 1 %."""
     import popup_cli.layout as L
     chain = _network_like_chain(3)
-    iou, ceiling, area = chain()
+    iou, ceiling, area = chain()[:3]
     assert iou >= 0.975 and abs(area - 1) < 0.03 and abs(ceiling - 1) < 0.01, \
         (iou, ceiling, area)
     monkeypatch.setattr(L, "EDGE_PAIR_FOOT", 1.0)
-    iou_edge, _, area_edge = chain()
+    iou_edge, _, area_edge = chain()[:3]
     assert iou_edge < iou - 0.015 and area_edge < 0.96, (iou_edge, area_edge)
 
 
@@ -1192,7 +1192,8 @@ def _network_like_chain(room, rooms="home"):
     aligned and with the line segments of the room seen at 1024 columns, as predict does
     on a photo (benchmarks/bench_layout_synth.py --align --segments). Returns a function
     that runs segment, fit and layout (metric) and returns the 2D IoU against the true
-    room, the ceiling's height over the true one and the area over the true area."""
+    room, the ceiling's height over the true one, the area over the true area and the
+    number of corners."""
     from popup_cli.align import align_bundle, find_alignment, segments_meta
     from popup_cli.analytic import add_network_errors
     from popup_cli.polygon import polygon_area
@@ -1213,7 +1214,7 @@ def _network_like_chain(room, rooms="home"):
         fit_bundle(b, rng=0)
         lay = layout_bundle(b, camera_height=s["camera_height"])
         return (polygon_iou(np.array(lay["polygon"]), true), lay["ceiling_y"] / s["ceiling_y"],
-                lay["area"] / polygon_area(true))
+                lay["area"] / polygon_area(true), len(lay["polygon"]))
     return chain
 
 
@@ -1246,12 +1247,33 @@ def test_a_foot_places_a_wall_that_the_depth_put_too_far_on_a_synth_room(
     as they were, below ``was``'s IoU with the area over its bound."""
     import popup_cli.layout as L
     chain = _network_like_chain(room, rooms)
-    iou, _, area = chain()
+    iou, _, area = chain()[:3]
     assert iou >= on[0] and abs(area - 1) < on[1], (iou, area)
     monkeypatch.setattr(L, switch, getattr(L, off) if isinstance(off, str) else off)
-    iou_off, _, area_off = chain()
+    iou_off, _, area_off = chain()[:3]
     assert iou_off < was[0] and area_off > was[1], (iou_off, area_off)
 
+
+
+def test_a_chamfer_that_the_ceilings_line_shows_is_cut_on_a_synth_room(monkeypatch):
+    """popup synth large room 16, a rectangle with one chamfered corner (1.3 m at 3.6 m,
+    34° off one wall), from network-like maps with the photo's segments
+    (:func:`_network_like_chain`): on the Manhattan frame's axes the columns' outline
+    makes it a corner; the chamfer's ceiling line, over all of its view, cuts it
+    (:func:`_cut_corners`): 5 corners, 2D IoU 0.977 -> 0.989, area 1.024 -> 1.012.
+    Large room 21's two chamfers, which the outline made staircases of jogs: the one
+    whose line explains the columns' distances is cut (0.968 -> 0.974, 8 -> 7 corners).
+    With the switch off (CUT_DEG = 0) each is as it was."""
+    import popup_cli.layout as L
+    for room, on, corners, was, was_corners in ((16, 0.985, 5, 0.98, 4),
+                                                (21, 0.972, 7, 0.97, 8)):
+        chain = _network_like_chain(room, "large")
+        iou, _, area, n = chain()
+        assert iou >= on and n == corners and abs(area - 1) < 0.02, (room, iou, area, n)
+        with monkeypatch.context() as mp:
+            mp.setattr(L, "CUT_DEG", 0.0)
+            iou_off, _, _, n_off = chain()
+        assert iou_off < was and n_off == was_corners, (room, iou_off, n_off)
 
 def test_a_far_walls_foot_in_front_of_its_ceiling_edge_sets_the_ceilings_height(monkeypatch):
     """popup synth home room 7 of seed 31 from network-like maps, aligned and with the
@@ -1354,6 +1376,44 @@ def test_a_wall_moves_onto_a_short_foot_that_a_rooms_vertical_corner_confirms():
         mp.setattr(L, "CORNER_FOOT_DEG", 0.0)
         np.testing.assert_array_equal(L._corner_feet(poly, edges(true), fy, cy), poly)
 
+
+def test_a_ceiling_line_across_a_corner_cuts_it_into_a_chamfer():
+    """A rectangle's corner (2.5, 1.5) cut by a chamfer from (1.5, 1.5) to (2.5, 0.5):
+    its ceiling line (plan normal (1, 1), 2.12 away) covers 89 % of its view, so the
+    corner of the columns' outline becomes the chamfer (:func:`_cut_corners`), and so
+    does a staircase of two 0.5 jogs there (the Manhattan frame's axes). It stays a
+    corner with the line covering 40 % of the view, with a floor line there instead (a
+    rug's edge), where the columns' distances say the corner, with the line at 8° off a
+    wall, or with the switch off; nor is a spike of the outline (a turn of 161°, over
+    CUT_TURN_DEG) capped by a line across it."""
+    from popup_cli import layout as L
+    rect = np.array(RECT, float)
+    chamfered = np.array([[-2.0, -3.0], [2.5, -3.0], [2.5, 0.5], [1.5, 1.5], [-2.0, 1.5]])
+    steps = np.array([[-2.0, -3.0], [2.5, -3.0], [2.5, 1.0], [2.0, 1.0], [2.0, 1.5],
+                      [-2.0, 1.5]])
+    d = 3.0 / math.sqrt(2.0)  # (lon 101.3° to 135°)
+    line = _edges([((1.0, 1.0), d, False, 118, 30)])
+    measured = _column_distances(chamfered)
+    for poly in (rect, steps):
+        got = L._cut_corners(poly, line, 1.0, 1.5, measured)
+        assert len(got) == 5 and _corner_error(got, chamfered) < 1e-9, got
+        got = L._cut_corners(poly, line, 1.0, 1.5)  # (no columns' distances)
+        assert len(got) == 5 and _corner_error(got, chamfered) < 1e-9, got
+    tilt = math.radians(8.0)  # a line 8° off the right wall, from (2.5, 0.5) to (2.36, 1.5)
+    steep = _edges([((math.cos(tilt), math.sin(tilt)), 2.5 * math.cos(tilt) +
+                     0.5 * math.sin(tilt), False, 112, 20)])
+    for lines, dist in ((_edges([((1.0, 1.0), d, False, 118, 13)]), measured),
+                        (_edges([((1.0, 1.0), d, True, 118, 30)]), measured),
+                        (line, _column_distances(rect)), (steep, None)):
+        np.testing.assert_array_equal(L._cut_corners(rect, lines, 1.0, 1.5, dist), rect)
+    spike = np.array([[-2.0, -3.0], [2.5, -3.0], [2.6, 6.0], [1.0, 1.5], [-2.0, 1.5]])
+    across = _edges([((0.0, 1.0), 3.0, False, 146, 12)])  # z = 3, lon 140° to 153°
+    np.testing.assert_array_equal(L._cut_corners(spike, across, 1.0, 1.5), spike)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(L, "CUT_TURN_DEG", 180.0)
+        assert len(L._cut_corners(spike, across, 1.0, 1.5)) == 6
+        mp.setattr(L, "CUT_DEG", 0.0)
+        np.testing.assert_array_equal(L._cut_corners(rect, line, 1.0, 1.5, measured), rect)
 
 def test_fill_notches_fills_a_corner_behind_furniture_under_the_ceiling_edge():
     """A notch at a corner of the column outline (a wardrobe standing there) goes where
