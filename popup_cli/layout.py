@@ -1512,27 +1512,30 @@ CUT_DEG = 10.0  # a corner's cut (a chamfer) runs at least this far off both wal
 # (0: no cuts) ...
 CUT_SHARE = 0.5  # ... where ceiling lines along it (within EDGE_DIR_DEG and EDGE_TOL) cover
 # this share of its view
-CUT_STEPS = 2  # ... in place of one corner or of up to this many walls between the two (a
-# staircase of jogs the columns' outline made of a chamfer on a Manhattan frame's axes)
+CUT_STEPS = 2  # ... in place of one corner or of up to this many walls between the two, each
+# at most EDGE_JOG_MAX long (a staircase of jogs the columns' outline made of a chamfer on a
+# Manhattan frame's axes; 0: corners only)
 CUT_RMS = 0.8  # ... where it explains the columns' distances with at most this share of the
-# corner's relative RMS error (1: as well)
-CUT_TURN_DEG = 135.0  # ... at a turn of the outline of at most this (a spike's walls, nearly
+# corner's relative RMS error (1: as well; inf: no test)
+CUT_TURN_DEG = 135.0  # ... and the two walls turn by at most this (a spike's walls, nearly
 # end-on, need no chamfer)
 
 
 def _cut_corners(poly, edges, fy, cy, measured=None):
     """The outline with its corners cut where the ceiling's lines say so. A cut (a
-    chamfer) is a wall CUT_DEG or more off the two walls it joins, whose ceiling lines
-    cover CUT_SHARE of its view; it meets both within their lengths, in place of the
-    corner between them (a turn of at most CUT_TURN_DEG) or of up to CUT_STEPS walls
-    there, each shorter than the cut and CUT_DEG or more off it (a staircase of jogs,
-    not a wall). It is at least MIN_WALL camera heights (``fy``) long, seen at both
-    ends more than GRAZING_EDGE_DEG from end-on, keeps the outline simple and around
-    the camera, and explains the columns' distances ``measured`` (when given) over its
-    view with at most CUT_RMS of the corner's relative RMS error. The cut whose lines
-    cover the widest view first, until none is left. (On a Manhattan frame's axes the
-    columns' outline makes a short wall at 45° a corner or a staircase of jogs: large
-    room 16's 1.3 m chamfer 3.6 m away.)"""
+    chamfer) is a wall CUT_DEG or more off the two walls it joins, which turn by at
+    most CUT_TURN_DEG, whose ceiling lines cover CUT_SHARE of its view (the lines that
+    propose it span EDGE_MIN_DEG or more). It meets both walls within their lengths,
+    leaving each at least MIN_WALL camera heights (``fy``), in place of the corner
+    between them or of up to CUT_STEPS walls there, each at most EDGE_JOG_MAX camera
+    heights, shorter than the cut and CUT_DEG or more off it (a staircase of jogs, not
+    a wall). It is itself at least MIN_WALL long, seen at both ends at least
+    GRAZING_EDGE_DEG from end-on, keeps the outline simple and around the camera, and
+    explains the columns' distances ``measured`` (when given) over its view with at
+    most CUT_RMS of the corner's relative RMS error (:func:`_explains_cut`). The cut
+    whose lines cover the widest view first, until none is left. (On a Manhattan
+    frame's axes the columns' outline makes a short wall at another angle a corner or
+    a staircase of jogs: large room 16's 1.3 m chamfer 3.6 m away, 34° off one wall.)"""
     poly = np.asarray(poly, float)
     if CUT_DEG <= 0 or edges is None or not len(edges["k"]) or len(poly) < 4:
         return poly
@@ -1541,66 +1544,66 @@ def _cut_corners(poly, edges, fy, cy, measured=None):
     sin_cut, cos_dir = math.sin(math.radians(CUT_DEG)), math.cos(math.radians(EDGE_DIR_DEG))
     sin_grazing = math.sin(math.radians(GRAZING_EDGE_DEG))
     cos_turn = math.cos(math.radians(CUT_TURN_DEG))
+    min_len = MIN_WALL * fy
     for _ in range(len(poly)):
         n, best = len(poly), None
-        mid = (poly + np.roll(poly, -1, 0)) / 2
-        mid_lon = np.arctan2(mid[:, 0], -mid[:, 1])
-        turn = np.sign(np.sum(_angle_diff(np.roll(mid_lon, -1), mid_lon)))  # lon's way round
         for i in range(n):
             r = np.roll(poly, -i, 0)  # wall A = r[0] r[1], corners r[1] .. r[m], wall B after
             for m in range(1, min(CUT_STEPS + 1, n - 2) + 1):
                 a0, a1, b0, b1 = r[0], r[1], r[m], r[(m + 1) % n]
                 ta, tb = a1 - a0, b1 - b0
-                if ta @ tb < cos_turn * np.linalg.norm(ta) * np.linalg.norm(tb):
+                la, lb = np.hypot(*ta), np.hypot(*tb)
+                steps = np.diff(r[1:m + 1], axis=0)  # the walls it replaces
+                step_len = np.hypot(*steps.T)
+                if min(la, lb) <= min_len or ta @ tb < cos_turn * la * lb or \
+                        (step_len > EDGE_JOG_MAX * fy).any():
                     continue
-                la, lb = mid_lon[i], mid_lon[(i + m) % n]  # lines between the walls' middles
-                start, view = (la, (lb - la) % (2 * math.pi)) if turn >= 0 else \
-                    (lb, (la - lb) % (2 * math.pi))
-                c = ceil[(lon[ceil] - start) % (2 * math.pi) < view]
-                c = c[(np.abs(normal[c] @ ta) >= sin_cut * np.linalg.norm(ta)) &
-                      (np.abs(normal[c] @ tb) >= sin_cut * np.linalg.norm(tb))]
+                c = ceil[(np.abs(normal[ceil] @ ta) >= sin_cut * la) &
+                         (np.abs(normal[ceil] @ tb) >= sin_cut * lb)]
                 # where each line (u·p = d) meets A and B, as shares of their lengths
                 sa = (dist[c] - normal[c] @ a0) / (normal[c] @ ta)
                 sb = (dist[c] - normal[c] @ b0) / (normal[c] @ tb)
                 ps, qs = a0 + sa[:, None] * ta, b0 + sb[:, None] * tb
-                length = np.hypot(*(qs - ps).T)
-                ok = (sa > 0) & (sa < 1) & (sb > 0) & (sb < 1) & (length >= MIN_WALL * fy)
-                # (the outline keeps no shorter wall), seen at both ends off end-on (the
-                # hidden side of an L's arm is)
                 t = qs - ps
-                for e in (ps, qs):
+                length = np.hypot(*t.T)
+                ok = (sa * la >= min_len) & (sa < 1) & (sb > 0) & ((1 - sb) * lb >= min_len) & \
+                    (length >= min_len)  # (the outline keeps no shorter wall either)
+                for e in (ps, qs):  # seen off end-on at both ends (an L's hidden arm is not)
                     ok &= np.abs(t[:, 0] * e[:, 1] - t[:, 1] * e[:, 0]) >= \
                         sin_grazing * length * np.hypot(*e.T)
-                steps = np.diff(r[1:m + 1], axis=0)  # the walls it replaces: a staircase's
-                for s in steps:  # jogs, shorter than their chamfer and off it
-                    ok &= (np.hypot(*s) < length) & \
-                        (np.abs(normal[c] @ s) >= sin_cut * np.hypot(*s))
-                for j, p, q in zip(c[ok], ps[ok], qs[ok]):
-                    lp, lq = math.atan2(p[0], -p[1]), math.atan2(q[0], -q[1])
-                    s0, sv = _arc(lp, lq)
+                for s, s_len in zip(steps, step_len):  # a staircase's jogs: shorter than
+                    ok &= (s_len < length) & (np.abs(normal[c] @ s) >= sin_cut * s_len)  # and off it
+                lp, lq = np.arctan2(ps[:, 0], -ps[:, 1]), np.arctan2(qs[:, 0], -qs[:, 1])
+                s0, sv = _arcs(np.stack([lp, lq], 1))
+                ok &= (lon[c] - s0) % (2 * math.pi) < sv  # the line proposes a cut it lies in
+                for j, p, q, j0, jv in zip(c[ok], ps[ok], qs[ok], s0[ok], sv[ok]):
+                    if best is not None and jv <= best[0]:
+                        continue  # (covering at most all of a narrower view)
                     along = (normal @ normal[j] > cos_dir) & ~edges["floor"] & \
                         (np.abs(np.log(np.maximum(dist, 1e-12) / dist[j])) < EDGE_TOL) & \
-                        ((lon - s0) % (2 * math.pi) < sv)
-                    share = _covered(edges["ends"][along], s0, sv)
-                    if share < CUT_SHARE or (best is not None and share * sv <= best[0]):
+                        ((lon - j0) % (2 * math.pi) < jv)
+                    share = _covered(edges["ends"][along], j0, jv)
+                    if share < CUT_SHARE or (best is not None and share * jv <= best[0]):
                         continue
                     cand = np.vstack([r[:1], p, q, r[m + 1:]])
                     if not is_simple(cand) or not point_in_polygon(cand, 0.0, 0.0):
                         continue
-                    if measured is not None and not _explains_cut(measured, poly, cand, lp, lq):
+                    if measured is not None and not _explains_cut(measured, r, cand):
                         continue
-                    best = (share * sv, cand)
+                    best = (share * jv, cand)
         if best is None:
             return poly
         poly = best[1]
     return poly
 
 
-def _explains_cut(measured, poly, cand, lon_a, lon_b):
-    """Whether outline ``cand`` explains the columns' distances ``measured`` seen
-    between longitudes lon_a and lon_b with at most CUT_RMS of ``poly``'s relative RMS
-    error (True with under 3 columns there)."""
-    cols, rays = _arc_columns(len(measured), lon_a, lon_b)
+def _explains_cut(measured, poly, cand):
+    """Whether the cut outline ``cand`` (:func:`_cut_corners`: its corners 1 and 2 the
+    cut's ends) explains the columns' distances ``measured`` over the cut's view with
+    at most CUT_RMS of ``poly``'s relative RMS error there (True with under 3 columns
+    there)."""
+    cols, rays = _arc_columns(len(measured), math.atan2(cand[1, 0], -cand[1, 1]),
+                              math.atan2(cand[2, 0], -cand[2, 1]))
     if cols.sum() < 3:
         return True
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -1254,7 +1254,6 @@ def test_a_foot_places_a_wall_that_the_depth_put_too_far_on_a_synth_room(
     assert iou_off < was[0] and area_off > was[1], (iou_off, area_off)
 
 
-
 def test_a_chamfer_that_the_ceilings_line_shows_is_cut_on_a_synth_room(monkeypatch):
     """popup synth large room 16, a rectangle with one chamfered corner (1.3 m at 3.6 m,
     34° off one wall), from network-like maps with the photo's segments
@@ -1274,6 +1273,7 @@ def test_a_chamfer_that_the_ceilings_line_shows_is_cut_on_a_synth_room(monkeypat
             mp.setattr(L, "CUT_DEG", 0.0)
             iou_off, _, _, n_off = chain()
         assert iou_off < was and n_off == was_corners, (room, iou_off, n_off)
+
 
 def test_a_far_walls_foot_in_front_of_its_ceiling_edge_sets_the_ceilings_height(monkeypatch):
     """popup synth home room 7 of seed 31 from network-like maps, aligned and with the
@@ -1385,7 +1385,11 @@ def test_a_ceiling_line_across_a_corner_cuts_it_into_a_chamfer():
     corner with the line covering 40 % of the view, with a floor line there instead (a
     rug's edge), where the columns' distances say the corner, with the line at 8° off a
     wall, or with the switch off; nor is a spike of the outline (a turn of 161°, over
-    CUT_TURN_DEG) capped by a line across it."""
+    CUT_TURN_DEG) capped by a line across it. Each guard alone: a 0.42 cut goes with
+    the camera 1 high, not 1.2 (MIN_WALL camera heights); a cut seen 24.5° from end-on
+    stays (GRAZING_EDGE_DEG); one leaving 0.3 of a wall stays where one leaving 0.5 is
+    cut; jogs longer than EDGE_JOG_MAX camera heights stay; two corners' lines cut
+    both."""
     from popup_cli import layout as L
     rect = np.array(RECT, float)
     chamfered = np.array([[-2.0, -3.0], [2.5, -3.0], [2.5, 0.5], [1.5, 1.5], [-2.0, 1.5]])
@@ -1414,6 +1418,31 @@ def test_a_ceiling_line_across_a_corner_cuts_it_into_a_chamfer():
         assert len(L._cut_corners(spike, across, 1.0, 1.5)) == 6
         mp.setattr(L, "CUT_DEG", 0.0)
         np.testing.assert_array_equal(L._cut_corners(rect, line, 1.0, 1.5, measured), rect)
+
+    def cut(p, q, poly=rect, fy=1.0):  # the ceiling line from p to q over 90 % of its view
+        p, q = np.asarray(p, float), np.asarray(q, float)
+        u = np.array([q[1] - p[1], p[0] - q[0]])
+        u /= np.linalg.norm(u) * (1.0 if u @ p > 0 else -1.0)
+        lon_p, lon_q = (math.degrees(math.atan2(e[0], -e[1])) for e in (p, q))
+        view = (lon_q - lon_p + 180.0) % 360.0 - 180.0
+        return L._cut_corners(poly, _edges([(u, u @ p, False, lon_p + view / 2,
+                                              0.9 * abs(view))]), fy, 1.5)
+    short = ((2.5, 1.2), (2.2, 1.5))  # 0.42 long
+    assert len(cut(*short)) == 5 and len(cut(*short, fy=1.2)) == 4
+    assert len(cut((2.5, -2.5), (1.0, 1.5))) == 4  # seen 24.5° from end-on at (2.5, -2.5)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(L, "GRAZING_EDGE_DEG", 0.0)
+        assert len(cut((2.5, -2.5), (1.0, 1.5))) == 5
+        assert len(cut((2.5, 0.5), (-1.7, 1.5))) == 4  # 0.3 of the wall left
+        assert len(cut((2.5, 0.5), (-1.5, 1.5))) == 5  # 0.5
+    assert len(cut((2.5, 0.5), (1.5, 1.5), poly=steps, fy=0.45)) == 6  # jogs over 0.45
+    assert len(cut((2.5, 0.5), (1.5, 1.5), poly=steps, fy=0.55)) == 5
+    two = _edges([((1.0, 1.0), d, False, 118, 30),  # the chamfer and (-1, 1.5)-(-2, 0.5)
+                  ((-1.0, 1.0), 2.5 / math.sqrt(2.0), False, -125, 38)])
+    got = L._cut_corners(rect, two, 1.0, 1.5)
+    assert len(got) == 6 and _corner_error(got, [[-2.0, -3.0], [2.5, -3.0], [2.5, 0.5],
+                                                 [1.5, 1.5], [-1.0, 1.5], [-2.0, 0.5]]) < 1e-9
+
 
 def test_fill_notches_fills_a_corner_behind_furniture_under_the_ceiling_edge():
     """A notch at a corner of the column outline (a wardrobe standing there) goes where
