@@ -1186,7 +1186,10 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
     EDGE_PAIR_CEILING walls' feet confirm theirs (each over EDGE_PAIR_CEILING_SHARE of
     its view, their median EDGE_PAIR_CEILING_MIN or more off), the ceiling's height
     ``cy`` is scaled by the median of their factors and the walls move onto the edges
-    again."""
+    again; where a foot under a ceiling line that meets its neighbour's at a corner says
+    another height (:func:`_ceiling_from_corners`), that is the ceiling's, the walls move
+    onto the edges at it, and walls that no line places move onto such lines
+    (:func:`_onto_ceiling_corners`)."""
     if mode == "manhattan":
         directions, free = [0.0, 90.0], math.inf
     elif mode == "auto" and manhattan_frame and wall_directions is not None and \
@@ -1243,6 +1246,10 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
             # enough of the feet that place walls: the ceiling plane is off by their factor
             cy *= float(np.median(factors))
             moved = onto_edges(cy)
+        corners = _ceiling_from_corners(moved, edges, fy, cy)
+        if corners != cy:  # the ceiling lines meeting at the corners say another height
+            cy = corners
+            moved = _onto_ceiling_corners(onto_edges(cy), edges, fy, cy)
         poly = moved
         if EDGE_SLIVERS:  # a wall the edges' moves left a few centimetres long goes
             poly = _drop_slivers(poly, SLIVER * fy)
@@ -1840,6 +1847,141 @@ def _covered(ends, lon_a, view):
     grid = lon_a + np.linspace(0.0, view, max(2, int(math.degrees(view) * 2) + 1))
     start, s = (x[:, None] for x in _arcs(ends))
     return float(((grid[None, :] - start) % (2 * math.pi) <= s).any(0).mean())
+
+
+CEILING_CORNER_DEG = 2.0  # two neighbouring walls' ceiling lines are the ceiling's own corner
+# where both end within this of where they cross (0: off) ...
+CEILING_CORNER_OFF = 1.1  # ... and a foot under one sets the ceiling's height where that puts
+# it this factor or more off the plane's; then a wall with no line at it moves onto such a
+# line of its own (its corner with a neighbour on its line)
+
+
+def _ceiling_corner_pairs(poly, edges):
+    """(i, a, b) for each corner of the outline where wall i's ceiling line ``a`` and
+    the next wall's ``b`` (directions within EDGE_DIR_DEG, middles in the walls' views,
+    each EDGE_MIN_DEG long) end within CEILING_CORNER_DEG of where the two cross: whatever
+    the ceiling's height, the room's own ceiling edges meet at its corners, while a
+    door's lintel or a picture rail stops short of them."""
+    n = len(poly)
+    frames = [_wall_frame(poly, i) for i in range(n)]
+    ceil = ~edges["floor"] & (edges["span"] >= math.radians(EDGE_MIN_DEG))
+    cosd = math.cos(math.radians(EDGE_DIR_DEG))
+    tol = math.radians(CEILING_CORNER_DEG)
+
+    def lines(f):
+        s, v = _arc(f[2], f[3])
+        return np.flatnonzero(ceil & ((edges["lon"] - s) % (2 * math.pi) < v) &
+                              (edges["normal"] @ f[0] > cosd))
+
+    def off(lon, ends):  # (A, B) crossings' longitudes to the nearer of each line's ends
+        return np.abs((ends - lon[..., None] + math.pi) % (2 * math.pi) - math.pi).min(-1)
+
+    out = []
+    for i in range(n):
+        f, g = frames[i], frames[(i + 1) % n]
+        if f is None or g is None or abs(f[0] @ g[0]) > math.cos(math.radians(EDGE_NEIGHBOUR_DEG)):
+            continue
+        la, lb = lines(f), lines(g)
+        if not len(la) or not len(lb):
+            continue
+        na, nb = edges["normal"][la][:, None, :], edges["normal"][lb][None, :, :]
+        ka, kb = edges["k"][la][:, None], edges["k"][lb][None, :]
+        det = na[..., 0] * nb[..., 1] - na[..., 1] * nb[..., 0]  # (the walls >= 20° apart)
+        px = (ka * nb[..., 1] - na[..., 1] * kb) / det
+        pz = (na[..., 0] * kb - ka * nb[..., 0]) / det
+        lon = np.arctan2(px, -pz)
+        ok = (off(lon, edges["ends"][la][:, None, :]) <= tol) & \
+            (off(lon, edges["ends"][lb][None, :, :]) <= tol)
+        out.extend((i, int(la[s]), int(lb[t])) for s, t in zip(*np.nonzero(ok)))
+    return out
+
+
+def _near_foot(edges, f, view, fy, cy):
+    """Wall frame ``f``'s foot: the nearest floor line along it (:func:`_wall_lines`)
+    with those within EDGE_TOL of it spanning EDGE_PAIR_CEILING_SHARE of ``view``, as
+    its distance, or None."""
+    idx = _wall_lines(edges, *f, fy, cy)
+    fl = idx[edges["floor"][idx]]
+    if not len(fl):
+        return None
+    logf, span = np.log(edges["k"][fl] * fy), edges["span"][fl]
+    agree = np.abs(logf[None, :] - logf[:, None]) < EDGE_TOL
+    ok = agree.astype(float) @ span >= EDGE_PAIR_CEILING_SHARE * view
+    if not ok.any():
+        return None
+    return _mean_distance(logf, span, agree[np.flatnonzero(ok)[np.argmin(logf[ok])]])
+
+
+def _ceiling_from_corners(poly, edges, fy, cy):
+    """The ceiling's height above the camera from the feet under the ceiling lines that
+    meet at the outline's corners (:func:`_ceiling_corner_pairs`): for each such wall
+    that stands on its foot (:func:`_near_foot`, within EDGE_TOL), the foot's distance
+    over its line's k. Their median replaces ``cy`` where they agree within 2·EDGE_TOL
+    and lie CEILING_CORNER_OFF or more off it; else ``cy``. The hotel photo's ceiling
+    plane is 25 % low: there the balcony door wall's foot pairs with its lintel's line
+    at the plane's height, while its ceiling line meets the bed wall's cornice at the
+    corner the photo shows, 1.30 camera heights up over that foot."""
+    if not CEILING_CORNER_DEG or edges is None or not len(edges["k"]) or len(poly) < 4:
+        return cy
+    n = len(poly)
+    lon = np.arctan2(poly[:, 0], -poly[:, 1])
+    vals = {}
+    for i, a, b in _ceiling_corner_pairs(poly, edges):
+        for w, line in ((i, a), ((i + 1) % n, b)):
+            f = _wall_frame(poly, w)
+            d = _near_foot(edges, f, _arc(lon[w], lon[(w + 1) % n])[1], fy, cy)
+            if d is not None and abs(math.log(d / f[1])) < EDGE_TOL:  # the wall on it
+                vals[(w, line)] = math.log(d / edges["k"][line])
+    if not vals:
+        return cy
+    v = np.array(list(vals.values()))
+    if v.max() - v.min() > 2 * EDGE_TOL or \
+            abs(np.median(v) - math.log(cy)) < math.log(CEILING_CORNER_OFF):
+        return cy
+    return float(math.exp(np.median(v)))
+
+
+def _onto_ceiling_corners(poly, edges, fy, cy):
+    """The outline with each wall that no line of the image places (none along it within
+    EDGE_TOL of its distance) moved onto its ceiling line where that meets, at a corner
+    (:func:`_ceiling_corner_pairs`), the ceiling line of a neighbour that stands on it
+    (within EDGE_TOL, taken at ``cy``), up to EDGE_WINDOW_WIDE nearer or farther, where
+    the lines at that distance cover EDGE_CEILING_ALONE of the wall's view as moved: the
+    corner then lies where the photo shows it, however far the network put the wall
+    (the hotel photo's bed wall, hidden at its foot by the beds: 6.1 m -> 3.3 m)."""
+    poly = np.asarray(poly, float)
+    for _ in range(len(poly)):
+        n = len(poly)
+        moved = False
+        for i, a, b in _ceiling_corner_pairs(poly, edges):
+            for w, line, other, o_line in ((i, a, (i + 1) % n, b), ((i + 1) % n, b, i, a)):
+                f, g = _wall_frame(poly, w), _wall_frame(poly, other)
+                if abs(math.log(edges["k"][o_line] * cy / g[1])) >= EDGE_TOL:
+                    continue  # the neighbour is not on its ceiling line
+                d_new = float(edges["k"][line] * cy)
+                idx = _wall_lines(edges, *f, fy, cy)
+                dist = edges["k"][idx] * np.where(edges["floor"][idx], fy, cy)
+                if (np.abs(np.log(dist / f[1])) < EDGE_TOL).any() or \
+                        not EDGE_TOL <= abs(math.log(d_new / f[1])) <= math.log(EDGE_WINDOW_WIDE):
+                    continue  # lines place it, it is there already, or too far off
+                prev = _edge_line(poly[(w - 1) % n], poly[w])
+                nxt = _edge_line(poly[(w + 1) % n], poly[(w + 2) % n])
+                cand = _moved_wall(poly, w, prev, (f[0], -d_new), nxt)
+                if cand is not None:
+                    c = _wall_lines(edges, f[0], d_new, *_wall_frame(cand, w)[2:], fy, cy)
+                    c = c[~edges["floor"][c] &
+                          (np.abs(np.log(edges["k"][c] * cy / d_new)) < EDGE_TOL)]
+                    start, view = _arc(*_wall_frame(cand, w)[2:])
+                    if _covered(edges["ends"][c], start, view) < EDGE_CEILING_ALONE:
+                        continue  # too little of the wall's view on its line
+                if cand is not None:
+                    poly, moved = cand, True
+                    break
+            if moved:
+                break
+        if not moved:
+            break
+    return poly
 
 
 EDGE_JOG_MAX = 1.0  # a jog this short (camera heights) under one straight ceiling edge goes

@@ -1444,6 +1444,68 @@ def test_a_ceiling_line_across_a_corner_cuts_it_into_a_chamfer():
                                                  [1.5, 1.5], [-1.0, 1.5], [-2.0, 0.5]]) < 1e-9
 
 
+def test_ceiling_lines_meeting_at_a_corner_set_the_ceiling_and_bring_a_far_wall_in():
+    """RECT under a ceiling 1.5 above the camera (floor 1 below), its left wall x = -2
+    hidden at its foot (beds) and put 1.9x too far by the network (x = -3.8), the ceiling
+    plane 25 % low (1.125). The left wall's ceiling line and the front wall's (z = -3)
+    end where the two cross, at the room's corner (-2, -3), seen at -33.7° whatever the
+    ceiling's height (:func:`_ceiling_corner_pairs`); the front wall's foot at 3 over its
+    line's k (2) gives the ceiling's height, 1.5 (:func:`_ceiling_from_corners`), and at
+    that height the left wall's line lies at 2: the wall moves there, 1.9x nearer,
+    past EDGE_WINDOW (:func:`_onto_ceiling_corners`), though not 2.5x (x = -5, over
+    EDGE_WINDOW_WIDE), nor where its line covers 40 % of its view only. The height stays with a
+    front line that stops 14° short of the corner (a door's lintel), with the plane only
+    5 % off, with two feet that disagree, with the front wall not on its foot (a
+    bench's, 10 % in front), or with the switch off; the wall stays where a
+    line places it, or where its neighbour is not on its own ceiling line."""
+    from popup_cli import layout as L
+    far = np.array([[-3.8, -3.0], [2.5, -3.0], [2.5, 1.5], [-3.8, 1.5]])
+    left = ((-1.0, 0.0), 2.0, False, -80.3, 93.2)  # ceiling line, lon -126.9° to -33.7°
+    front = ((0.0, -1.0), 3.0, False, 3.05, 73.5)  # lon -33.7° to 39.8°
+    foot = ((0.0, -1.0), 3.0, True, 0.0, 30.0)
+    edges = _edges([left, front, foot])
+    assert L._ceiling_corner_pairs(far, edges) == [(3, 0, 1)]
+    cy = L._ceiling_from_corners(far, edges, 1.0, 1.125)
+    assert cy == pytest.approx(1.5)
+    got = L._onto_ceiling_corners(far, edges, 1.0, cy)
+    assert _corner_error(got, RECT) < 1e-9, got
+    lintel = _edges([left, ((0.0, -1.0), 3.0, False, 9.9, 59.7), foot])  # from -20°
+    assert L._ceiling_corner_pairs(far, lintel) == []
+    assert L._ceiling_from_corners(far, lintel, 1.0, 1.125) == 1.125
+    assert L._ceiling_from_corners(far, edges, 1.0, 1.5 / 1.05) == 1.5 / 1.05
+    other = _edges([left, front, foot, ((-1.0, 0.0), 3.8, True, -80.0, 30.0)])  # 2.85
+    assert L._ceiling_from_corners(far, other, 1.0, 1.125) == 1.125
+    nearer = _edges([left, front, ((0.0, -1.0), 2.7, True, 0.0, 30.0)])  # 10 % in front
+    assert L._ceiling_from_corners(far, nearer, 1.0, 1.125) == 1.125  # (not on it)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(L, "CEILING_CORNER_DEG", 0.0)
+        assert L._ceiling_from_corners(far, edges, 1.0, 1.125) == 1.125
+    farther = far.copy()
+    farther[[0, 3], 0] = -5.0
+    np.testing.assert_array_equal(L._onto_ceiling_corners(farther, edges, 1.0, 1.5), farther)
+    short = _edges([((-1.0, 0.0), 2.0, False, -52.35, 37.3), front, foot])  # to -71°
+    assert L._ceiling_corner_pairs(far, short) == [(3, 0, 1)]
+    np.testing.assert_array_equal(L._onto_ceiling_corners(far, short, 1.0, 1.5), far)
+    placed = _edges([left, front, foot, ((-1.0, 0.0), 3.8, True, -80.0, 20.0)])
+    np.testing.assert_array_equal(L._onto_ceiling_corners(far, placed, 1.0, 1.5), far)
+    off = far.copy()
+    off[:2, 1] = -3.3  # the front wall 10 % beyond its ceiling line
+    np.testing.assert_array_equal(L._onto_ceiling_corners(off, edges, 1.0, 1.5), off)
+    # the whole pass (_column_polygon) from the network's distances to the far wall
+    edges.update(v_lon=np.zeros(0), v_lat=np.zeros((0, 2)))
+
+    def outline():
+        out = L._column_polygon(_column_distances(far), 1.0, 1.125, 1.0, True, "auto", True,
+                                True, wall_directions=[0.0, 90.0], edges=edges)
+        return np.array(out["polygon"]), out["ceiling_y"]
+    poly, ceiling = outline()
+    assert _corner_error(poly, RECT) < 1e-3 and ceiling == pytest.approx(1.5), poly
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(L, "CEILING_CORNER_DEG", 0.0)
+        poly, ceiling = outline()
+        assert _corner_error(poly, far) < 1e-3 and ceiling == pytest.approx(1.125), poly
+
+
 def test_fill_notches_fills_a_corner_behind_furniture_under_the_ceiling_edge():
     """A notch at a corner of the column outline (a wardrobe standing there) goes where
     the ceiling edge of either wall runs on behind it; a room's own inner corner, whose
