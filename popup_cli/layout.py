@@ -1248,8 +1248,10 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
             moved = onto_edges(cy)
         corners = _ceiling_from_corners(moved, edges, fy, cy)
         if corners != cy:  # the ceiling lines meeting at the corners say another height
-            cy = corners
-            moved = _onto_ceiling_corners(onto_edges(cy), edges, fy, cy)
+            again = _onto_ceiling_corners(onto_edges(corners), edges, fy, corners)
+            if _support_share(edge_support(again, edges, fy, corners)) >= \
+                    _support_share(edge_support(moved, edges, fy, cy)) + CEILING_CORNER_GAIN:
+                cy, moved = corners, again
         poly = moved
         if EDGE_SLIVERS:  # a wall the edges' moves left a few centimetres long goes
             poly = _drop_slivers(poly, SLIVER * fy)
@@ -1853,7 +1855,16 @@ CEILING_CORNER_DEG = 2.0  # two neighbouring walls' ceiling lines are the ceilin
 # where both end within this of where they cross (0: off) ...
 CEILING_CORNER_OFF = 1.1  # ... and a foot under one sets the ceiling's height where that puts
 # it this factor or more off the plane's; then a wall with no line at it moves onto such a
-# line of its own (its corner with a neighbour on its line)
+# line of its own (its corner with a neighbour on its line) ...
+CEILING_CORNER_GAIN = 0.05  # ... where the photo's lines then confirm this much more of the
+# walls' view (edge_support; -1: whatever they confirm)
+
+
+def _support_share(support):
+    """The share of the walls' view that the photo's lines confirm, from
+    :func:`edge_support`'s rows (either the foot or the ceiling edge; the layout's
+    ``photo_edges``)."""
+    return float((support[:, 2] * support[:, 3]).sum() / max(support[:, 3].sum(), 1e-12))
 
 
 def _ceiling_corner_pairs(poly, edges):
@@ -2906,8 +2917,7 @@ def _result(poly, fy, cy, scale, metric, mode, manhattan_frame, ceiling_seen, ed
             "perimeter": _num(sum(w_["length"] for w_ in walls)),
             "mode": mode, "ceiling_seen": bool(ceiling_seen),
             "unit_scale": float(scale),
-            **({} if support is None else {"photo_edges": round(float(
-                (support[:, 2] * support[:, 3]).sum() / max(support[:, 3].sum(), 1e-12)), 3)})}
+            **({} if support is None else {"photo_edges": round(_support_share(support), 3)})}
 
 
 EDGE_SUPPORT_TOL = 0.03  # an image line lies on a wall's floor or ceiling edge within this

@@ -1457,7 +1457,9 @@ def test_ceiling_lines_meeting_at_a_corner_set_the_ceiling_and_bring_a_far_wall_
     front line that stops 14° short of the corner (a door's lintel), with the plane only
     5 % off, with two feet that disagree, with the front wall not on its foot (a
     bench's, 10 % in front), or with the switch off; the wall stays where a
-    line places it, or where its neighbour is not on its own ceiling line."""
+    line places it, or where its neighbour is not on its own ceiling line. Through
+    :func:`_column_polygon` the same, and nothing where the new height would not have
+    the photo's lines confirm CEILING_CORNER_GAIN more of the walls' view."""
     from popup_cli import layout as L
     far = np.array([[-3.8, -3.0], [2.5, -3.0], [2.5, 1.5], [-3.8, 1.5]])
     left = ((-1.0, 0.0), 2.0, False, -80.3, 93.2)  # ceiling line, lon -126.9° to -33.7°
@@ -1500,10 +1502,11 @@ def test_ceiling_lines_meeting_at_a_corner_set_the_ceiling_and_bring_a_far_wall_
         return np.array(out["polygon"]), out["ceiling_y"]
     poly, ceiling = outline()
     assert _corner_error(poly, RECT) < 1e-3 and ceiling == pytest.approx(1.5), poly
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(L, "CEILING_CORNER_DEG", 0.0)
-        poly, ceiling = outline()
-        assert _corner_error(poly, far) < 1e-3 and ceiling == pytest.approx(1.125), poly
+    for name, value in (("CEILING_CORNER_DEG", 0.0), ("CEILING_CORNER_GAIN", 1.01)):
+        with pytest.MonkeyPatch.context() as mp:  # off; or the lines must confirm more
+            mp.setattr(L, name, value)
+            poly, ceiling = outline()
+            assert _corner_error(poly, far) < 1e-3 and ceiling == pytest.approx(1.125), poly
 
 
 def test_fill_notches_fills_a_corner_behind_furniture_under_the_ceiling_edge():
