@@ -1248,10 +1248,10 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
             moved = onto_edges(cy)
         corners = _ceiling_from_corners(moved, edges, fy, cy)
         if corners != cy:  # the ceiling lines meeting at the corners say another height
-            again = _onto_ceiling_corners(onto_edges(corners), edges, fy, corners)
+            again = onto_edges(corners)  # (judged before the walls it would then move)
             if _support_share(edge_support(again, edges, fy, corners)) >= \
                     _support_share(edge_support(moved, edges, fy, cy)) + CEILING_CORNER_GAIN:
-                cy, moved = corners, again
+                cy, moved = corners, _onto_ceiling_corners(again, edges, fy, corners)
         poly = moved
         if EDGE_SLIVERS:  # a wall the edges' moves left a few centimetres long goes
             poly = _drop_slivers(poly, SLIVER * fy)
@@ -1804,22 +1804,27 @@ def _ceiling_alone(edges, idx, d0, cy, view):
     return _mean_distance(logd, span, agree[j])
 
 
-def _foot_offset(edges, idx, fy, view):
+def _foot_offset(edges, idx, fy, view, share=None, top=True):
     """A wall's distance from its foot alone, where :func:`_edge_offset` finds no
     ceiling edge, or None: the nearest floor line among ``idx`` (taken at −fy, with
     those within EDGE_TOL of it) spanning EDGE_FOOT_SHARE of ``view`` radians
     (EDGE_FOOT_SHARE_SHARP with sharp lines) whose baseboard top (floor lines EDGE_TOL
     to EDGE_FLOOR_RISE beyond) spans EDGE_MIN_DEG. A floor edge alone is a bench's foot
-    as often as a wall's; a long one with the line of a baseboard above it is a wall's."""
+    as often as a wall's; a long one with the line of a baseboard above it is a wall's.
+    ``share`` instead of EDGE_FOOT_SHARE(_SHARP), and without the baseboard's line
+    (``top=False``): the nearest floor line of that span, a foot under its wall's
+    ceiling line (:func:`_ceiling_from_corners`)."""
     idx = idx[edges["floor"][idx]]
     if not len(idx):
         return None
     logd, span = np.log(edges["k"][idx] * fy), edges["span"][idx]
     diff = logd[None, :] - logd[:, None]
     agree = np.abs(diff) < EDGE_TOL
-    top = (diff >= EDGE_TOL) & (diff < math.log(EDGE_FLOOR_RISE))
-    share = EDGE_FOOT_SHARE_SHARP if edges.get("sharp") else EDGE_FOOT_SHARE
-    ok = (agree @ span >= share * view) & (top @ span >= math.radians(EDGE_MIN_DEG))
+    above = (diff >= EDGE_TOL) & (diff < math.log(EDGE_FLOOR_RISE))
+    if share is None:
+        share = EDGE_FOOT_SHARE_SHARP if edges.get("sharp") else EDGE_FOOT_SHARE
+    ok = (agree @ span >= share * view) & \
+        ((above @ span >= math.radians(EDGE_MIN_DEG)) if top else True)
     if not ok.any():
         return None
     i = np.flatnonzero(ok)[np.argmin(logd[ok])]
@@ -1875,7 +1880,7 @@ def _ceiling_corner_pairs(poly, edges):
     door's lintel or a picture rail stops short of them."""
     n = len(poly)
     frames = [_wall_frame(poly, i) for i in range(n)]
-    ceil = ~edges["floor"] & (edges["span"] >= math.radians(EDGE_MIN_DEG))
+    ceil = ~edges["floor"] & (edges["span"] >= math.radians(EDGE_MIN_DEG)) & (edges["k"] > 1e-9)
     cosd = math.cos(math.radians(EDGE_DIR_DEG))
     tol = math.radians(CEILING_CORNER_DEG)
 
@@ -1907,47 +1912,34 @@ def _ceiling_corner_pairs(poly, edges):
     return out
 
 
-def _near_foot(edges, f, view, fy, cy):
-    """Wall frame ``f``'s foot: the nearest floor line along it (:func:`_wall_lines`)
-    with those within EDGE_TOL of it spanning EDGE_PAIR_CEILING_SHARE of ``view``, as
-    its distance, or None."""
-    idx = _wall_lines(edges, *f, fy, cy)
-    fl = idx[edges["floor"][idx]]
-    if not len(fl):
-        return None
-    logf, span = np.log(edges["k"][fl] * fy), edges["span"][fl]
-    agree = np.abs(logf[None, :] - logf[:, None]) < EDGE_TOL
-    ok = agree.astype(float) @ span >= EDGE_PAIR_CEILING_SHARE * view
-    if not ok.any():
-        return None
-    return _mean_distance(logf, span, agree[np.flatnonzero(ok)[np.argmin(logf[ok])]])
-
-
 def _ceiling_from_corners(poly, edges, fy, cy):
     """The ceiling's height above the camera from the feet under the ceiling lines that
     meet at the outline's corners (:func:`_ceiling_corner_pairs`): for each such wall
-    that stands on its foot (:func:`_near_foot`, within EDGE_TOL), the foot's distance
-    over its line's k. Their median replaces ``cy`` where they agree within 2·EDGE_TOL
-    and lie CEILING_CORNER_OFF or more off it; else ``cy``. The hotel photo's ceiling
+    that stands on its foot (its nearest floor line, with those within EDGE_TOL of it
+    spanning EDGE_PAIR_CEILING_SHARE of its view: :func:`_foot_offset`; the wall within
+    EDGE_TOL of it), the foot's distance over its line's k. Their median replaces ``cy``
+    where they agree within 2·EDGE_TOL and lie CEILING_CORNER_OFF to EDGE_WINDOW off it;
+    else ``cy``. The hotel photo's ceiling
     plane is 25 % low: there the balcony door wall's foot pairs with its lintel's line
     at the plane's height, while its ceiling line meets the bed wall's cornice at the
     corner the photo shows, 1.30 camera heights up over that foot."""
     if not CEILING_CORNER_DEG or edges is None or not len(edges["k"]) or len(poly) < 4:
         return cy
     n = len(poly)
-    lon = np.arctan2(poly[:, 0], -poly[:, 1])
     vals = {}
     for i, a, b in _ceiling_corner_pairs(poly, edges):
         for w, line in ((i, a), ((i + 1) % n, b)):
             f = _wall_frame(poly, w)
-            d = _near_foot(edges, f, _arc(lon[w], lon[(w + 1) % n])[1], fy, cy)
+            d = _foot_offset(edges, _wall_lines(edges, *f, fy, cy), fy, _arc(f[2], f[3])[1],
+                             share=EDGE_PAIR_CEILING_SHARE, top=False)
             if d is not None and abs(math.log(d / f[1])) < EDGE_TOL:  # the wall on it
                 vals[(w, line)] = math.log(d / edges["k"][line])
     if not vals:
         return cy
     v = np.array(list(vals.values()))
+    off = abs(float(np.median(v)) - math.log(cy))
     if v.max() - v.min() > 2 * EDGE_TOL or \
-            abs(np.median(v) - math.log(cy)) < math.log(CEILING_CORNER_OFF):
+            not math.log(CEILING_CORNER_OFF) <= off <= math.log(EDGE_WINDOW):
         return cy
     return float(math.exp(np.median(v)))
 
@@ -1970,23 +1962,25 @@ def _onto_ceiling_corners(poly, edges, fy, cy):
                 if abs(math.log(edges["k"][o_line] * cy / g[1])) >= EDGE_TOL:
                     continue  # the neighbour is not on its ceiling line
                 d_new = float(edges["k"][line] * cy)
+                if not EDGE_TOL <= abs(math.log(d_new / f[1])) <= math.log(EDGE_WINDOW_WIDE):
+                    continue  # there already, or too far off
                 idx = _wall_lines(edges, *f, fy, cy)
+                view = _arc(f[2], f[3])[1]
                 dist = edges["k"][idx] * np.where(edges["floor"][idx], fy, cy)
                 if (np.abs(np.log(dist / f[1])) < EDGE_TOL).any() or \
-                        not EDGE_TOL <= abs(math.log(d_new / f[1])) <= math.log(EDGE_WINDOW_WIDE):
-                    continue  # lines place it, it is there already, or too far off
+                        _edge_offset(edges, idx, fy, cy, view) is not None:
+                    continue  # a line places it, or its edges keep it (EDGE_BRACKET)
                 prev = _edge_line(poly[(w - 1) % n], poly[w])
                 nxt = _edge_line(poly[(w + 1) % n], poly[(w + 2) % n])
-                cand = _moved_wall(poly, w, prev, (f[0], -d_new), nxt)
-                if cand is not None:
-                    c = _wall_lines(edges, f[0], d_new, *_wall_frame(cand, w)[2:], fy, cy)
-                    c = c[~edges["floor"][c] &
-                          (np.abs(np.log(edges["k"][c] * cy / d_new)) < EDGE_TOL)]
-                    start, view = _arc(*_wall_frame(cand, w)[2:])
-                    if _covered(edges["ends"][c], start, view) < EDGE_CEILING_ALONE:
-                        continue  # too little of the wall's view on its line
-                if cand is not None:
-                    poly, moved = cand, True
+                cand = _moved_wall(poly, w, prev, (f[0], -d_new), nxt) \
+                    if _meets(prev, nxt, f[0]) else None
+                if cand is None:
+                    continue
+                h = _wall_frame(cand, w)
+                c = _wall_lines(edges, f[0], d_new, h[2], h[3], fy, cy)
+                c = c[~edges["floor"][c] & (np.abs(np.log(edges["k"][c] * cy / d_new)) < EDGE_TOL)]
+                if _covered(edges["ends"][c], *_arc(h[2], h[3])) >= EDGE_CEILING_ALONE:
+                    poly, moved = cand, True  # (else too little of its view on its line)
                     break
             if moved:
                 break

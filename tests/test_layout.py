@@ -1455,9 +1455,11 @@ def test_ceiling_lines_meeting_at_a_corner_set_the_ceiling_and_bring_a_far_wall_
     past EDGE_WINDOW (:func:`_onto_ceiling_corners`), though not 2.5x (x = -5, over
     EDGE_WINDOW_WIDE), nor where its line covers 40 % of its view only. The height stays with a
     front line that stops 14° short of the corner (a door's lintel), with the plane only
-    5 % off, with two feet that disagree, with the front wall not on its foot (a
+    5 % off or 60 % off (past EDGE_WINDOW), with two feet that disagree, with the front wall not on its foot (a
     bench's, 10 % in front), or with the switch off; the wall stays where a
-    line places it, or where its neighbour is not on its own ceiling line. Through
+    line places it or its edges keep it (between a ceiling line and a foot, within
+    EDGE_BRACKET), or where its neighbour is not on its own ceiling line; the pair's
+    other wall (the right one, put at 4.75) comes in as the left one does. Through
     :func:`_column_polygon` the same, and nothing where the new height would not have
     the photo's lines confirm CEILING_CORNER_GAIN more of the walls' view."""
     from popup_cli import layout as L
@@ -1475,6 +1477,7 @@ def test_ceiling_lines_meeting_at_a_corner_set_the_ceiling_and_bring_a_far_wall_
     assert L._ceiling_corner_pairs(far, lintel) == []
     assert L._ceiling_from_corners(far, lintel, 1.0, 1.125) == 1.125
     assert L._ceiling_from_corners(far, edges, 1.0, 1.5 / 1.05) == 1.5 / 1.05
+    assert L._ceiling_from_corners(far, edges, 1.0, 1.5 / 1.6) == 1.5 / 1.6  # past EDGE_WINDOW
     other = _edges([left, front, foot, ((-1.0, 0.0), 3.8, True, -80.0, 30.0)])  # 2.85
     assert L._ceiling_from_corners(far, other, 1.0, 1.125) == 1.125
     nearer = _edges([left, front, ((0.0, -1.0), 2.7, True, 0.0, 30.0)])  # 10 % in front
@@ -1490,6 +1493,16 @@ def test_ceiling_lines_meeting_at_a_corner_set_the_ceiling_and_bring_a_far_wall_
     np.testing.assert_array_equal(L._onto_ceiling_corners(far, short, 1.0, 1.5), far)
     placed = _edges([left, front, foot, ((-1.0, 0.0), 3.8, True, -80.0, 20.0)])
     np.testing.assert_array_equal(L._onto_ceiling_corners(far, placed, 1.0, 1.5), far)
+    bracket = _edges([left, front, foot, ((-1.0, 0.0), 3.7, False, -80.0, 30.0),
+                      ((-1.0, 0.0), 3.9, True, -80.0, 30.0)])  # 2.7 % in front, 2.6 % beyond
+    np.testing.assert_array_equal(L._onto_ceiling_corners(far, bracket, 1.0, 1.5), far)
+    # the other wall of the pair: the right wall x = 2.5 put at 4.75 comes in the same way
+    right = _edges([front, foot, ((1.0, 0.0), 2.5, False, 80.4, 81.2)])  # 39.8° to 121°
+    far_right = np.array([[-2.0, -3.0], [4.75, -3.0], [4.75, 1.5], [-2.0, 1.5]])
+    assert L._ceiling_corner_pairs(far_right, right) == [(0, 0, 2)]
+    assert L._ceiling_from_corners(far_right, right, 1.0, 1.125) == pytest.approx(1.5)
+    got = L._onto_ceiling_corners(far_right, right, 1.0, 1.5)
+    assert _corner_error(got, RECT) < 1e-9, got
     off = far.copy()
     off[:2, 1] = -3.3  # the front wall 10 % beyond its ceiling line
     np.testing.assert_array_equal(L._onto_ceiling_corners(off, edges, 1.0, 1.5), off)
