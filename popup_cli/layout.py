@@ -1246,13 +1246,13 @@ def _column_polygon(dist, fy, cy, scale, metric, mode, manhattan_frame, ceiling_
             # enough of the feet that place walls: the ceiling plane is off by their factor
             cy *= float(np.median(factors))
             moved = onto_edges(cy)
-        corners = _ceiling_from_corners(moved, edges, fy, cy)
+        corners, window = _ceiling_from_corners(moved, edges, fy, cy), EDGE_CEILING_ALONE_WINDOW
         if corners != cy:  # the ceiling lines meeting at the corners say another height
             again = onto_edges(corners)  # (judged before the walls it would then move)
             if _support_share(edge_support(again, edges, fy, corners)) >= \
                     _support_share(edge_support(moved, edges, fy, cy)) + CEILING_CORNER_GAIN:
-                cy, moved = corners, _onto_ceiling_corners(again, edges, fy, corners)
-        poly = moved
+                cy, moved, window = corners, again, EDGE_WINDOW_WIDE  # the network is off
+        poly = _onto_ceiling_corners(moved, edges, fy, cy, window)
         if EDGE_SLIVERS:  # a wall the edges' moves left a few centimetres long goes
             poly = _drop_slivers(poly, SLIVER * fy)
     if len(poly) < 3 or not point_in_polygon(poly, 0.0, 0.0):
@@ -1859,8 +1859,9 @@ def _covered(ends, lon_a, view):
 CEILING_CORNER_DEG = 2.0  # two neighbouring walls' ceiling lines are the ceiling's own corner
 # where both end within this of where they cross (0: off) ...
 CEILING_CORNER_OFF = 1.1  # ... and a foot under one sets the ceiling's height where that puts
-# it this factor or more off the plane's; then a wall with no line at it moves onto such a
-# line of its own (its corner with a neighbour on its line) ...
+# it this factor or more off the plane's; a wall with no line at it moves onto such a line of
+# its own (its corner with a neighbour on its line) up to EDGE_CEILING_ALONE_WINDOW, or
+# EDGE_WINDOW_WIDE with a height so set ...
 CEILING_CORNER_GAIN = 0.05  # ... where the photo's lines then confirm this much more of the
 # walls' view (edge_support; -1: whatever they confirm)
 
@@ -1944,15 +1945,24 @@ def _ceiling_from_corners(poly, edges, fy, cy):
     return float(math.exp(np.median(v)))
 
 
-def _onto_ceiling_corners(poly, edges, fy, cy):
+def _onto_ceiling_corners(poly, edges, fy, cy, window=EDGE_CEILING_ALONE_WINDOW):
     """The outline with each wall that no line of the image places (none along it within
-    EDGE_TOL of its distance) moved onto its ceiling line where that meets, at a corner
+    EDGE_TOL of its distance, and no ceiling edge with a foot, :func:`_edge_offset`)
+    moved onto its ceiling line where that meets, at a corner
     (:func:`_ceiling_corner_pairs`), the ceiling line of a neighbour that stands on it
-    (within EDGE_TOL, taken at ``cy``), up to EDGE_WINDOW_WIDE nearer or farther, where
-    the lines at that distance cover EDGE_CEILING_ALONE of the wall's view as moved: the
-    corner then lies where the photo shows it, however far the network put the wall
-    (the hotel photo's bed wall, hidden at its foot by the beds: 6.1 m -> 3.3 m)."""
+    (within EDGE_TOL, taken at ``cy``), up to ``window`` nearer or farther, where the
+    lines at that distance cover EDGE_CEILING_ALONE of the wall's view as moved and both
+    neighbours meet it (:func:`_meets`). A ceiling edge alone needs the columns'
+    distances to agree (:func:`_ceiling_alone`); one that meets the next wall's at the
+    corner the photo shows does not: 5-10 % moves on a network's maps (popup synth
+    rooms at 512 columns), and with ``window`` EDGE_WINDOW_WIDE, where the ceiling's
+    height was found off (:func:`_ceiling_from_corners`), a wall however far the network
+    put it (the hotel photo's bed wall, hidden at its foot by the beds: 6.1 m -> 3.3
+    m). EDGE_CEILING_ALONE_WINDOW (1.2) keeps a stepped ceiling's lower outline, 1.4x
+    in front of its wall, from taking it."""
     poly = np.asarray(poly, float)
+    if not CEILING_CORNER_DEG or edges is None or not len(edges["k"]) or len(poly) < 4:
+        return poly
     for _ in range(len(poly)):
         n = len(poly)
         moved = False
@@ -1962,7 +1972,7 @@ def _onto_ceiling_corners(poly, edges, fy, cy):
                 if abs(math.log(edges["k"][o_line] * cy / g[1])) >= EDGE_TOL:
                     continue  # the neighbour is not on its ceiling line
                 d_new = float(edges["k"][line] * cy)
-                if not EDGE_TOL <= abs(math.log(d_new / f[1])) <= math.log(EDGE_WINDOW_WIDE):
+                if not EDGE_TOL <= abs(math.log(d_new / f[1])) <= math.log(window):
                     continue  # there already, or too far off
                 idx = _wall_lines(edges, *f, fy, cy)
                 view = _arc(f[2], f[3])[1]

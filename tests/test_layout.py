@@ -1452,8 +1452,11 @@ def test_ceiling_lines_meeting_at_a_corner_set_the_ceiling_and_bring_a_far_wall_
     ceiling's height (:func:`_ceiling_corner_pairs`); the front wall's foot at 3 over its
     line's k (2) gives the ceiling's height, 1.5 (:func:`_ceiling_from_corners`), and at
     that height the left wall's line lies at 2: the wall moves there, 1.9x nearer,
-    past EDGE_WINDOW (:func:`_onto_ceiling_corners`), though not 2.5x (x = -5, over
-    EDGE_WINDOW_WIDE), nor where its line covers 40 % of its view only. The height stays with a
+    past EDGE_WINDOW (:func:`_onto_ceiling_corners`, EDGE_WINDOW_WIDE where the height
+    was found off), though not 2.5x (x = -5), nor where its line covers 40 % of its
+    view only; at the plane's own height the window is EDGE_CEILING_ALONE_WINDOW (1.2:
+    a wall 15 % far comes in, also through :func:`_column_polygon`, whose columns'
+    distances would keep it from a ceiling edge alone). The height stays with a
     front line that stops 14° short of the corner (a door's lintel), with the plane only
     5 % off or 60 % off (past EDGE_WINDOW), with two feet that disagree, with the front wall not on its foot (a
     bench's, 10 % in front), or with the switch off; the wall stays where a
@@ -1463,6 +1466,7 @@ def test_ceiling_lines_meeting_at_a_corner_set_the_ceiling_and_bring_a_far_wall_
     :func:`_column_polygon` the same, and nothing where the new height would not have
     the photo's lines confirm CEILING_CORNER_GAIN more of the walls' view."""
     from popup_cli import layout as L
+    wide = L.EDGE_WINDOW_WIDE  # (the window where the height was found off)
     far = np.array([[-3.8, -3.0], [2.5, -3.0], [2.5, 1.5], [-3.8, 1.5]])
     left = ((-1.0, 0.0), 2.0, False, -80.3, 93.2)  # ceiling line, lon -126.9° to -33.7°
     front = ((0.0, -1.0), 3.0, False, 3.05, 73.5)  # lon -33.7° to 39.8°
@@ -1471,8 +1475,13 @@ def test_ceiling_lines_meeting_at_a_corner_set_the_ceiling_and_bring_a_far_wall_
     assert L._ceiling_corner_pairs(far, edges) == [(3, 0, 1)]
     cy = L._ceiling_from_corners(far, edges, 1.0, 1.125)
     assert cy == pytest.approx(1.5)
-    got = L._onto_ceiling_corners(far, edges, 1.0, cy)
+    got = L._onto_ceiling_corners(far, edges, 1.0, cy, wide)
     assert _corner_error(got, RECT) < 1e-9, got
+    # with the height the plane's, EDGE_CEILING_ALONE_WINDOW: a wall 15 % far comes in
+    near = far.copy()
+    near[[0, 3], 0] = -2.3
+    np.testing.assert_array_equal(L._onto_ceiling_corners(far, edges, 1.0, 1.5), far)
+    assert _corner_error(L._onto_ceiling_corners(near, edges, 1.0, 1.5), RECT) < 1e-9
     lintel = _edges([left, ((0.0, -1.0), 3.0, False, 9.9, 59.7), foot])  # from -20°
     assert L._ceiling_corner_pairs(far, lintel) == []
     assert L._ceiling_from_corners(far, lintel, 1.0, 1.125) == 1.125
@@ -1487,25 +1496,25 @@ def test_ceiling_lines_meeting_at_a_corner_set_the_ceiling_and_bring_a_far_wall_
         assert L._ceiling_from_corners(far, edges, 1.0, 1.125) == 1.125
     farther = far.copy()
     farther[[0, 3], 0] = -5.0
-    np.testing.assert_array_equal(L._onto_ceiling_corners(farther, edges, 1.0, 1.5), farther)
+    np.testing.assert_array_equal(L._onto_ceiling_corners(farther, edges, 1.0, 1.5, wide), farther)
     short = _edges([((-1.0, 0.0), 2.0, False, -52.35, 37.3), front, foot])  # to -71°
     assert L._ceiling_corner_pairs(far, short) == [(3, 0, 1)]
-    np.testing.assert_array_equal(L._onto_ceiling_corners(far, short, 1.0, 1.5), far)
+    np.testing.assert_array_equal(L._onto_ceiling_corners(far, short, 1.0, 1.5, wide), far)
     placed = _edges([left, front, foot, ((-1.0, 0.0), 3.8, True, -80.0, 20.0)])
-    np.testing.assert_array_equal(L._onto_ceiling_corners(far, placed, 1.0, 1.5), far)
+    np.testing.assert_array_equal(L._onto_ceiling_corners(far, placed, 1.0, 1.5, wide), far)
     bracket = _edges([left, front, foot, ((-1.0, 0.0), 3.7, False, -80.0, 30.0),
                       ((-1.0, 0.0), 3.9, True, -80.0, 30.0)])  # 2.7 % in front, 2.6 % beyond
-    np.testing.assert_array_equal(L._onto_ceiling_corners(far, bracket, 1.0, 1.5), far)
+    np.testing.assert_array_equal(L._onto_ceiling_corners(far, bracket, 1.0, 1.5, wide), far)
     # the other wall of the pair: the right wall x = 2.5 put at 4.75 comes in the same way
     right = _edges([front, foot, ((1.0, 0.0), 2.5, False, 80.4, 81.2)])  # 39.8° to 121°
     far_right = np.array([[-2.0, -3.0], [4.75, -3.0], [4.75, 1.5], [-2.0, 1.5]])
     assert L._ceiling_corner_pairs(far_right, right) == [(0, 0, 2)]
     assert L._ceiling_from_corners(far_right, right, 1.0, 1.125) == pytest.approx(1.5)
-    got = L._onto_ceiling_corners(far_right, right, 1.0, 1.5)
+    got = L._onto_ceiling_corners(far_right, right, 1.0, 1.5, wide)
     assert _corner_error(got, RECT) < 1e-9, got
     off = far.copy()
     off[:2, 1] = -3.3  # the front wall 10 % beyond its ceiling line
-    np.testing.assert_array_equal(L._onto_ceiling_corners(off, edges, 1.0, 1.5), off)
+    np.testing.assert_array_equal(L._onto_ceiling_corners(off, edges, 1.0, 1.5, wide), off)
     # the whole pass (_column_polygon) from the network's distances to the far wall
     edges.update(v_lon=np.zeros(0), v_lat=np.zeros((0, 2)))
 
@@ -1515,6 +1524,12 @@ def test_ceiling_lines_meeting_at_a_corner_set_the_ceiling_and_bring_a_far_wall_
         return np.array(out["polygon"]), out["ceiling_y"]
     poly, ceiling = outline()
     assert _corner_error(poly, RECT) < 1e-3 and ceiling == pytest.approx(1.5), poly
+    # the height right, a wall 15 % far that the columns' distances hold (no ceiling edge
+    # alone would move it): onto its line at the corner, the height kept
+    out = L._column_polygon(_column_distances(near), 1.0, 1.5, 1.0, True, "auto", True, True,
+                            wall_directions=[0.0, 90.0], edges=edges)
+    assert _corner_error(np.array(out["polygon"]), RECT) < 1e-3, out["polygon"]
+    assert out["ceiling_y"] == pytest.approx(1.5)
     for name, value in (("CEILING_CORNER_DEG", 0.0), ("CEILING_CORNER_GAIN", 1.01)):
         with pytest.MonkeyPatch.context() as mp:  # off; or the lines must confirm more
             mp.setattr(L, name, value)
