@@ -1920,10 +1920,10 @@ def _ceiling_from_corners(poly, edges, fy, cy):
     spanning EDGE_PAIR_CEILING_SHARE of its view: :func:`_foot_offset`; the wall within
     EDGE_TOL of it), the foot's distance over its line's k. Their median replaces ``cy``
     where they agree within 2·EDGE_TOL and lie CEILING_CORNER_OFF to EDGE_WINDOW off it;
-    else ``cy``. The hotel photo's ceiling
-    plane is 25 % low: there the balcony door wall's foot pairs with its lintel's line
-    at the plane's height, while its ceiling line meets the bed wall's cornice at the
-    corner the photo shows, 1.30 camera heights up over that foot."""
+    else ``cy``. The hotel photo's ceiling plane is 25 % low: there the balcony door
+    wall's foot pairs with its lintel's line at the plane's height, while its ceiling
+    line meets the bed wall's cornice at the corner the photo shows, 1.30 camera heights
+    up over that foot."""
     if not CEILING_CORNER_DEG or edges is None or not len(edges["k"]) or len(poly) < 4:
         return cy
     n = len(poly)
