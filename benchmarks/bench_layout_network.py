@@ -9,7 +9,11 @@ boundary``, a model trained with ``--layout``), from its fitted planes and depth
 Each scene: its photo through ``predict`` (the model at its training size; no
 alignment: the scenes are level) | segment | fit | layout ``--camera-height`` (the
 true one), 2D IoU with the true plan and the metric area ratio. The held-out scenes
-are the folder's last ``--count`` names (the training runs hold out the last 200).
+are the folder's last ``--count`` names (the training runs hold out the last 200). The
+data is not in the repository: on a fresh machine make the 50 held-out scenes of
+``models/train_shipped.sh``'s set alone (``popup synth data/synth128v3 --count 50
+--start 2350 --seed 2028 --size 128x256 --rooms home``: scene i of a seed is always
+the same bytes), which reproduces results_layout_network.md.
 Prints the medians and means per evidence, and the network's boundary error in degrees
 where the room's boundary is known (a flat ceiling for the ceiling's).
 """
