@@ -13,7 +13,8 @@ are the folder's last ``--count`` names (the training runs hold out the last 200
 data is not in the repository: on a fresh machine make the 50 held-out scenes of
 ``models/train_shipped.sh``'s set alone (``popup synth data/synth128v3 --count 50
 --start 2350 --seed 2028 --size 128x256 --rooms home``: scene i of a seed is always
-the same bytes), which reproduces results_layout_network.md.
+the same bytes); on session 25's machine these gave results_layout_network.md's
+table but for `depth`'s median, 0.822 for 0.821.
 Prints the medians and means per evidence, and the network's boundary error in degrees
 where the room's boundary is known (a flat ceiling for the ceiling's).
 """
